@@ -1,0 +1,48 @@
+//! Messages from an agent to the world: its wheel command of tick k.
+
+use iceoryx2::prelude::ZeroCopySend;
+
+use crate::common::{Phase, Role};
+use crate::MEMORY_BYTES;
+
+/// Wheel command of tick k, with the agent's memory block (crash-only agents: the world echoes
+/// the block in the next observation and records it).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("pegsim::WheelCommand")]
+pub struct WheelCommand {
+    /// [`crate::PROTOCOL_VERSION`].
+    pub version: u32,
+    /// Robot index of the sender.
+    pub agent: u8,
+    /// The phase the agent believes the team is in ([`Phase::code`]); the world's bookkeeping.
+    pub phase: u8,
+    /// The agent's role ([`Role::code`]).
+    pub role: u8,
+    /// Padding, always zero.
+    pub reserved: u8,
+    /// The tick this command answers.
+    pub tick: u64,
+    /// Left wheel rim speed in m/s (the world clamps it to ±Vmax; NaN counts as 0).
+    pub left: f64,
+    /// Right wheel rim speed in m/s.
+    pub right: f64,
+    /// The agent's memory, echoed back in observation k+1.
+    pub memory: [u8; MEMORY_BYTES],
+}
+
+impl Default for WheelCommand {
+    fn default() -> Self {
+        WheelCommand {
+            version: crate::PROTOCOL_VERSION,
+            agent: 0,
+            phase: Phase::Sweep.code(),
+            role: Role::None.code(),
+            reserved: 0,
+            tick: 0,
+            left: 0.0,
+            right: 0.0,
+            memory: [0; MEMORY_BYTES],
+        }
+    }
+}

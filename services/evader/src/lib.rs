@@ -1,0 +1,227 @@
+//! pegsim-evader: the evader's strategy (paper Sec. 3), as a pure function of its observation.
+//!
+//! The evader does not know where the gate is. Each control step it checks, in this order
+//! (STRATEGY.md section 3):
+//! 1. the gate within D: drive through it;
+//! 2. pursuers within D: Algorithm 3.1 (one seen: take its heading; several: the bisector of
+//!    the largest empty angular gap);
+//! 3. the boundary ahead within D: circumnavigate the boundary at a standoff, on a side chosen
+//!    once per game from its seed, until 1 or 2 applies;
+//!
+//! otherwise it keeps going straight at full speed. Its only state (the wall-following flag
+//! and the side) lives in the memory block the world echoes, so a restarted evader carries on.
+
+#![warn(missing_docs)]
+#![forbid(unsafe_code)]
+
+use pegsim_geometry::controller::wheel_speeds;
+use pegsim_geometry::walls::{beam_hits, bound_velocity, lines_from_beams};
+use pegsim_geometry::{angle_of, closest_on_segment, unit, v2, wrap_angle, Vec2};
+use pegsim_interfaces::codec::{decode_block, encode_block};
+use pegsim_interfaces::{Observation, Phase, Role, WheelCommand, PROTOCOL_VERSION};
+use serde::{Deserialize, Serialize};
+
+/// Standoff kept from the wall while circumnavigating, as a fraction of D.
+pub const STANDOFF: f64 = 0.5;
+
+/// The evader's memory, carried in its command's memory block.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct EvaderMemory {
+    /// +1: keep the wall on the left (clockwise round the room); −1: counter-clockwise.
+    pub side: i8,
+    /// Circumnavigating the boundary (case 1) until case 2 or 3 applies.
+    pub following_wall: bool,
+}
+
+/// Which of the paper's cases drove this step.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Case {
+    /// Heading for the gate (paper's Case 3).
+    Gate,
+    /// Avoiding pursuers (Case 2, Algorithm 3.1).
+    Avoid,
+    /// Circumnavigating the boundary (Case 1).
+    Boundary,
+    /// Straight ahead.
+    Straight,
+}
+
+fn initial_memory(obs: &Observation) -> EvaderMemory {
+    EvaderMemory {
+        side: if obs.seed & 1 == 0 { 1 } else { -1 },
+        following_wall: false,
+    }
+}
+
+/// Algorithm 3.1: the heading to take given the bearings of the seen pursuers.
+///
+/// One pursuer: its heading. Two or more: the bisector of the largest angular gap between
+/// consecutive bearings around the evader (the last gap wraps around).
+pub fn avoidance_heading(evader: Vec2, pursuers: &[(Vec2, f64)]) -> Option<f64> {
+    match pursuers {
+        [] => None,
+        [(_, heading)] => Some(*heading),
+        _ => {
+            let mut bearings: Vec<f64> = pursuers.iter().map(|(p, _)| angle_of(p - evader)).collect();
+            bearings.sort_by(f64::total_cmp);
+            let n = bearings.len();
+            let mut best = (f64::NEG_INFINITY, 0.0);
+            for i in 0..n {
+                let from = bearings[i];
+                let to = if i + 1 < n { bearings[i + 1] } else { bearings[0] + std::f64::consts::TAU };
+                let gap = to - from;
+                if gap > best.0 {
+                    best = (gap, from + gap / 2.0);
+                }
+            }
+            Some(wrap_angle(best.1))
+        }
+    }
+}
+
+/// The wanted velocity and the case that chose it.
+pub fn wanted_velocity(obs: &Observation, memory: &mut EvaderMemory) -> (Vec2, Case) {
+    let params = &obs.params;
+    let speed = params.max_speed;
+    let d = params.sensing_range;
+    let here = v2(obs.pose.position());
+
+    if obs.gate_visible == 1 {
+        let a = v2(obs.gate_seen[0]);
+        let b = v2(obs.gate_seen[1]);
+        // Aim at the visible part shrunk by r at both ends, so the body fits, then outwards.
+        let along = b - a;
+        let len = along.norm();
+        let target = if len > 2.0 * params.radius {
+            let u = along / len;
+            closest_on_segment(here, a + u * params.radius, b - u * params.radius)
+        } else {
+            (a + b) / 2.0
+        };
+        let mut outward = Vec2::new(along.y, -along.x);
+        if outward.norm() > 0.0 && outward.dot(&(target - here)) < 0.0 {
+            outward = -outward;
+        }
+        let outward = if outward.norm() > 0.0 { outward.normalize() } else { Vec2::zeros() };
+        let aim = target + outward * params.radius * 2.0;
+        memory.following_wall = false;
+        let to_aim = aim - here;
+        if to_aim.norm() > 1e-9 {
+            return (to_aim.normalize() * speed, Case::Gate);
+        }
+    }
+
+    let walls = lines_from_beams(obs);
+    let margin = params.radius + 0.05;
+    let pursuers: Vec<(Vec2, f64)> = obs
+        .seen()
+        .filter(|r| r.index >= 1)
+        .map(|r| (v2(r.pose.position()), r.pose.heading))
+        .collect();
+    if let Some(heading) = avoidance_heading(here, &pursuers) {
+        memory.following_wall = false;
+        let wanted = unit(heading) * speed;
+        let bounded = bound_velocity(wanted, here, &walls, margin);
+        if bounded.norm() > 0.3 * speed {
+            return (bounded.normalize() * speed, Case::Avoid);
+        }
+        // Pinned at a wall: run along it, away from the nearest pursuer (rule 4).
+        if let Some(wall) = walls.iter().min_by(|a, b| a.distance(here).total_cmp(&b.distance(here))) {
+            let n = v2(wall.normal);
+            let tangent = Vec2::new(-n.y, n.x);
+            let nearest = pursuers
+                .iter()
+                .min_by(|a, b| (a.0 - here).norm().total_cmp(&(b.0 - here).norm()))
+                .map(|p| p.0)
+                .unwrap_or(here);
+            let t = if tangent.dot(&(here - nearest)) >= 0.0 { tangent } else { -tangent };
+            return (t * speed, Case::Avoid);
+        }
+        return (wanted, Case::Avoid);
+    }
+
+    let ahead = obs.beams[0];
+    if ahead >= 0.0 && ahead <= d {
+        memory.following_wall = true;
+    }
+    if memory.following_wall {
+        let hits = beam_hits(obs);
+        let nearest = hits
+            .iter()
+            .flatten()
+            .min_by(|a, b| (*a - here).norm().total_cmp(&(*b - here).norm()));
+        if let Some(hit) = nearest {
+            let away = here - hit;
+            let dist = away.norm();
+            if dist > 1e-9 {
+                let n = away / dist;
+                // side +1: the wall on the left, i.e. clockwise round the room.
+                let tangent = if memory.side >= 0 { Vec2::new(-n.y, n.x) } else { Vec2::new(n.y, -n.x) };
+                let correction = ((STANDOFF * d - dist) * 2.0).clamp(-1.0, 1.0);
+                let wanted = (tangent + n * correction).normalize() * speed;
+                return (bound_velocity(wanted, here, &walls, margin), Case::Boundary);
+            }
+        }
+    }
+    (unit(obs.pose.heading) * speed, Case::Straight)
+}
+
+/// One control step: observation in, wheel command (with the new memory) out.
+pub fn decide(obs: &Observation) -> WheelCommand {
+    let mut memory = match decode_block::<EvaderMemory>(&obs.memory) {
+        Ok(Some(m)) => m,
+        Ok(None) => initial_memory(obs),
+        Err(e) => {
+            tracing::warn!(tick = obs.tick, error = %e, "evader memory unreadable; starting afresh");
+            initial_memory(obs)
+        }
+    };
+    let (wanted, _case) = wanted_velocity(obs, &mut memory);
+    let [left, right] = wheel_speeds(wanted, obs.pose.heading, &obs.params);
+    let mut cmd = WheelCommand {
+        version: PROTOCOL_VERSION,
+        agent: 0,
+        phase: Phase::Sweep.code(),
+        role: Role::None.code(),
+        tick: obs.tick,
+        left,
+        right,
+        ..WheelCommand::default()
+    };
+    if let Err(e) = encode_block(&memory, &mut cmd.memory) {
+        tracing::error!(error = %e, "evader memory does not fit its block");
+    }
+    cmd
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn one_pursuer_seen_takes_its_heading() {
+        let h = avoidance_heading(Vec2::zeros(), &[(Vec2::new(1.0, 0.0), 2.0)]);
+        assert_eq!(h, Some(2.0));
+    }
+
+    #[test]
+    fn two_pursuers_flee_along_the_largest_gap_bisector() {
+        // Pursuers east and north: the largest gap runs from north round to east (270°), its
+        // bisector points south-west.
+        let h = avoidance_heading(Vec2::zeros(), &[(Vec2::new(1.0, 0.0), 0.0), (Vec2::new(0.0, 1.0), 0.0)])
+            .expect("a heading");
+        assert!((wrap_angle(h - (-3.0 * std::f64::consts::FRAC_PI_4))).abs() < 1e-12, "got {h}");
+    }
+
+    #[test]
+    fn three_pursuers_surrounding_leave_through_the_widest_opening() {
+        let ps = [
+            (unit(0.0), 0.0),
+            (unit(1.0), 0.0),
+            (unit(2.0), 0.0),
+        ];
+        let h = avoidance_heading(Vec2::zeros(), &ps).expect("a heading");
+        // Gaps: 1, 1, 2π−2; widest from 2 round to 2π, bisector 2 + (2π−2)/2 = π + 1.
+        assert!((wrap_angle(h - (std::f64::consts::PI + 1.0))).abs() < 1e-12);
+    }
+}

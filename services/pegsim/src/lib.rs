@@ -1,0 +1,15 @@
+//! pegsim: the command-line tool's library — the in-process mode, summaries, exports, plots.
+//!
+//! The binary (`main.rs`) parses arguments into these calls; everything here is usable from
+//! tests without a process.
+
+#![warn(missing_docs)]
+#![forbid(unsafe_code)]
+
+pub mod export;
+pub mod inproc;
+pub mod plot;
+pub mod summary;
+
+pub use inproc::{play, simulate, GameError};
+pub use summary::GameSummary;

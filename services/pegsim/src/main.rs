@@ -1,0 +1,151 @@
+//! `pegsim`: the command-line tool. Parses arguments into a validated command, runs it, and
+//! prints the error chain (exit code 2 for bad input, 1 for failures).
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use anyhow::Context;
+use clap::{Parser, Subcommand, ValueEnum};
+use pegsim::export::{export, ExportFormat};
+use pegsim::inproc::{header, simulate};
+use pegsim_interfaces::scenario::{Scenario, ScenarioError};
+use pegsim_world::recording::{read_file, Recorder};
+
+#[derive(Parser, Debug)]
+#[command(name = "pegsim", version, about = "Multi-robot pursuit-evasion simulator (three pursuers, one evader)")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Play one game in one process and print its summary.
+    Sim {
+        /// `paper` (built in) or a scenario TOML file.
+        #[arg(long, default_value = "paper")]
+        scenario: String,
+        /// Game seed (the evader's start and the agents' random choices).
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Override the scenario's sweep.
+        #[arg(long, value_enum)]
+        sweep: Option<SweepArg>,
+        /// Write the recording to this file (refused if it exists).
+        #[arg(long)]
+        record: Option<PathBuf>,
+        /// Print one JSON object instead of the human summary.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Write a recording's per-tick ground truth as CSV or JSON lines.
+    Export {
+        /// The recording.
+        file: PathBuf,
+        /// Output format.
+        #[arg(long, value_enum, default_value = "csv")]
+        format: FormatArg,
+        /// Output file (default: standard output).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+    /// Draw a recording's trajectories as SVG.
+    Plot {
+        /// The recording.
+        file: PathBuf,
+        /// Output SVG file.
+        #[arg(long, default_value = "trajectories.svg")]
+        out: PathBuf,
+    },
+}
+
+#[derive(ValueEnum, Clone, Copy, Debug)]
+enum SweepArg {
+    Default,
+    Paper,
+}
+
+#[derive(ValueEnum, Clone, Copy, Debug)]
+enum FormatArg {
+    Csv,
+    Jsonl,
+}
+
+/// An error that is the user's input, not a failure: exit code 2.
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+struct UsageError(String);
+
+fn load_scenario(name: &str, sweep: Option<SweepArg>) -> anyhow::Result<Scenario> {
+    let mut scenario = Scenario::resolve(name).map_err(|e: ScenarioError| UsageError(e.to_string()))?;
+    if let Some(s) = sweep {
+        scenario.sweep = match s {
+            SweepArg::Default => pegsim_interfaces::scenario::SweepKind::Default,
+            SweepArg::Paper => pegsim_interfaces::scenario::SweepKind::Paper,
+        };
+        scenario.source.pursuers.sweep = scenario.sweep;
+    }
+    Ok(scenario)
+}
+
+fn run(cli: Cli) -> anyhow::Result<()> {
+    match cli.command {
+        Command::Sim { scenario, seed, sweep, record, json } => {
+            let scenario = load_scenario(&scenario, sweep)?;
+            let summary = match record {
+                Some(path) => {
+                    let mut recorder = Recorder::create(&path, &header(&scenario, seed))
+                        .map_err(|e| UsageError(e.to_string()))?;
+                    let summary = simulate(scenario, seed, &mut recorder)?;
+                    recorder.into_inner().context("finishing the recording")?;
+                    summary
+                }
+                None => simulate(scenario, seed, &mut ())?,
+            };
+            if json {
+                println!("{}", serde_json::to_string(&summary)?);
+            } else {
+                print!("{}", summary.human());
+            }
+        }
+        Command::Export { file, format, out } => {
+            let recording = read_file(&file).map_err(|e| UsageError(e.to_string()))?;
+            let format = match format {
+                FormatArg::Csv => ExportFormat::Csv,
+                FormatArg::Jsonl => ExportFormat::Jsonl,
+            };
+            match out {
+                Some(path) => {
+                    let f = std::fs::File::create(&path).with_context(|| format!("creating {}", path.display()))?;
+                    export(&recording, format, &mut std::io::BufWriter::new(f))?;
+                }
+                None => export(&recording, format, &mut std::io::stdout().lock())?,
+            }
+        }
+        Command::Plot { file, out } => {
+            let recording = read_file(&file).map_err(|e| UsageError(e.to_string()))?;
+            let svg = pegsim::plot::trajectories_svg(&recording).map_err(|e| UsageError(e.to_string()))?;
+            std::fs::write(&out, svg).with_context(|| format!("writing {}", out.display()))?;
+        }
+    }
+    Ok(())
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    tracing_subscriber::fmt()
+        .with_env_filter(tracing_subscriber::EnvFilter::from_default_env())
+        .with_writer(std::io::stderr)
+        .init();
+    match run(cli) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("pegsim: {e:#}");
+            if e.downcast_ref::<UsageError>().is_some() {
+                ExitCode::from(2)
+            } else {
+                ExitCode::FAILURE
+            }
+        }
+    }
+}

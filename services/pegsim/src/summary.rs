@@ -1,0 +1,141 @@
+//! The summary of one game, as printed by `pegsim sim` (and later `pegsim run`): a short human
+//! text, or one JSON object.
+
+use pegsim_interfaces::{Outcome, N_PURSUERS};
+use pegsim_world::World;
+use serde::Serialize;
+
+/// Time per phase, seconds.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct PhaseTimes {
+    /// From the start to the first detection (or the end).
+    pub sweep: f64,
+    /// From detection to the capture phase (or the end).
+    pub pursuit: f64,
+    /// From the capture phase to the end.
+    pub capture: f64,
+}
+
+/// Distances over the pursuit and capture phases, metres.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Distances {
+    /// The evader.
+    pub evader: f64,
+    /// P1, P2, P3.
+    pub pursuers: [f64; N_PURSUERS],
+}
+
+/// One game's summary.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct GameSummary {
+    /// "captured" | "escaped" | "timeout".
+    pub outcome: String,
+    /// Game time at the end, seconds.
+    pub game_time_s: f64,
+    /// From first detection to capture, seconds; null unless captured after a detection.
+    pub interception_time_s: Option<f64>,
+    /// Time per phase.
+    pub phase_times_s: PhaseTimes,
+    /// Distances over the pursuit and capture phases.
+    pub distances_m: Distances,
+    /// Ticks played.
+    pub ticks: u64,
+    /// Whether the paper's sufficient condition held at detection; null if never detected.
+    pub sufficient_condition: Option<bool>,
+    /// Hex trajectory hash: same scenario + seed ⇒ same hash.
+    pub trajectory_hash: String,
+    /// The game seed.
+    pub seed: u64,
+    /// Scenario name.
+    pub scenario: String,
+    /// Sweep variant.
+    pub sweep: String,
+    /// The evader's start [x, y, heading].
+    pub evader_start: [f64; 3],
+    /// Game time of the first detection, seconds (null if none).
+    pub detection_time_s: Option<f64>,
+    /// Commands whose wheel speeds were NaN, infinite or over the limit (clamped).
+    pub clamped_commands: u64,
+    /// Commands refused (wrong version, agent or tick).
+    pub refused_commands: u64,
+    /// How the agents were connected.
+    pub transport: String,
+}
+
+impl GameSummary {
+    /// The summary of a finished (or stopped) world.
+    pub fn from_world(world: &World, evader_start: [f64; 3], transport: &str) -> GameSummary {
+        let book = world.bookkeeping();
+        let dt = world.scenario().params.dt;
+        let end = book.end_tick.unwrap_or(world.tick());
+        let secs = |t: u64| t as f64 * dt;
+        let detection = book.detection_tick.map(|t| t.min(end));
+        let capture_start = book.capture_phase_tick.map(|t| t.min(end));
+        let outcome = world.outcome();
+        let phase_times_s = PhaseTimes {
+            sweep: secs(detection.unwrap_or(end)),
+            pursuit: detection.map_or(0.0, |d| secs(capture_start.unwrap_or(end) - d)),
+            capture: capture_start.map_or(0.0, |c| secs(end - c)),
+        };
+        GameSummary {
+            outcome: match outcome {
+                Outcome::Running => "running".into(),
+                other => other.as_str().into(),
+            },
+            game_time_s: secs(end),
+            interception_time_s: match (outcome, detection) {
+                (Outcome::Captured, Some(d)) => Some(secs(end - d)),
+                _ => None,
+            },
+            phase_times_s,
+            distances_m: Distances {
+                evader: book.distances[0],
+                pursuers: [book.distances[1], book.distances[2], book.distances[3]],
+            },
+            ticks: end,
+            sufficient_condition: book.sufficient_condition,
+            trajectory_hash: world.trajectory_hash(),
+            seed: world.seed(),
+            scenario: world.scenario().name.clone(),
+            sweep: world.scenario().sweep.as_str().into(),
+            evader_start,
+            detection_time_s: detection.map(secs),
+            clamped_commands: book.clamped_commands,
+            refused_commands: book.refused_commands,
+            transport: transport.into(),
+        }
+    }
+
+    /// A few lines for a person.
+    pub fn human(&self) -> String {
+        let mut s = format!(
+            "{} after {:.2} s ({} ticks), scenario {} (sweep {}), seed {}\n",
+            self.outcome, self.game_time_s, self.ticks, self.scenario, self.sweep, self.seed
+        );
+        match self.detection_time_s {
+            Some(t) => s += &format!("  evader first seen at {t:.2} s"),
+            None => s += "  evader never seen",
+        }
+        if let Some(t) = self.interception_time_s {
+            s += &format!(", intercepted {t:.2} s later");
+        }
+        s += "\n";
+        s += &format!(
+            "  phases: sweep {:.2} s, pursuit {:.2} s, capture {:.2} s\n",
+            self.phase_times_s.sweep, self.phase_times_s.pursuit, self.phase_times_s.capture
+        );
+        let p = self.distances_m.pursuers;
+        s += &format!(
+            "  distance in pursuit+capture: evader {:.2} m, P1 {:.2} m, P2 {:.2} m, P3 {:.2} m\n",
+            self.distances_m.evader, p[0], p[1], p[2]
+        );
+        if let Some(c) = self.sufficient_condition {
+            s += &format!("  sufficient condition at detection: {}\n", if c { "held" } else { "did not hold" });
+        }
+        if self.clamped_commands > 0 || self.refused_commands > 0 {
+            s += &format!("  commands clamped: {}, refused: {}\n", self.clamped_commands, self.refused_commands);
+        }
+        s += &format!("  trajectory hash {} ({})\n", self.trajectory_hash, self.transport);
+        s
+    }
+}

@@ -1,0 +1,73 @@
+//! What each robot senses: other robots within D, a ring of range beams to the boundary, the
+//! part of the gate within D; pursuers also get their a-priori knowledge of the gate. Nothing
+//! beyond D is ever reported.
+
+use pegsim_geometry::{arr, clip_segment_to_disc, unit, v2, Vec2};
+use pegsim_interfaces::{GateKnowledge, Observation, Pose, SeenRobot, N_BEAMS, N_ROBOTS, NO_HIT};
+
+use crate::arena::Arena;
+
+/// Fill the sensor part of `obs` for robot `me` given every robot's pose.
+pub fn sense(arena: &Arena, poses: &[Pose; N_ROBOTS], me: usize, range: f64, obs: &mut Observation) {
+    let pose = poses[me];
+    let here = v2(pose.position());
+    obs.pose = pose;
+
+    let mut slot = 0;
+    for (index, other) in poses.iter().enumerate() {
+        if index == me {
+            continue;
+        }
+        let distance = (v2(other.position()) - here).norm();
+        obs.robots[slot] = if distance <= range {
+            SeenRobot {
+                present: 1,
+                index: index as u8,
+                reserved: [0; 6],
+                pose: *other,
+            }
+        } else {
+            SeenRobot::default()
+        };
+        slot += 1;
+    }
+
+    for i in 0..N_BEAMS {
+        let dir = unit(obs.beam_angle(i));
+        let hit = arena.room.ray_cast(here, dir);
+        obs.beams[i] = if hit <= range { hit } else { NO_HIT };
+    }
+
+    match clip_segment_to_disc(arena.o1, arena.o2, here, range) {
+        Some((a, b)) => {
+            obs.gate_visible = 1;
+            obs.gate_seen = [arr(a), arr(b)];
+        }
+        None => {
+            obs.gate_visible = 0;
+            obs.gate_seen = [[0.0; 2]; 2];
+        }
+    }
+}
+
+/// The pursuers' a-priori gate knowledge.
+pub fn gate_knowledge(arena: &Arena, theta1: f64, theta2: f64) -> GateKnowledge {
+    GateKnowledge {
+        known: 1,
+        reserved: [0; 7],
+        o1: arr(arena.o1),
+        o2: arr(arena.o2),
+        theta1,
+        theta2,
+    }
+}
+
+/// Distance between two poses' positions.
+pub fn distance(a: &Pose, b: &Pose) -> f64 {
+    (v2(a.position()) - v2(b.position())).norm()
+}
+
+/// Position of a pose as a vector.
+pub fn position(p: &Pose) -> Vec2 {
+    v2(p.position())
+}
