@@ -38,6 +38,10 @@ use crate::pursuit::{
 use crate::sweep::{lanes_step, zigzag_step, LaneState, ZigZagShared};
 use crate::team::{degraded_roles, detection_roles, merge_walls, Stage, Team, TeamPayload, TeamView};
 
+/// Rule 4's margin beyond the body radius: within r + this of a known wall line, the part of a
+/// wanted velocity into the wall is dropped.
+pub const WALL_MARGIN: f64 = 0.05;
+
 /// A pursuer's memory, carried in its command's memory block.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct PursuerMemory {
@@ -352,16 +356,17 @@ pub fn decide(obs: &Observation, team_state: &TeamState) -> (WheelCommand, TeamM
         mem.vertex = 0;
     }
 
+    let margin = obs.params.radius + WALL_MARGIN;
     let estimate = mem.track.estimate(obs.tick, obs.params.dt, obs.params.max_speed);
     let wanted = match (mem.view.phase, estimate) {
         (Phase::Sweep, _) | (_, None) => match SweepKind::from_code(obs.variant) {
-            SweepKind::Default => lanes_step(&mut mem.lanes, obs, &mem.walls, &ctx.frame),
+            SweepKind::Default => lanes_step(&mut mem.lanes, obs, &mem.walls, &ctx.frame, margin),
             SweepKind::Paper => zigzag_step(&mut mem.zigzag, me, obs, &ctx.team, &ctx.frame),
         },
         (Phase::Pursuit, Some(e)) => pursuit_velocity(&ctx, &mut mem, role, &e),
         (Phase::Capture, Some(e)) => capture_velocity(&ctx, &mem, &e),
     };
-    let wanted = bound_velocity(wanted, ctx.here, &mem.walls, obs.params.radius + 0.05);
+    let wanted = bound_velocity(wanted, ctx.here, &mem.walls, margin);
     let [left, right] = wheel_speeds(wanted, obs.pose.heading, &obs.params);
 
     let mut cmd = WheelCommand {

@@ -9,13 +9,13 @@
 //! shifts cover the lane ends, and a lane that meets the far wall before its level is run where
 //! it stopped; after that the sweep turns round and sweeps back towards the gate. The column of
 //! three spans 5.4D, so in a room up to about that deep it is a barrier the evader cannot
-//! cross unseen. Its coverage is proven by test on four rooms (tests/coverage.rs).
+//! cross unseen. Its coverage is proven by test on four rooms (`services/pegsim/tests/coverage.rs`).
 //!
 //! **Paper** ([`zigzag_step`]): the paper's zig-zag as read in STRATEGY.md section 4.1: fan-out
 //! along the Eq. 3 headings until P1 and P3 both see the boundary ahead, then turns by βk and
 //! β'k, each leg ending when one pursuer sees the boundary ahead.
 
-use pegsim_geometry::walls::WallLine;
+use pegsim_geometry::walls::{bound_velocity, WallLine};
 use pegsim_geometry::{angle_of, unit, v2, wrap_angle, Vec2};
 use pegsim_interfaces::{Observation, N_BEAMS, NO_HIT};
 use serde::{Deserialize, Serialize};
@@ -100,27 +100,38 @@ impl LaneState {
     }
 }
 
-/// One step of the lane sweep: the wanted velocity.
-pub fn lanes_step(state: &mut LaneState, obs: &Observation, walls: &[WallLine], frame: &GateFrame) -> Vec2 {
+/// Below this fraction of full speed along the way it wants to go, a pursuer whose wanted
+/// velocity the walls cut down (rule 4) counts as stopped by the boundary.
+pub const STUCK: f64 = 0.2;
+
+/// One step of the lane sweep: the wanted velocity. `margin` is the wall margin of rule 4,
+/// which the caller applies to the result; a shift ends where it would leave nothing of the
+/// wanted motion (the boundary reached), and slides along slanted walls until then.
+pub fn lanes_step(state: &mut LaneState, obs: &Observation, walls: &[WallLine], frame: &GateFrame, margin: f64) -> Vec2 {
     let d = obs.params.sensing_range;
     let speed = obs.params.max_speed;
     let pos = v2(obs.pose.position());
     let (_, n_cur) = frame.coords(pos);
     if state.stage == LaneStage::Shift {
         let sign = if state.level >= n_cur { 1.0 } else { -1.0 };
+        let hug = if state.hug { -(state.dir as f64) * 0.5 } else { 0.0 };
+        let wanted = (frame.n * sign + frame.u * hug).normalize() * speed;
+        let progress = bound_velocity(wanted, pos, walls, margin).dot(&(frame.n * sign));
         if (state.level - n_cur).abs() < 0.05 * d {
             state.stage = LaneStage::Run;
-        } else if range_along(obs, walls, pos, frame.n * sign) <= STOP * d {
+        } else if progress < STUCK * speed {
             state.level = n_cur;
             state.clamped = true;
             state.stage = LaneStage::Run;
         } else {
-            let hug = if state.hug { -(state.dir as f64) * 0.5 } else { 0.0 };
-            return (frame.n * sign + frame.u * hug).normalize() * speed;
+            return wanted;
         }
     }
     let travel = frame.u * state.dir as f64;
-    if range_along(obs, walls, pos, travel) <= STOP * d {
+    let correction = (2.0 * (state.level - n_cur) / d).clamp(-1.0, 1.0);
+    let wanted = (travel + frame.n * correction).normalize() * speed;
+    let progress = bound_velocity(wanted, pos, walls, margin).dot(&travel);
+    if range_along(obs, walls, pos, travel) <= STOP * d || progress < STUCK * speed {
         state.dir = -state.dir;
         if state.first_leg {
             state.first_leg = false;
@@ -135,8 +146,7 @@ pub fn lanes_step(state: &mut LaneState, obs: &Observation, walls: &[WallLine], 
         }
         return Vec2::zeros();
     }
-    let correction = (2.0 * (state.level - n_cur) / d).clamp(-1.0, 1.0);
-    (travel + frame.n * correction).normalize() * speed
+    wanted
 }
 
 /// The zig-zag's state every pursuer shares (carried in team messages).
