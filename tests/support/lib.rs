@@ -1,0 +1,1 @@
+//! Support for the end-to-end tests in `tests/`: nothing yet beyond the package itself.
