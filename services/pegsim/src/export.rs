@@ -34,7 +34,11 @@ const ROBOT_FIELDS: [&str; 5] = ["x", "y", "heading", "vl", "vr"];
 /// Write `recording` in `format`.
 ///
 /// Each row or object goes out in one `write_all`; the only errors are the writer's.
-pub fn export(recording: &Recording, format: ExportFormat, out: &mut dyn std::io::Write) -> std::io::Result<()> {
+pub fn export(
+    recording: &Recording,
+    format: ExportFormat,
+    out: &mut dyn std::io::Write,
+) -> std::io::Result<()> {
     match format {
         ExportFormat::Csv => write_csv(&recording.frames, out),
         ExportFormat::Jsonl => write_jsonl(&recording.frames, out),
@@ -141,7 +145,10 @@ impl Serialize for JsonFrame<'_> {
         map.serialize_entry("t", &frame.time)?;
         map.serialize_entry("tick", &frame.tick)?;
         for agent in AgentId::ALL {
-            map.serialize_entry(&agent.name(), &JsonRobot(robot_values(frame, agent.index())))?;
+            map.serialize_entry(
+                &agent.name(),
+                &JsonRobot(robot_values(frame, agent.index())),
+            )?;
         }
         map.serialize_entry("phase", &phase_name(frame.phase))?;
         let roles: Vec<Cow<'static, str>> = frame.roles.iter().map(|&r| role_name(r)).collect();

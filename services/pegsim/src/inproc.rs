@@ -1,15 +1,17 @@
 //! The in-process mode: world, evader, pursuers and coordinator in one process, connected by
 //! an in-memory transport that carries exactly the messages the iceoryx2 services carry, in
-//! the same lockstep order (ARCHITECTURE.md, "One tick"). This is how `pegsim sim` and the
-//! batch runs play, and it gives the same game, bit for bit, as one process per robot.
+//! the same lockstep order (ARCHITECTURE.md, "One tick"). The world runs the same loop as the
+//! world process (`pegsim_world::service`); only the link differs. This is how `pegsim sim`
+//! and batches play, and it gives the same game, bit for bit, as one process per robot.
+
+use std::convert::Infallible;
 
 use pegsim_coordinator::Coordinator;
 use pegsim_interfaces::scenario::Scenario;
-use pegsim_interfaces::{AgentId, Observation, Outcome, TeamMessage, TeamState, WheelCommand, N_PURSUERS, N_ROBOTS};
-use pegsim_world::recording::{Header, Recorder, RecordingError};
-use pegsim_world::{Frame, World, WorldError};
-
-use crate::summary::GameSummary;
+use pegsim_interfaces::{GroundTruth, Observation, TeamMessage, TeamState, WheelCommand, N_PURSUERS, N_ROBOTS};
+use pegsim_world::recording::{Header, RecordingError};
+use pegsim_world::service::{self, FrameSink, LoopError, WorldLink};
+use pegsim_world::{Frame, GameSummary, World, WorldError};
 
 /// Why an in-process game stopped early.
 #[derive(Debug, thiserror::Error)]
@@ -22,41 +24,53 @@ pub enum GameError {
     Recording(#[from] RecordingError),
 }
 
-/// The in-memory transport: the latest message on each "service" of the run.
+impl From<LoopError<Infallible>> for GameError {
+    fn from(e: LoopError<Infallible>) -> Self {
+        match e {
+            LoopError::Recording(r) => GameError::Recording(r),
+            LoopError::Link(never) => match never {},
+        }
+    }
+}
+
+/// The in-memory transport: the latest message on each "service" of the run, and the agents'
+/// and coordinator's cores that answer them.
 #[derive(Debug, Clone, Default)]
 pub struct InMemoryTransport {
-    /// `obs/<agent>`.
+    /// `obs/<agent>`: what the world published this tick.
     pub observations: Vec<Observation>,
     /// `cmd/<agent>`.
     pub commands: [Option<WheelCommand>; N_ROBOTS],
     /// `team/up`, one slot per pursuer.
     pub team_up: [Option<TeamMessage>; N_PURSUERS],
-    /// `team/down`: the team state of the previous tick.
+    /// `team/down`: the latest team state (of the previous tick while agents decide).
     pub team_down: TeamState,
+    /// `truth`.
+    pub truth: GroundTruth,
+    /// The coordinator's core.
+    pub coordinator: Coordinator,
 }
 
-/// Something that looks at every frame as it is played (the recorder, a test's trace).
-pub trait FrameSink {
-    /// Called once per tick, in order.
-    fn frame(&mut self, frame: &Frame) -> Result<(), GameError>;
-}
+impl WorldLink for InMemoryTransport {
+    type Error = Infallible;
 
-impl FrameSink for () {
-    fn frame(&mut self, _: &Frame) -> Result<(), GameError> {
+    fn publish(&mut self, observations: &[Observation; N_ROBOTS], truth: &GroundTruth) -> Result<(), Infallible> {
+        self.observations = observations.to_vec();
+        self.truth = *truth;
         Ok(())
     }
-}
 
-impl<W: std::io::Write> FrameSink for Recorder<W> {
-    fn frame(&mut self, frame: &Frame) -> Result<(), GameError> {
-        Ok(self.write_frame(frame)?)
-    }
-}
-
-impl FrameSink for Vec<Frame> {
-    fn frame(&mut self, frame: &Frame) -> Result<(), GameError> {
-        self.push(frame.clone());
-        Ok(())
+    fn collect(&mut self, tick: u64) -> Result<[Option<WheelCommand>; N_ROBOTS], Infallible> {
+        // Agents read observation k (pursuers also team state k−1) and answer.
+        self.commands[0] = Some(pegsim_evader::decide(&self.observations[0]));
+        for p in 0..N_PURSUERS {
+            let (cmd, msg) = pegsim_pursuer::decide(&self.observations[p + 1], &self.team_down);
+            self.commands[p + 1] = Some(cmd);
+            self.team_up[p] = Some(msg);
+        }
+        // The coordinator relays team state k, read at k+1.
+        self.team_down = self.coordinator.relay(tick, &self.team_up);
+        Ok(self.commands)
     }
 }
 
@@ -70,41 +84,25 @@ pub fn header(scenario: &Scenario, seed: u64) -> Header {
     }
 }
 
-/// Play one lockstep tick through the pure cores; returns the frame, or `None` once over.
-pub fn play_tick(world: &mut World, coordinator: &Coordinator, bus: &mut InMemoryTransport) -> Option<Frame> {
-    // 1. The world publishes tick k.
-    bus.observations = AgentId::ALL.iter().map(|&a| world.observe(a)).collect();
-    // 2. Each agent reads its observation (pursuers also the team state of k−1) and answers.
-    bus.commands[0] = Some(pegsim_evader::decide(&bus.observations[0]));
-    for p in 0..N_PURSUERS {
-        let (cmd, msg) = pegsim_pursuer::decide(&bus.observations[p + 1], &bus.team_down);
-        bus.commands[p + 1] = Some(cmd);
-        bus.team_up[p] = Some(msg);
+/// Play one lockstep tick; returns the frame, or `None` once over.
+pub fn play_tick(world: &mut World, bus: &mut InMemoryTransport) -> Option<Frame> {
+    match service::tick(world, bus, &mut ()) {
+        Ok(frame) => frame,
+        Err(LoopError::Recording(_)) => None,
+        Err(LoopError::Link(never)) => match never {},
     }
-    // 3. The coordinator relays team state k (read at k+1).
-    bus.team_down = coordinator.relay(world.tick(), &bus.team_up);
-    // 4. The world integrates to k+1.
-    world.step(&bus.commands)
 }
 
 /// Play a whole game in process, handing every frame to `sink`.
-pub fn play(scenario: Scenario, seed: u64, sink: &mut dyn FrameSink) -> Result<(World, [f64; 3]), GameError> {
+pub fn play(scenario: Scenario, seed: u64, sink: &mut dyn FrameSink) -> Result<World, GameError> {
     let mut world = World::new(scenario, seed)?;
-    let e = world.poses()[0];
-    let start = [e.x, e.y, e.heading];
-    let coordinator = Coordinator::new();
     let mut bus = InMemoryTransport::default();
-    while world.outcome() == Outcome::Running {
-        match play_tick(&mut world, &coordinator, &mut bus) {
-            Some(frame) => sink.frame(&frame)?,
-            None => break,
-        }
-    }
-    Ok((world, start))
+    service::run(&mut world, &mut bus, sink)?;
+    Ok(world)
 }
 
 /// Play a game and summarise it.
 pub fn simulate(scenario: Scenario, seed: u64, sink: &mut dyn FrameSink) -> Result<GameSummary, GameError> {
-    let (world, start) = play(scenario, seed, sink)?;
-    Ok(GameSummary::from_world(&world, start, "in-process"))
+    let world = play(scenario, seed, sink)?;
+    Ok(GameSummary::from_world(&world, "in-process"))
 }

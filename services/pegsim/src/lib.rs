@@ -9,7 +9,6 @@
 pub mod export;
 pub mod inproc;
 pub mod plot;
-pub mod summary;
 
 pub use inproc::{play, simulate, GameError};
-pub use summary::GameSummary;
+pub use pegsim_world::GameSummary;

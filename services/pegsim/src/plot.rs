@@ -254,14 +254,24 @@ fn simplify(points: &[[f64; 2]], tolerance: f64) -> Vec<[f64; 2]> {
 
 /// Bounding box `[min_x, min_y, max_x, max_y]` of the room and every finite recorded position.
 fn bounds(scenario: &Scenario, frames: &[Frame]) -> [f64; 4] {
-    let mut b = [f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY];
+    let mut b = [
+        f64::INFINITY,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::NEG_INFINITY,
+    ];
     let positions = frames
         .iter()
         .flat_map(|f| (0..N_ROBOTS).map(move |r| position(f, r)))
         .chain(scenario.vertices.iter().copied())
         .filter(|&p| finite(p));
     for p in positions {
-        b = [b[0].min(p[0]), b[1].min(p[1]), b[2].max(p[0]), b[3].max(p[1])];
+        b = [
+            b[0].min(p[0]),
+            b[1].min(p[1]),
+            b[2].max(p[0]),
+            b[3].max(p[1]),
+        ];
     }
     // A validated room has finite vertices and positive extent; guard against a degenerate box
     // anyway, so that the scale stays finite.
@@ -286,7 +296,8 @@ pub fn trajectories_svg(recording: &Recording) -> Result<String, PlotError> {
     let (Some(first), Some(last)) = (frames.first(), frames.last()) else {
         return Err(PlotError::NoFrames);
     };
-    let scenario = Scenario::from_toml(&recording.header.scenario_toml).map_err(PlotError::InvalidScenario)?;
+    let scenario =
+        Scenario::from_toml(&recording.header.scenario_toml).map_err(PlotError::InvalidScenario)?;
 
     let [min_x, min_y, max_x, max_y] = bounds(&scenario, frames);
     let scale = (ROOM_MAX_WIDTH_PX / (max_x - min_x)).min(ROOM_MAX_HEIGHT_PX / (max_y - min_y));
@@ -310,7 +321,9 @@ pub fn trajectories_svg(recording: &Recording) -> Result<String, PlotError> {
         "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{width:.0}\" height=\"{height:.0}\" \
          viewBox=\"0 0 {width:.0} {height:.0}\" font-family=\"Helvetica, Arial, sans-serif\" font-size=\"13\">"
     ));
-    svg.put(format_args!("<rect width=\"100%\" height=\"100%\" fill=\"white\"/>"));
+    svg.put(format_args!(
+        "<rect width=\"100%\" height=\"100%\" fill=\"white\"/>"
+    ));
 
     title(&mut svg, recording, &scenario, first, last, width);
     room(&mut svg, &scenario, &tf);
@@ -324,12 +337,22 @@ pub fn trajectories_svg(recording: &Recording) -> Result<String, PlotError> {
     Ok(svg.0)
 }
 
-fn title(svg: &mut Svg, recording: &Recording, scenario: &Scenario, first: &Frame, last: &Frame, width: f64) {
+fn title(
+    svg: &mut Svg,
+    recording: &Recording,
+    scenario: &Scenario,
+    first: &Frame,
+    last: &Frame,
+    width: f64,
+) {
     let dt = scenario.params.dt;
     let outcome = Outcome::from_code(last.outcome);
     // The outcome is the state after the last tick, so a finished game ended one step later.
     let (verdict, time) = match outcome {
-        Some(Outcome::Running) => ("still running when the recording ends".to_owned(), last.time),
+        Some(Outcome::Running) => (
+            "still running when the recording ends".to_owned(),
+            last.time,
+        ),
         Some(o) => (o.as_str().to_owned(), last.time + dt),
         None => (format!("outcome unknown({})", last.outcome), last.time + dt),
     };
@@ -358,13 +381,21 @@ fn title(svg: &mut Svg, recording: &Recording, scenario: &Scenario, first: &Fram
 fn room(svg: &mut Svg, scenario: &Scenario, tf: &Transform) {
     let outline: Vec<[f64; 2]> = scenario.vertices.iter().map(|&v| tf.apply(v)).collect();
     let outline = points_attr(&outline);
-    svg.put(format_args!("<defs><clipPath id=\"room-clip\"><polygon points=\"{outline}\"/></clipPath></defs>"));
+    svg.put(format_args!(
+        "<defs><clipPath id=\"room-clip\"><polygon points=\"{outline}\"/></clipPath></defs>"
+    ));
 
     // A faint 1 m grid inside the room.
     let xs = scenario.vertices.iter().map(|v| v[0]);
     let ys = scenario.vertices.iter().map(|v| v[1]);
-    let (x0, x1) = (xs.clone().fold(f64::INFINITY, f64::min), xs.fold(f64::NEG_INFINITY, f64::max));
-    let (y0, y1) = (ys.clone().fold(f64::INFINITY, f64::min), ys.fold(f64::NEG_INFINITY, f64::max));
+    let (x0, x1) = (
+        xs.clone().fold(f64::INFINITY, f64::min),
+        xs.fold(f64::NEG_INFINITY, f64::max),
+    );
+    let (y0, y1) = (
+        ys.clone().fold(f64::INFINITY, f64::min),
+        ys.fold(f64::NEG_INFINITY, f64::max),
+    );
     let mut grid = String::new();
     let mut x = x0.ceil();
     while x <= x1 && grid.len() < 64 * 1024 {
@@ -397,7 +428,10 @@ fn room(svg: &mut Svg, scenario: &Scenario, tf: &Transform) {
     let mid = [(o1[0] + o2[0]) / 2.0, (o1[1] + o2[1]) / 2.0];
     let label = tf.apply(mid);
     // Outward in page pixels: y flips.
-    let (lx, ly) = (label[0] + outward[0] * 18.0, label[1] - outward[1] * 18.0 + 4.0);
+    let (lx, ly) = (
+        label[0] + outward[0] * 18.0,
+        label[1] - outward[1] * 18.0 + 4.0,
+    );
     svg.put(format_args!(
         "<g id=\"gate\"><line x1=\"{:.1}\" y1=\"{:.1}\" x2=\"{:.1}\" y2=\"{:.1}\" stroke=\"{GATE_COLOUR}\" stroke-width=\"7\" stroke-linecap=\"butt\"/>\
          <text x=\"{lx:.1}\" y=\"{ly:.1}\" text-anchor=\"middle\" font-weight=\"bold\" fill=\"#b07000\">gate</text></g>",
@@ -428,9 +462,13 @@ fn detection_circle(svg: &mut Svg, frames: &[Frame], scenario: &Scenario, tf: &T
 fn paths(svg: &mut Svg, frames: &[Frame], tf: &Transform) {
     let runs = phase_runs(frames);
     let min_step = MIN_STEP_M * tf.scale;
-    for robot in 0..N_ROBOTS {
-        let name = AgentId::from_index(robot).map_or_else(|| format!("robot{robot}"), AgentId::name);
-        svg.put(format_args!("<g id=\"path-{name}\" stroke=\"{}\" fill=\"none\" stroke-linejoin=\"round\" stroke-linecap=\"round\">", ROBOT_COLOURS[robot]));
+    for agent in AgentId::ALL {
+        let robot = agent.index();
+        svg.put(format_args!(
+            "<g id=\"path-{}\" stroke=\"{}\" fill=\"none\" stroke-linejoin=\"round\" stroke-linecap=\"round\">",
+            agent.name(),
+            ROBOT_COLOURS[robot]
+        ));
         for &(start, end, phase) in &runs {
             // Include the first point of the next run, so that the segments join up.
             let stop = (end + 1).min(frames.len() - 1);
@@ -459,7 +497,8 @@ fn paths(svg: &mut Svg, frames: &[Frame], tf: &Transform) {
 fn marks(svg: &mut Svg, first: &Frame, last: &Frame, scenario: &Scenario, tf: &Transform) {
     let radius_px = (scenario.params.radius * tf.scale).max(4.0);
     svg.put(format_args!("<g id=\"marks\">"));
-    for robot in 0..N_ROBOTS {
+    for agent in AgentId::ALL {
+        let robot = agent.index();
         let colour = ROBOT_COLOURS[robot];
         let end = position(last, robot);
         if finite(end) {
@@ -586,8 +625,17 @@ mod tests {
 
     #[test]
     fn simplify_keeps_corners() {
-        let points = [[0.0, 0.0], [5.0, 0.0], [10.0, 0.0], [10.0, 5.0], [10.0, 10.0]];
-        assert_eq!(simplify(&points, 0.3), vec![[0.0, 0.0], [10.0, 0.0], [10.0, 10.0]]);
+        let points = [
+            [0.0, 0.0],
+            [5.0, 0.0],
+            [10.0, 0.0],
+            [10.0, 5.0],
+            [10.0, 10.0],
+        ];
+        assert_eq!(
+            simplify(&points, 0.3),
+            vec![[0.0, 0.0], [10.0, 0.0], [10.0, 10.0]]
+        );
     }
 
     #[test]

@@ -67,11 +67,10 @@ fn agents_are_pure_functions_of_their_inputs() {
     // state, so deciding twice on the same inputs gives the same outputs, bit for bit.
     let scenario = Scenario::paper();
     let mut world = pegsim_world::World::new(scenario, 9).expect("world");
-    let coordinator = pegsim_coordinator::Coordinator::new();
     let mut bus = pegsim::inproc::InMemoryTransport::default();
     for _ in 0..700 {
         let team = bus.team_down;
-        if pegsim::inproc::play_tick(&mut world, &coordinator, &mut bus).is_none() {
+        if pegsim::inproc::play_tick(&mut world, &mut bus).is_none() {
             break;
         }
         for p in 1..=3usize {

@@ -72,7 +72,13 @@ fn csv_has_one_exact_row_per_frame() {
         let cells: Vec<&str> = line.split(',').collect();
         assert_eq!(cells.len(), columns, "tick {}: {line}", frame.tick);
         let t: f64 = cells[0].parse().unwrap();
-        assert!(same_bits(t, frame.time), "tick {}: t {} vs {}", frame.tick, cells[0], frame.time);
+        assert!(
+            same_bits(t, frame.time),
+            "tick {}: t {} vs {}",
+            frame.tick,
+            cells[0],
+            frame.time
+        );
         for (i, (cell, want)) in cells[1..=20].iter().zip(numbers(frame)).enumerate() {
             let got: f64 = cell.parse().unwrap();
             assert!(
@@ -104,7 +110,9 @@ fn csv_has_one_exact_row_per_frame() {
     assert!((0..change).all(|i| phase_of(i) == "sweep"));
     // The game ended in a capture, reported on the last row only.
     assert!(lines.last().unwrap().ends_with(",captured"));
-    assert!(lines[1..lines.len() - 1].iter().all(|l| l.ends_with(",running")));
+    assert!(lines[1..lines.len() - 1]
+        .iter()
+        .all(|l| l.ends_with(",running")));
 }
 
 /// The numbers of a JSON line in text order, read with `str::parse` (exact), not through
@@ -126,14 +134,21 @@ fn jsonl_has_one_object_per_frame_with_the_frame_values() {
         let value: serde_json::Value = serde_json::from_str(line).unwrap();
         let object = value.as_object().unwrap();
         let keys: Vec<&str> = object.keys().map(String::as_str).collect();
-        let mut want = vec!["t", "tick", "evader", "p1", "p2", "p3", "phase", "roles", "outcome"];
+        let mut want = vec![
+            "t", "tick", "evader", "p1", "p2", "p3", "phase", "roles", "outcome",
+        ];
         want.sort_unstable();
         let mut keys_sorted = keys.clone();
         keys_sorted.sort_unstable();
         assert_eq!(keys_sorted, want);
         assert_eq!(value["tick"].as_u64(), Some(frame.tick));
         assert_eq!(value["phase"], phase_name(frame.phase));
-        let roles: Vec<&str> = value["roles"].as_array().unwrap().iter().map(|r| r.as_str().unwrap()).collect();
+        let roles: Vec<&str> = value["roles"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|r| r.as_str().unwrap())
+            .collect();
         let want_roles: Vec<&str> = frame
             .roles
             .iter()
@@ -155,8 +170,13 @@ fn jsonl_has_one_object_per_frame_with_the_frame_values() {
             ];
             for (key, want) in ["x", "y", "heading", "vl", "vr"].iter().zip(want) {
                 let got = robot[*key].as_f64().unwrap();
-                // serde_json's default float parser may be off by one unit in the last place.
-                assert!(got.to_bits().abs_diff(want.to_bits()) <= 1, "tick {} {name}.{key}", frame.tick);
+                // serde_json's default float parser is best effort (a few units in the last
+                // place); the exact check on the text follows below.
+                assert!(
+                    (got - want).abs() <= 1e-15 * want.abs(),
+                    "tick {} {name}.{key}: {got:?} vs {want:?}",
+                    frame.tick
+                );
             }
         }
         // Exactly: t, tick, then the five numbers of each robot, in key order, bit for bit.
@@ -165,15 +185,31 @@ fn jsonl_has_one_object_per_frame_with_the_frame_values() {
         let got = json_numbers(line);
         assert_eq!(got.len(), want.len(), "{line}");
         for (g, w) in got.iter().zip(&want) {
-            assert!(same_bits(*g, *w), "tick {}: {g:?} vs {w:?} in {line}", frame.tick);
+            assert!(
+                same_bits(*g, *w),
+                "tick {}: {g:?} vs {w:?} in {line}",
+                frame.tick
+            );
         }
         // Key order as documented.
         let t_at = line.find("\"t\":").unwrap();
-        let order: Vec<usize> = ["\"tick\":", "\"evader\":", "\"p1\":", "\"p2\":", "\"p3\":", "\"phase\":", "\"roles\":", "\"outcome\":"]
-            .iter()
-            .map(|k| line.find(k).unwrap())
-            .collect();
-        assert!(t_at < order[0] && order.windows(2).all(|w| w[0] < w[1]), "{line}");
+        let order: Vec<usize> = [
+            "\"tick\":",
+            "\"evader\":",
+            "\"p1\":",
+            "\"p2\":",
+            "\"p3\":",
+            "\"phase\":",
+            "\"roles\":",
+            "\"outcome\":",
+        ]
+        .iter()
+        .map(|k| line.find(k).unwrap())
+        .collect();
+        assert!(
+            t_at < order[0] && order.windows(2).all(|w| w[0] < w[1]),
+            "{line}"
+        );
     }
 }
 
@@ -186,11 +222,17 @@ fn unknown_codes_are_written_as_unknown() {
     frame.outcome = 200;
     let csv = export_text(&recording, ExportFormat::Csv);
     let row = csv.lines().nth(1).unwrap();
-    assert!(row.ends_with(",unknown(9),none,unknown(77),encloser,unknown(200)"), "{row}");
+    assert!(
+        row.ends_with(",unknown(9),none,unknown(77),encloser,unknown(200)"),
+        "{row}"
+    );
     let jsonl = export_text(&recording, ExportFormat::Jsonl);
     let value: serde_json::Value = serde_json::from_str(jsonl.lines().next().unwrap()).unwrap();
     assert_eq!(value["phase"], "unknown(9)");
-    assert_eq!(value["roles"], serde_json::json!(["none", "unknown(77)", "encloser"]));
+    assert_eq!(
+        value["roles"],
+        serde_json::json!(["none", "unknown(77)", "encloser"])
+    );
     assert_eq!(value["outcome"], "unknown(200)");
     // The plot draws it too.
     let svg = trajectories_svg(&recording).unwrap();
@@ -201,7 +243,10 @@ fn unknown_codes_are_written_as_unknown() {
 fn a_recording_without_frames_exports_only_the_header() {
     let mut recording = game(11);
     recording.frames.clear();
-    assert_eq!(export_text(&recording, ExportFormat::Csv), format!("{HEADER}\n"));
+    assert_eq!(
+        export_text(&recording, ExportFormat::Csv),
+        format!("{HEADER}\n")
+    );
     assert_eq!(export_text(&recording, ExportFormat::Jsonl), "");
 }
 
@@ -215,7 +260,10 @@ fn export_reads_back_from_a_recording_file() {
     }
     let bytes = recorder.into_inner().unwrap();
     let read = pegsim_world::recording::read_bytes(&bytes).unwrap();
-    assert_eq!(export_text(&read, ExportFormat::Csv), export_text(&recording, ExportFormat::Csv));
+    assert_eq!(
+        export_text(&read, ExportFormat::Csv),
+        export_text(&recording, ExportFormat::Csv)
+    );
 }
 
 /// Every element opens and closes in order (`<x ...>` … `</x>`, or `<x .../>`).
@@ -224,16 +272,30 @@ fn assert_tags_balance(svg: &str) {
     let mut rest = svg;
     let mut count = 0;
     while let Some(open) = rest.find('<') {
-        let close = rest[open..].find('>').map(|c| open + c).expect("a tag that never ends");
+        let close = rest[open..]
+            .find('>')
+            .map(|c| open + c)
+            .expect("a tag that never ends");
         let tag = &rest[open + 1..close];
         assert!(!tag.contains('<'), "a '<' inside a tag: {tag:?}");
         if let Some(name) = tag.strip_prefix('/') {
-            assert_eq!(stack.pop(), Some(name.trim()), "closing </{name}> out of order");
+            assert_eq!(
+                stack.pop(),
+                Some(name.trim()),
+                "closing </{name}> out of order"
+            );
         } else if !tag.starts_with('!') && !tag.starts_with('?') {
-            let name = tag.split(|c: char| c.is_whitespace() || c == '/').next().unwrap();
+            let name = tag
+                .split(|c: char| c.is_whitespace() || c == '/')
+                .next()
+                .unwrap();
             assert!(!name.is_empty(), "empty tag name");
             // Attribute values are quoted and hold no quote.
-            assert_eq!(tag.matches('"').count() % 2, 0, "unbalanced quotes in <{tag}>");
+            assert_eq!(
+                tag.matches('"').count() % 2,
+                0,
+                "unbalanced quotes in <{tag}>"
+            );
             if !tag.ends_with('/') {
                 stack.push(name);
             }
@@ -255,7 +317,11 @@ fn svg_of_a_full_game_is_small_well_formed_and_complete() {
     for tag in ["polyline", "circle", "text"] {
         let opened = svg.matches(&format!("<{tag} ")).count();
         let closed = svg.matches(&format!("</{tag}>")).count()
-            + svg.split(&format!("<{tag} ")).skip(1).filter(|s| s.split('>').next().unwrap().ends_with('/')).count();
+            + svg
+                .split(&format!("<{tag} "))
+                .skip(1)
+                .filter(|s| s.split('>').next().unwrap().ends_with('/'))
+                .count();
         assert_eq!(opened, closed, "<{tag}>");
         assert!(opened > 0, "no <{tag}>");
     }
@@ -269,7 +335,10 @@ fn svg_of_a_full_game_is_small_well_formed_and_complete() {
     assert_eq!(svg.matches("class=\"start\"").count(), 4);
     assert_eq!(svg.matches("class=\"end\"").count(), 4);
     for label in ["E", "P1", "P2", "P3"] {
-        assert!(svg.contains(&format!(">{label}</text>")), "no label {label}");
+        assert!(
+            svg.contains(&format!(">{label}</text>")),
+            "no label {label}"
+        );
     }
     assert!(svg.contains("captured"), "the title names the outcome");
     assert!(svg.contains("25.16 s"), "the title gives the game time");
@@ -280,7 +349,10 @@ fn svg_of_a_full_game_is_small_well_formed_and_complete() {
     assert!(svg.len() < 500_000, "{} bytes", svg.len());
     // Thinning really thins: far fewer points than frames × robots.
     let points = svg.matches(',').count();
-    assert!(points < recording.frames.len() * N_ROBOTS / 2, "{points} points");
+    assert!(
+        points < recording.frames.len() * N_ROBOTS / 2,
+        "{points} points"
+    );
 }
 
 #[test]
@@ -327,12 +399,25 @@ fn svg_of_an_empty_recording_is_an_error() {
 #[test]
 fn svg_of_a_recording_with_an_invalid_scenario_is_an_error_naming_it() {
     let mut recording = game(11);
-    recording.header.scenario_toml = recording.header.scenario_toml.replace("sensing_range = 1.0", "sensing_range = -1.0");
-    assert!(recording.header.scenario_toml.contains("sensing_range = -1.0"), "{}", recording.header.scenario_toml);
+    recording.header.scenario_toml = recording
+        .header
+        .scenario_toml
+        .replace("sensing_range = 1.0", "sensing_range = -1.0");
+    assert!(
+        recording
+            .header
+            .scenario_toml
+            .contains("sensing_range = -1.0"),
+        "{}",
+        recording.header.scenario_toml
+    );
     let err = trajectories_svg(&recording).unwrap_err();
     assert!(matches!(err, PlotError::InvalidScenario(_)), "{err:?}");
     let text = err.to_string();
-    assert!(text.contains("scenario") && text.contains("robots.sensing_range"), "{text}");
+    assert!(
+        text.contains("scenario") && text.contains("robots.sensing_range"),
+        "{text}"
+    );
 
     recording.header.scenario_toml = "this is not toml".into();
     let err = trajectories_svg(&recording).unwrap_err();

@@ -13,6 +13,9 @@ pub mod hash;
 pub mod kinematics;
 pub mod recording;
 pub mod sensing;
+pub mod service;
+pub mod summary;
 pub mod world;
 
+pub use summary::GameSummary;
 pub use world::{agent_seed, pursuer_starts, Bookkeeping, Frame, World, WorldError};

@@ -88,6 +88,7 @@ pub struct World {
     scenario: Scenario,
     arena: Arena,
     seed: u64,
+    evader_start: Pose,
     tick: u64,
     poses: [Pose; N_ROBOTS],
     wheels: [[f64; 2]; N_ROBOTS],
@@ -174,6 +175,7 @@ impl World {
             scenario,
             arena,
             seed,
+            evader_start: evader,
             tick: 0,
             poses,
             wheels: [[0.0; 2]; N_ROBOTS],
@@ -199,6 +201,11 @@ impl World {
     /// The game seed.
     pub fn seed(&self) -> u64 {
         self.seed
+    }
+
+    /// The evader's start [x, y, heading].
+    pub fn evader_start(&self) -> [f64; 3] {
+        [self.evader_start.x, self.evader_start.y, self.evader_start.heading]
     }
 
     /// The current tick k.

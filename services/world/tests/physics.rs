@@ -285,9 +285,17 @@ proptest! {
     /// The evader starts in front of a wide gate, so that random play often takes it into the
     /// gate corridor, and sometimes out.
     #[test]
-    fn random_commands_near_a_wide_gate(segments in segments()) {
+    fn random_commands_near_a_wide_gate(
+        approach in (0.3f64..0.5, -0.03f64..0.03, 150u32..320, prop::array::uniform3(order())),
+        segments in segments(),
+    ) {
         let world = World::new(scenario(WIDE_GATE_TOML), 0).expect("wide gate world");
-        play_and_check(world, &segments, 400)?;
+        // First the evader heads for the gate (it starts facing it), then anything goes.
+        let (v, d, ticks, pursuers) = approach;
+        let evader = Order { header: Header::Good, left: v - d, right: v + d };
+        let mut all = vec![([evader, pursuers[0], pursuers[1], pursuers[2]], ticks)];
+        all.extend(segments);
+        play_and_check(world, &all, 500)?;
     }
 }
 
@@ -471,4 +479,29 @@ fn distance_at_full_speed_is_n_dt_vmax() {
     let moved = (position(&end) - position(&start)).norm();
     assert!((moved - expected).abs() < 1e-9);
     assert!((end.x - start.x - expected * 0.7f64.cos()).abs() < 1e-9);
+}
+
+/// Pursuers start r inside the gate's wall, but nothing keeps them r from the neighbouring
+/// wall when the gate sits at a corner and is short, or the corner is acute: P1 then starts
+/// inside the wall's slack and (a step being far shorter than the overlap) cannot move at all.
+/// Ignored until the world or the scenario validation handles it (reported, not fixed here).
+#[test]
+#[ignore = "world bug: pursuers can start closer than r to the wall next to a corner gate"]
+fn pursuers_start_clear_of_the_walls_next_to_a_corner_gate() {
+    let short_gate = PAPER_TOML.replace("gate = [[0.0, 0.0], [1.0, 0.0]]", "gate = [[0.0, 0.0], [0.3, 0.0]]");
+    let acute = r#"
+[environment]
+vertices = [[0.0, 0.0], [6.0, 0.0], [6.0, 1.0]]
+gate = [[3.0, 0.5], [0.0, 0.0]]
+[evader]
+start = "random"
+"#;
+    for text in [acute, short_gate.as_str()] {
+        let mut world = World::new(scenario(text), 0).expect("world");
+        assert_clear_of_walls(&world);
+        // And P1 can drive off its start straight into the room.
+        let before = world.poses()[1];
+        drive(&mut world, 1, 0.5, 0.5, 20);
+        assert!((position(&world.poses()[1]) - position(&before)).norm() > 0.09);
+    }
 }

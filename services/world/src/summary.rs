@@ -1,8 +1,8 @@
-//! The summary of one game, as printed by `pegsim sim` (and later `pegsim run`): a short human
+//! The summary of one game, as printed by `pegsim sim` and `pegsim run`: a short human
 //! text, or one JSON object.
 
 use pegsim_interfaces::{Outcome, N_PURSUERS};
-use pegsim_world::World;
+use crate::world::World;
 use serde::Serialize;
 
 /// Time per phase, seconds.
@@ -64,7 +64,7 @@ pub struct GameSummary {
 
 impl GameSummary {
     /// The summary of a finished (or stopped) world.
-    pub fn from_world(world: &World, evader_start: [f64; 3], transport: &str) -> GameSummary {
+    pub fn from_world(world: &World, transport: &str) -> GameSummary {
         let book = world.bookkeeping();
         let dt = world.scenario().params.dt;
         let end = book.end_tick.unwrap_or(world.tick());
@@ -98,7 +98,7 @@ impl GameSummary {
             seed: world.seed(),
             scenario: world.scenario().name.clone(),
             sweep: world.scenario().sweep.as_str().into(),
-            evader_start,
+            evader_start: world.evader_start(),
             detection_time_s: detection.map(secs),
             clamped_commands: book.clamped_commands,
             refused_commands: book.refused_commands,

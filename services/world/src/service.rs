@@ -1,0 +1,89 @@
+//! The world's lockstep loop, written once for every transport.
+//!
+//! Each tick k: publish the observations and ground truth of k ([`WorldLink::publish`]), wait
+//! for every agent's command of k and the coordinator's word ([`WorldLink::collect`]), step the
+//! world to k+1 and hand the frame of k to the sink (the recording). The in-process mode and
+//! the process-per-robot mode both run this loop; only the link differs, which is why they give
+//! the same game.
+
+use pegsim_interfaces::{AgentId, Observation, Outcome, WheelCommand, N_ROBOTS};
+
+use crate::recording::{Recorder, RecordingError};
+use crate::world::{Frame, World};
+
+/// What the world's loop needs from a transport.
+pub trait WorldLink {
+    /// The transport's error.
+    type Error: std::error::Error + Send + Sync + 'static;
+
+    /// Publish tick k: each agent's observation (by robot index) and the ground truth; wake
+    /// the agents.
+    fn publish(&mut self, observations: &[Observation; N_ROBOTS], truth: &pegsim_interfaces::GroundTruth) -> Result<(), Self::Error>;
+
+    /// The commands of tick `tick` (by robot index; `None` for an agent that sent none in
+    /// time), once the coordinator has relayed the team state of `tick`.
+    fn collect(&mut self, tick: u64) -> Result<[Option<WheelCommand>; N_ROBOTS], Self::Error>;
+}
+
+/// Something that takes every frame as it is played (the recorder, a test's trace).
+pub trait FrameSink {
+    /// Called once per tick, in order.
+    fn frame(&mut self, frame: &Frame) -> Result<(), RecordingError>;
+}
+
+impl FrameSink for () {
+    fn frame(&mut self, _: &Frame) -> Result<(), RecordingError> {
+        Ok(())
+    }
+}
+
+impl<W: std::io::Write> FrameSink for Recorder<W> {
+    fn frame(&mut self, frame: &Frame) -> Result<(), RecordingError> {
+        self.write_frame(frame)
+    }
+}
+
+impl FrameSink for Vec<Frame> {
+    fn frame(&mut self, frame: &Frame) -> Result<(), RecordingError> {
+        self.push(frame.clone());
+        Ok(())
+    }
+}
+
+/// Why the loop stopped before the game ended.
+#[derive(Debug, thiserror::Error)]
+pub enum LoopError<E: std::error::Error + 'static> {
+    /// The transport failed.
+    #[error("transport: {0}")]
+    Link(#[source] E),
+    /// The recording failed.
+    #[error(transparent)]
+    Recording(#[from] RecordingError),
+}
+
+/// Every agent's observation of the current tick.
+pub fn observations(world: &World) -> [Observation; N_ROBOTS] {
+    AgentId::ALL.map(|a| world.observe(a))
+}
+
+/// Play one tick; `Ok(None)` once the game is over.
+pub fn tick<L: WorldLink>(world: &mut World, link: &mut L, sink: &mut dyn FrameSink) -> Result<Option<Frame>, LoopError<L::Error>> {
+    if world.outcome() != Outcome::Running {
+        return Ok(None);
+    }
+    link.publish(&observations(world), &world.truth()).map_err(LoopError::Link)?;
+    let commands = link.collect(world.tick()).map_err(LoopError::Link)?;
+    let frame = world.step(&commands);
+    if let Some(f) = &frame {
+        sink.frame(f)?;
+    }
+    Ok(frame)
+}
+
+/// Play until the game ends, then publish the final tick (observations flagged `game_over`),
+/// so every agent learns that it is over.
+pub fn run<L: WorldLink>(world: &mut World, link: &mut L, sink: &mut dyn FrameSink) -> Result<(), LoopError<L::Error>> {
+    while tick(world, link, sink)?.is_some() {}
+    link.publish(&observations(world), &world.truth()).map_err(LoopError::Link)?;
+    Ok(())
+}
