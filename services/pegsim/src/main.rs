@@ -119,7 +119,11 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                     let f = std::fs::File::create(&path).with_context(|| format!("creating {}", path.display()))?;
                     export(&recording, format, &mut std::io::BufWriter::new(f))?;
                 }
-                None => export(&recording, format, &mut std::io::stdout().lock())?,
+                // A reader that stops early (`| head`) is not a failure.
+                None => match export(&recording, format, &mut std::io::stdout().lock()) {
+                    Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => {}
+                    other => other?,
+                },
             }
         }
         Command::Plot { file, out } => {
