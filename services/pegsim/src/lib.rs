@@ -6,9 +6,11 @@
 #![warn(missing_docs)]
 #![forbid(unsafe_code)]
 
+pub mod batch;
 pub mod export;
 pub mod inproc;
 pub mod plot;
+pub mod stats;
 
 pub use inproc::{play, simulate, GameError};
 pub use pegsim_world::GameSummary;

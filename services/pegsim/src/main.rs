@@ -6,6 +6,7 @@ use std::process::ExitCode;
 
 use anyhow::Context;
 use clap::{Parser, Subcommand, ValueEnum};
+use pegsim::batch::BatchSummary;
 use pegsim::export::{export, ExportFormat};
 use pegsim::inproc::{header, simulate};
 use pegsim_interfaces::scenario::{Scenario, ScenarioError};
@@ -38,6 +39,10 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Play many independent games in parallel and summarise them (`batch merge DIR...` merges
+    /// shards).
+    #[command(args_conflicts_with_subcommands = true)]
+    Batch(BatchArgs),
     /// Write a recording's per-tick ground truth as CSV or JSON lines.
     Export {
         /// The recording.
@@ -59,10 +64,64 @@ enum Command {
     },
 }
 
-#[derive(ValueEnum, Clone, Copy, Debug)]
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq)]
 enum SweepArg {
     Default,
     Paper,
+}
+
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq)]
+enum BatchSweepArg {
+    Default,
+    Paper,
+    /// Both sweeps over the same seeds.
+    Both,
+}
+
+#[derive(clap::Args, Debug)]
+struct BatchArgs {
+    #[command(subcommand)]
+    action: Option<BatchAction>,
+    /// `paper` (built in) or a scenario TOML file.
+    #[arg(long, default_value = "paper")]
+    scenario: String,
+    /// Games per sweep.
+    #[arg(long, default_value_t = 100)]
+    runs: u64,
+    /// Base seed; game i plays a seed derived from it and i.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Worker threads (default: the number of cores).
+    #[arg(long)]
+    jobs: Option<usize>,
+    /// Sweep(s) to play (default: the scenario's).
+    #[arg(long, value_enum)]
+    sweep: Option<BatchSweepArg>,
+    /// Directory for batch.json, games.jsonl, games.csv, summary.json.
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Print the summary as one JSON object.
+    #[arg(long)]
+    json: bool,
+    /// Play only shard K of N (games with index i ≡ K−1 mod N).
+    #[arg(long)]
+    shard: Option<pegsim::batch::Shard>,
+}
+
+#[derive(Subcommand, Debug)]
+enum BatchAction {
+    /// Merge shard directories into the summary of the whole batch.
+    Merge {
+        /// Shard directories (each written by `batch --shard K/N --out DIR`).
+        #[arg(required = true)]
+        dirs: Vec<PathBuf>,
+        /// Also write the merged batch into this directory.
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Print the summary as one JSON object.
+        #[arg(long)]
+        json: bool,
+    },
 }
 
 #[derive(ValueEnum, Clone, Copy, Debug)]
@@ -108,6 +167,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 print!("{}", summary.human());
             }
         }
+        Command::Batch(args) => batch(args)?,
         Command::Export { file, format, out } => {
             let recording = read_file(&file).map_err(|e| UsageError(e.to_string()))?;
             let format = match format {
@@ -133,6 +193,73 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         }
     }
     Ok(())
+}
+
+fn print_batch(summary: &BatchSummary, json: bool) -> anyhow::Result<()> {
+    if json {
+        println!("{}", serde_json::to_string(summary)?);
+    } else {
+        print!("{}", summary.human());
+    }
+    Ok(())
+}
+
+fn batch(args: BatchArgs) -> anyhow::Result<()> {
+    use pegsim::batch::{self, BatchSpec, Shard, BATCH_FORMAT};
+    use pegsim_interfaces::scenario::SweepKind;
+    use std::io::IsTerminal;
+
+    if let Some(BatchAction::Merge { dirs, out, json }) = args.action {
+        let (spec, rows) = batch::merge(&dirs).map_err(|e| UsageError(e.to_string()))?;
+        let summary = BatchSummary::of(&spec, &rows);
+        if let Some(dir) = out {
+            batch::write_outputs(&dir, &spec, &rows, &summary)?;
+        }
+        return print_batch(&summary, json);
+    }
+    let scenario = load_scenario(&args.scenario, None)?;
+    let sweeps = match args.sweep {
+        None => vec![scenario.sweep],
+        Some(BatchSweepArg::Default) => vec![SweepKind::Default],
+        Some(BatchSweepArg::Paper) => vec![SweepKind::Paper],
+        Some(BatchSweepArg::Both) => vec![SweepKind::Default, SweepKind::Paper],
+    };
+    let spec = BatchSpec {
+        format: BATCH_FORMAT,
+        scenario_toml: scenario.to_toml(),
+        scenario: scenario.name.clone(),
+        seed: args.seed,
+        runs: args.runs,
+        sweeps,
+        shard: args.shard.unwrap_or(Shard::WHOLE),
+    };
+    let threads = args.jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let partial = match &args.out {
+        Some(dir) => {
+            std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+            // A directory being rewritten is not a finished batch until the end.
+            let _ = std::fs::remove_file(dir.join("batch.json"));
+            let path = dir.join("games.jsonl.partial");
+            let f = std::fs::File::create(&path).with_context(|| format!("creating {}", path.display()))?;
+            Some(std::sync::Mutex::new(Box::new(std::io::LineWriter::new(f)) as Box<dyn std::io::Write + Send>))
+        }
+        None => None,
+    };
+    let show = std::io::stdout().is_terminal();
+    let progress = |done: usize, total: usize| {
+        if show && (done % 10 == 0 || done == total) {
+            eprint!("\r  {done}/{total} games");
+            if done == total {
+                eprintln!();
+            }
+        }
+    };
+    let rows = batch::run(&spec, &scenario, threads, &progress, partial.as_ref())?;
+    let summary = BatchSummary::of(&spec, &rows);
+    if let Some(dir) = &args.out {
+        batch::write_outputs(dir, &spec, &rows, &summary)?;
+    }
+    print_batch(&summary, args.json)
 }
 
 fn main() -> ExitCode {

@@ -3,10 +3,10 @@
 
 use pegsim_interfaces::{Outcome, N_PURSUERS};
 use crate::world::World;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// Time per phase, seconds.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct PhaseTimes {
     /// From the start to the first detection (or the end).
     pub sweep: f64,
@@ -17,7 +17,7 @@ pub struct PhaseTimes {
 }
 
 /// Distances over the pursuit and capture phases, metres.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Distances {
     /// The evader.
     pub evader: f64,
@@ -26,7 +26,7 @@ pub struct Distances {
 }
 
 /// One game's summary.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct GameSummary {
     /// "captured" | "escaped" | "timeout".
     pub outcome: String,

@@ -6,7 +6,7 @@
 use std::f64::consts::{FRAC_PI_2, FRAC_PI_4, FRAC_PI_8, PI, TAU};
 
 use pegsim_geometry::{closest_on_segment, cross, unit, v2, Vec2};
-use pegsim_interfaces::scenario::{Scenario, PAPER_TOML};
+use pegsim_interfaces::scenario::Scenario;
 use pegsim_interfaces::{
     AgentId, GateKnowledge, Observation, Outcome, SeenRobot, WheelCommand, MEMORY_BYTES, NO_HIT,
     N_BEAMS, N_ROBOTS, PROTOCOL_VERSION,
@@ -300,7 +300,8 @@ fn near_start(s: &Scenario, k: usize, phi: f64, extra: f64) -> Scenario {
     let inward = Vec2::new(-axis.y, axis.x);
     let p = v2(starts[k].position());
     let q = p + (axis * phi.cos() + inward * phi.sin()) * (s.params.sensing_range + extra);
-    with_evader(s, q.x, q.y, phi + PI)
+    let facing = p - q;
+    with_evader(s, q.x, q.y, facing.y.atan2(facing.x))
         .filter(|s| World::new(s.clone(), 0).is_ok())
         .unwrap_or_else(|| s.clone())
 }
