@@ -52,7 +52,10 @@ fn command(world: &World, agent: usize, left: f64, right: f64) -> WheelCommand {
 }
 
 /// Commands for this tick: `wheels[i]` for robot i, `None` for no command.
-fn commands(world: &World, wheels: [Option<(f64, f64)>; N_ROBOTS]) -> [Option<WheelCommand>; N_ROBOTS] {
+fn commands(
+    world: &World,
+    wheels: [Option<(f64, f64)>; N_ROBOTS],
+) -> [Option<WheelCommand>; N_ROBOTS] {
     let mut out = [None; N_ROBOTS];
     for (i, w) in wheels.iter().enumerate() {
         out[i] = w.map(|(l, r)| command(world, i, l, r));
@@ -71,19 +74,29 @@ fn assert_clear_of_walls(world: &World) {
     let r = arena.radius;
     for (i, pose) in world.poses().iter().enumerate() {
         let p = position(pose);
-        assert!(p.x.is_finite() && p.y.is_finite() && pose.heading.is_finite(), "robot {i} at {pose:?}");
+        assert!(
+            p.x.is_finite() && p.y.is_finite() && pose.heading.is_finite(),
+            "robot {i} at {pose:?}"
+        );
         if i == 0 && world.outcome() == Outcome::Escaped {
             continue;
         }
         if i == 0 && arena.in_gate_corridor(p) {
             for e in (0..arena.room.len()).filter(|&e| e != arena.gate_edge) {
                 let c = arena.room.edge_distance(e, p);
-                assert!(c >= r - SLACK, "evader in the corridor at {p:?} is {c} from wall {e}");
+                assert!(
+                    c >= r - SLACK,
+                    "evader in the corridor at {p:?} is {c} from wall {e}"
+                );
             }
             continue;
         }
         let c = arena.room.clearance(p);
-        assert!(c >= r - SLACK, "robot {i} at {p:?} (tick {}) has clearance {c} < r = {r}", world.tick());
+        assert!(
+            c >= r - SLACK,
+            "robot {i} at {p:?} (tick {}) has clearance {c} < r = {r}",
+            world.tick()
+        );
     }
 }
 
@@ -146,7 +159,11 @@ fn wheels() -> impl Strategy<Value = (f64, f64)> {
 }
 
 fn order() -> impl Strategy<Value = Order> {
-    (header(), wheels()).prop_map(|(header, (left, right))| Order { header, left, right })
+    (header(), wheels()).prop_map(|(header, (left, right))| Order {
+        header,
+        left,
+        right,
+    })
 }
 
 /// Segments of play: the same four orders held for 1..120 ticks.
@@ -162,11 +179,19 @@ fn make(world: &World, index: usize, order: &Order) -> (Option<WheelCommand>, bo
         Header::Good => return (Some(cmd), true),
         Header::WrongTick(k) => {
             let off = 1 + u64::from(k);
-            cmd.tick = if k % 2 == 0 { cmd.tick + off } else { cmd.tick.wrapping_sub(off) };
+            cmd.tick = if k % 2 == 0 {
+                cmd.tick + off
+            } else {
+                cmd.tick.wrapping_sub(off)
+            };
         }
         Header::WrongAgent(k) => {
             let other = k as usize % (N_ROBOTS + 2);
-            cmd.agent = if other == index { (index + 1) as u8 } else { other as u8 };
+            cmd.agent = if other == index {
+                (index + 1) as u8
+            } else {
+                other as u8
+            };
         }
         Header::WrongVersion(k) => cmd.version = PROTOCOL_VERSION.wrapping_add(1 + u32::from(k)),
     }
@@ -188,7 +213,11 @@ fn sanitised_ok(commanded: f64, applied: f64, max: f64) -> bool {
 }
 
 /// Play `segments` (at most `max_ticks` ticks) and check every tick.
-fn play_and_check(mut world: World, segments: &[([Order; N_ROBOTS], u32)], max_ticks: u64) -> Result<(), TestCaseError> {
+fn play_and_check(
+    mut world: World,
+    segments: &[([Order; N_ROBOTS], u32)],
+    max_ticks: u64,
+) -> Result<(), TestCaseError> {
     let params = world.scenario().params;
     let max = params.max_speed;
     let mut clamped = 0u64;
@@ -225,12 +254,27 @@ fn play_and_check(mut world: World, segments: &[([Order; N_ROBOTS], u32)], max_t
             for i in 0..N_ROBOTS {
                 let [l, r] = frame.wheels[i];
                 if accepted[i] {
-                    prop_assert!(sanitised_ok(orders[i].left, l, max), "robot {} left {} -> {}", i, orders[i].left, l);
-                    prop_assert!(sanitised_ok(orders[i].right, r, max), "robot {} right {} -> {}", i, orders[i].right, r);
+                    prop_assert!(
+                        sanitised_ok(orders[i].left, l, max),
+                        "robot {} left {} -> {}",
+                        i,
+                        orders[i].left,
+                        l
+                    );
+                    prop_assert!(
+                        sanitised_ok(orders[i].right, r, max),
+                        "robot {} right {} -> {}",
+                        i,
+                        orders[i].right,
+                        r
+                    );
                 } else {
                     prop_assert_eq!(frame.wheels[i], [0.0, 0.0]);
                 }
-                prop_assert_eq!(world.observe(AgentId::from_index(i).expect("index")).wheels, frame.wheels[i]);
+                prop_assert_eq!(
+                    world.observe(AgentId::from_index(i).expect("index")).wheels,
+                    frame.wheels[i]
+                );
             }
             // (c), (d): the counters match ours exactly.
             prop_assert_eq!(world.bookkeeping().clamped_commands, clamped);
@@ -248,13 +292,24 @@ fn play_and_check(mut world: World, segments: &[([Order; N_ROBOTS], u32)], max_t
                 let turned = wrap_angle(before[i].heading + (r - l) / params.axle * params.dt);
                 prop_assert!(
                     wrap_angle(after[i].heading - turned).abs() < 1e-9,
-                    "robot {} heading {} -> {}, expected {}", i, before[i].heading, after[i].heading, turned
+                    "robot {} heading {} -> {}, expected {}",
+                    i,
+                    before[i].heading,
+                    after[i].heading,
+                    turned
                 );
                 // (f) the distance booked lies between the chord and the full arc.
                 let booked = world.bookkeeping().total_distances[i] - distances_before[i];
                 let chord = (position(&after[i]) - position(&before[i])).norm();
                 let arc = ((l + r) / 2.0).abs() * params.dt;
-                prop_assert!(booked >= chord - 1e-12 && booked <= arc + 1e-12, "robot {} booked {} chord {} arc {}", i, booked, chord, arc);
+                prop_assert!(
+                    booked >= chord - 1e-12 && booked <= arc + 1e-12,
+                    "robot {} booked {} chord {} arc {}",
+                    i,
+                    booked,
+                    chord,
+                    arc
+                );
             }
         }
     }
@@ -262,7 +317,10 @@ fn play_and_check(mut world: World, segments: &[([Order; N_ROBOTS], u32)], max_t
         let frozen = (*world.poses(), world.bookkeeping().clone(), world.tick());
         let cmds = commands(&world, [Some((0.5, 0.5)); N_ROBOTS]);
         prop_assert!(world.step(&cmds).is_none());
-        prop_assert_eq!((*world.poses(), world.bookkeeping().clone(), world.tick()), frozen);
+        prop_assert_eq!(
+            (*world.poses(), world.bookkeeping().clone(), world.tick()),
+            frozen
+        );
     }
     Ok(())
 }
@@ -315,16 +373,33 @@ fn misaddressed_commands_are_refused_and_the_robot_stays() {
     // Get everyone moving first, so that a refused command visibly stops nothing in its tracks
     // but the robot itself.
     for _ in 0..5 {
-        world.step(&commands(&world, [Some((0.3, 0.4)); N_ROBOTS])).expect("frame");
+        world
+            .step(&commands(&world, [Some((0.3, 0.4)); N_ROBOTS]))
+            .expect("frame");
     }
     type Spoil = fn(WheelCommand, usize) -> WheelCommand;
     let spoilers: [Spoil; 7] = [
-        |c, _| WheelCommand { tick: c.tick + 1, ..c },
-        |c, _| WheelCommand { tick: c.tick - 1, ..c },
-        |c, _| WheelCommand { tick: u64::MAX, ..c },
-        |c, i| WheelCommand { agent: ((i + 1) % N_ROBOTS) as u8, ..c },
+        |c, _| WheelCommand {
+            tick: c.tick + 1,
+            ..c
+        },
+        |c, _| WheelCommand {
+            tick: c.tick - 1,
+            ..c
+        },
+        |c, _| WheelCommand {
+            tick: u64::MAX,
+            ..c
+        },
+        |c, i| WheelCommand {
+            agent: ((i + 1) % N_ROBOTS) as u8,
+            ..c
+        },
         |c, _| WheelCommand { agent: 200, ..c },
-        |c, _| WheelCommand { version: PROTOCOL_VERSION + 1, ..c },
+        |c, _| WheelCommand {
+            version: PROTOCOL_VERSION + 1,
+            ..c
+        },
         |c, _| WheelCommand { version: 0, ..c },
     ];
     let mut refused = 0;
@@ -343,7 +418,11 @@ fn misaddressed_commands_are_refused_and_the_robot_stays() {
             assert_eq!(world.bookkeeping().refused_commands, refused, "{cmd:?}");
             assert!(!frame.commanded[index]);
             assert_eq!(frame.wheels[index], [0.0, 0.0]);
-            assert_eq!(world.poses()[index], before, "a refused command moved robot {index}");
+            assert_eq!(
+                world.poses()[index],
+                before,
+                "a refused command moved robot {index}"
+            );
             assert_eq!(world.observe(agent).memory, memory_before);
             if index > 0 {
                 assert_eq!(frame.roles[index - 1], 0);
@@ -362,7 +441,9 @@ fn drive(world: &mut World, index: usize, left: f64, right: f64, ticks: u32) {
     for _ in 0..ticks {
         let mut wheels = [None; N_ROBOTS];
         wheels[index] = Some((left, right));
-        world.step(&commands(world, wheels)).expect("the game goes on");
+        world
+            .step(&commands(world, wheels))
+            .expect("the game goes on");
     }
 }
 
@@ -378,12 +459,18 @@ fn a_robot_driven_into_a_wall_stops_there_and_still_turns() {
     drive(&mut world, 0, 0.5, 0.5, 740);
     let p = world.poses()[0];
     // Within the world's slack (1e-9) of touching.
-    assert!((room.clearance(position(&p)) - r).abs() < 2e-9, "stopped at {p:?}");
+    assert!(
+        (room.clearance(position(&p)) - r).abs() < 2e-9,
+        "stopped at {p:?}"
+    );
     assert!((p.x - 6.4).abs() < 2e-9 && (p.y - 2.75).abs() < 1e-12 && p.heading == 0.0);
     assert!((world.bookkeeping().total_distances[0] - 3.4).abs() < 2e-9);
     drive(&mut world, 0, 0.5, 0.5, 20);
     let q = world.poses()[0];
-    assert!((q.x - p.x).abs() < 1e-12 && q.y == p.y, "pressing on does not move it: {p:?} -> {q:?}");
+    assert!(
+        (q.x - p.x).abs() < 1e-12 && q.y == p.y,
+        "pressing on does not move it: {p:?} -> {q:?}"
+    );
     assert!((world.bookkeeping().total_distances[0] - 3.4).abs() < 2e-9);
 
     // Spin in place at the wall: ω = 1.0 / 0.2 = 5 rad/s.
@@ -434,20 +521,32 @@ fn a_pursuer_stops_at_a_slanted_wall_and_in_a_corner() {
     turn_to(&mut world, 1, 1.9, 60);
     drive(&mut world, 1, 0.5, 0.5, 300);
     let p = position(&world.poses()[1]);
-    assert!((room.edge_distance(slanted, p) - r).abs() < 2e-9, "stopped at {p:?}");
+    assert!(
+        (room.edge_distance(slanted, p) - r).abs() < 2e-9,
+        "stopped at {p:?}"
+    );
     assert!(p.y > 0.2, "it got there: {p:?}");
 
     turn_to(&mut world, 1, -std::f64::consts::FRAC_PI_2, 60);
     drive(&mut world, 1, 0.5, 0.5, 200);
     let q = position(&world.poses()[1]);
-    assert!((room.edge_distance(floor, q) - r).abs() < 2e-9, "stopped at {q:?}");
+    assert!(
+        (room.edge_distance(floor, q) - r).abs() < 2e-9,
+        "stopped at {q:?}"
+    );
     assert!((q.x - p.x).abs() < 1e-9, "straight down: {p:?} -> {q:?}");
 
     turn_to(&mut world, 1, std::f64::consts::PI, 60);
     drive(&mut world, 1, 0.5, 0.5, 200);
     let c = position(&world.poses()[1]);
-    assert!((room.edge_distance(floor, c) - r).abs() < 2e-9, "corner {c:?}");
-    assert!((room.edge_distance(slanted, c) - r).abs() < 2e-9, "corner {c:?}");
+    assert!(
+        (room.edge_distance(floor, c) - r).abs() < 2e-9,
+        "corner {c:?}"
+    );
+    assert!(
+        (room.edge_distance(slanted, c) - r).abs() < 2e-9,
+        "corner {c:?}"
+    );
     assert!((room.clearance(c) - r).abs() < 2e-9);
 }
 
@@ -462,17 +561,32 @@ fn distance_at_full_speed_is_n_dt_vmax() {
     for _ in 0..n {
         let v = params.max_speed;
         world
-            .step(&commands(&world, [Some((v, v)), Some((v, v)), None, Some((-v, -v))]))
+            .step(&commands(
+                &world,
+                [Some((v, v)), Some((v, v)), None, Some((-v, -v))],
+            ))
             .expect("frame");
     }
     let expected = f64::from(n) * params.dt * params.max_speed;
     let book = world.bookkeeping();
-    assert!((book.total_distances[0] - expected).abs() < 1e-12, "{}", book.total_distances[0]);
-    assert!((book.total_distances[1] - expected).abs() < 1e-12, "{}", book.total_distances[1]);
+    assert!(
+        (book.total_distances[0] - expected).abs() < 1e-12,
+        "{}",
+        book.total_distances[0]
+    );
+    assert!(
+        (book.total_distances[1] - expected).abs() < 1e-12,
+        "{}",
+        book.total_distances[1]
+    );
     assert_eq!(book.total_distances[2], 0.0);
     // P3 backs away from its heading into the room (heading 15°, backwards: down-left into the
     // floor): it is stopped at once by the gate's wall.
-    assert!(book.total_distances[3] < 1e-7, "{}", book.total_distances[3]);
+    assert!(
+        book.total_distances[3] < 1e-7,
+        "{}",
+        book.total_distances[3]
+    );
     assert_eq!(book.distances, [0.0; N_ROBOTS]);
     assert_eq!(book.detection_tick, None);
     let end = world.poses()[0];
@@ -488,7 +602,10 @@ fn distance_at_full_speed_is_n_dt_vmax() {
 #[test]
 #[ignore = "world bug: pursuers can start closer than r to the wall next to a corner gate"]
 fn pursuers_start_clear_of_the_walls_next_to_a_corner_gate() {
-    let short_gate = PAPER_TOML.replace("gate = [[0.0, 0.0], [1.0, 0.0]]", "gate = [[0.0, 0.0], [0.3, 0.0]]");
+    let short_gate = PAPER_TOML.replace(
+        "gate = [[0.0, 0.0], [1.0, 0.0]]",
+        "gate = [[0.0, 0.0], [0.3, 0.0]]",
+    );
     let acute = r#"
 [environment]
 vertices = [[0.0, 0.0], [6.0, 0.0], [6.0, 1.0]]

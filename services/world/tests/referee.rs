@@ -82,7 +82,13 @@ fn referee(world: &World) -> Outcome {
 fn assert_frozen(world: &mut World) {
     let outcome = world.outcome();
     assert_ne!(outcome, Outcome::Running);
-    let before = (world.tick(), *world.poses(), world.bookkeeping().clone(), world.trajectory_hash(), world.truth());
+    let before = (
+        world.tick(),
+        *world.poses(),
+        world.bookkeeping().clone(),
+        world.trajectory_hash(),
+        world.truth(),
+    );
     assert_eq!(world.bookkeeping().end_tick, Some(world.tick()));
     for _ in 0..3 {
         assert!(step(world, [Some((0.5, 0.5)); N_ROBOTS]).is_none());
@@ -90,7 +96,13 @@ fn assert_frozen(world: &mut World) {
         bad.tick += 7;
         assert!(world.step(&[Some(bad), None, None, None]).is_none());
     }
-    let after = (world.tick(), *world.poses(), world.bookkeeping().clone(), world.trajectory_hash(), world.truth());
+    let after = (
+        world.tick(),
+        *world.poses(),
+        world.bookkeeping().clone(),
+        world.trajectory_hash(),
+        world.truth(),
+    );
     assert_eq!(before, after);
     assert_eq!(world.outcome(), outcome);
     for agent in AgentId::ALL {
@@ -108,7 +120,12 @@ fn captured_when_the_distance_first_reaches_2r_plus_epsilon() {
     while world.outcome() == Outcome::Running {
         let frame = step(&mut world, [Some((0.5, 0.5)), None, None, None]).expect("frame");
         let d = nearest_pursuer(world.poses());
-        assert_eq!(world.outcome() == Outcome::Captured, d <= limit, "tick {} distance {d}", world.tick());
+        assert_eq!(
+            world.outcome() == Outcome::Captured,
+            d <= limit,
+            "tick {} distance {d}",
+            world.tick()
+        );
         assert_eq!(frame.outcome, world.outcome().code());
     }
     assert_eq!(world.outcome(), Outcome::Captured);
@@ -134,8 +151,16 @@ fn captured_when_both_drive_together() {
     while world.outcome() == Outcome::Running {
         step(&mut world, [Some((0.5, 0.5)), None, Some((0.5, 0.5)), None]).expect("frame");
         let d = nearest_pursuer(world.poses());
-        assert!((last - d - 0.01).abs() < 1e-9, "closing at 0.01 a tick: {last} -> {d}");
-        assert_eq!(world.outcome() == Outcome::Captured, d <= limit, "tick {} distance {d}", world.tick());
+        assert!(
+            (last - d - 0.01).abs() < 1e-9,
+            "closing at 0.01 a tick: {last} -> {d}"
+        );
+        assert_eq!(
+            world.outcome() == Outcome::Captured,
+            d <= limit,
+            "tick {} distance {d}",
+            world.tick()
+        );
         last = d;
     }
     assert!(last > limit - 0.01);
@@ -148,21 +173,37 @@ fn captured_when_both_drive_together() {
 /// tick 241.
 #[test]
 fn escaped_through_the_gate_corridor() {
-    let mut world = World::new(with_evader(WIDE_GATE_TOML, 2.0, 1.2025, -FRAC_PI_2), 0).expect("world");
+    let mut world =
+        World::new(with_evader(WIDE_GATE_TOML, 2.0, 1.2025, -FRAC_PI_2), 0).expect("world");
     let r = world.arena().radius;
     let mut overlapped = 0;
     while world.outcome() == Outcome::Running {
         let before = world.poses()[0];
         step(&mut world, [Some((0.5, 0.5)), None, None, None]).expect("frame");
         let p = position(&world.poses()[0]);
-        assert!((before.y - p.y - 0.005).abs() < 1e-12, "never held back: {} -> {}", before.y, p.y);
+        assert!(
+            (before.y - p.y - 0.005).abs() < 1e-12,
+            "never held back: {} -> {}",
+            before.y,
+            p.y
+        );
         assert!((p.x - 2.0).abs() < 1e-12);
         let arena = world.arena();
         if p.y >= 0.0 {
-            assert_eq!(world.outcome(), Outcome::Running, "tick {} at {p:?}", world.tick());
+            assert_eq!(
+                world.outcome(),
+                Outcome::Running,
+                "tick {} at {p:?}",
+                world.tick()
+            );
             assert!(arena.allowed(p, true));
         } else {
-            assert_eq!(world.outcome(), Outcome::Escaped, "tick {} at {p:?}", world.tick());
+            assert_eq!(
+                world.outcome(),
+                Outcome::Escaped,
+                "tick {} at {p:?}",
+                world.tick()
+            );
             assert!(arena.escaped(p));
         }
         if p.y < r - 1e-9 && p.y >= 0.0 {
@@ -199,7 +240,8 @@ fn turn_to(world: &mut World, index: usize, heading: f64, ticks: u32) {
 #[test]
 fn pursuers_and_the_evader_outside_the_corridor_cannot_pass() {
     // The evader 0.05 m in from the gate's end at x = 1: its body would scrape the wall.
-    let mut world = World::new(with_evader(WIDE_GATE_TOML, 1.05, 1.2, -FRAC_PI_2), 0).expect("world");
+    let mut world =
+        World::new(with_evader(WIDE_GATE_TOML, 1.05, 1.2, -FRAC_PI_2), 0).expect("world");
     let r = world.arena().radius;
     turn_to(&mut world, 2, -FRAC_PI_2, 80);
     for _ in 0..400 {
@@ -211,7 +253,10 @@ fn pursuers_and_the_evader_outside_the_corridor_cannot_pass() {
         assert!((p.y - r).abs() < 2e-9, "robot {i} stopped at {p:?}");
     }
     assert!(!world.arena().in_gate_corridor(position(&world.poses()[0])));
-    assert!(world.arena().in_gate_corridor(position(&world.poses()[2])), "P2 stands in front of the opening");
+    assert!(
+        world.arena().in_gate_corridor(position(&world.poses()[2])),
+        "P2 stands in front of the opening"
+    );
 }
 
 /// `[game] timeout = 1.0` and nobody moves: a timeout at tick 100 exactly.
@@ -225,7 +270,11 @@ fn timeout_at_tick_100() {
         let frame = world.step(&[None; N_ROBOTS]).expect("frame");
         assert_eq!(frame.tick, k - 1);
         assert_eq!(world.tick(), k);
-        let want = if k < 100 { Outcome::Running } else { Outcome::Timeout };
+        let want = if k < 100 {
+            Outcome::Running
+        } else {
+            Outcome::Timeout
+        };
         assert_eq!(world.outcome(), want, "tick {k}");
         assert_eq!(frame.outcome, want.code());
     }
@@ -266,9 +315,14 @@ fn sufficient_condition_holds_by_hand() {
 /// √(2.9² + 0.1²) = 2.902 to reach either end. Then the pursuit-phase distances start.
 #[test]
 fn sufficient_condition_fails_by_hand_and_pursuit_distances_start_at_detection() {
-    let mut world = World::new(with_evader(LONG_GATE_TOML, 0.3, 1.5, -FRAC_PI_2), 0).expect("world");
+    let mut world =
+        World::new(with_evader(LONG_GATE_TOML, 0.3, 1.5, -FRAC_PI_2), 0).expect("world");
     let starts = pursuer_starts(world.scenario());
-    assert!((starts[0].x - 1.0).abs() < 1e-12 && (starts[1].x - 3.0).abs() < 1e-12 && (starts[2].x - 5.0).abs() < 1e-12);
+    assert!(
+        (starts[0].x - 1.0).abs() < 1e-12
+            && (starts[1].x - 3.0).abs() < 1e-12
+            && (starts[2].x - 5.0).abs() < 1e-12
+    );
     for k in 0..=138 {
         assert_eq!(world.bookkeeping().detection_tick, None, "tick {k}");
         step(&mut world, [Some((0.5, 0.5)), None, None, None]).expect("frame");
@@ -281,12 +335,20 @@ fn sufficient_condition_fails_by_hand_and_pursuit_distances_start_at_detection()
     assert!(guard > evader_reach);
     assert_eq!(book.sufficient_condition, Some(false));
     // The step of tick 138 already counts for the pursuit phase: 1 step, then 19 more.
-    assert!((book.distances[0] - 0.005).abs() < 1e-12, "{}", book.distances[0]);
+    assert!(
+        (book.distances[0] - 0.005).abs() < 1e-12,
+        "{}",
+        book.distances[0]
+    );
     for _ in 0..19 {
         step(&mut world, [Some((0.5, 0.5)), None, None, None]).expect("frame");
     }
     let book = world.bookkeeping();
-    assert!((book.distances[0] - 0.1).abs() < 1e-12, "{}", book.distances[0]);
+    assert!(
+        (book.distances[0] - 0.1).abs() < 1e-12,
+        "{}",
+        book.distances[0]
+    );
     assert!((book.total_distances[0] - 158.0 * 0.005).abs() < 1e-12);
     assert_eq!(&book.distances[1..], &[0.0; 3]);
 }
@@ -313,24 +375,34 @@ fn sufficient(world: &World, poses: &[[f64; 3]; N_ROBOTS], detector: usize) -> b
     guard < evader
 }
 
-proptest! {
-    #![proptest_config(ProptestConfig { cases: 64, ..ProptestConfig::default() })]
+/// The evader's wheels: anything, or straight ahead, or a gentle curve.
+fn evader_wheels() -> impl Strategy<Value = (f64, f64)> {
+    prop_oneof![
+        (-0.5f64..0.5, -0.5f64..0.5),
+        (0.0f64..0.5).prop_map(|v| (v, v)),
+        (0.3f64..0.5, -0.05f64..0.05).prop_map(|(v, d)| (v - d, v + d)),
+    ]
+}
 
-    /// Pursuers chase, the evader wanders (or heads for a wide gate): at every tick the outcome
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 96, ..ProptestConfig::default() })]
+
+    /// Pursuers chase, the evader wanders or runs for the gate: at every tick the outcome
     /// is what the referee's rules say of the poses, detection is booked at the first tick a
     /// pursuer had the evader within D, by the first such pursuer, with the sufficient
-    /// condition of that tick; and the game ends by tick 300.
+    /// condition of that tick; and the game ends by tick 500.
     #[test]
     fn the_referee_follows_its_rules(
         wide in any::<bool>(),
-        (x, y, heading) in (0.3f64..6.2, 1.1f64..5.2, -PI..PI),
+        (x, y, heading) in (0.3f64..4.5, 1.1f64..2.5, -PI..PI),
         chasers in prop::array::uniform3(any::<bool>()),
-        evader in prop::collection::vec(((-0.5f64..0.5, -0.5f64..0.5), 1u32..60), 1..10),
+        runner in any::<bool>(),
+        evader in prop::collection::vec((evader_wheels(), 1u32..60), 1..10),
     ) {
         let text = if wide {
-            WIDE_GATE_TOML.replace("[evader]", "[game]\ntimeout = 3.0\n[evader]")
+            WIDE_GATE_TOML.replace("[evader]", "[game]\ntimeout = 5.0\n[evader]")
         } else {
-            PAPER_TOML.replace("timeout = 120.0", "timeout = 3.0")
+            PAPER_TOML.replace("timeout = 120.0", "timeout = 5.0")
         };
         let fixed = format!("start = {{ x = {x:?}, y = {y:?}, heading = {heading:?} }}");
         let scenario = Scenario::from_toml(&text.replace("start = \"random\"", &fixed));
@@ -342,7 +414,15 @@ proptest! {
             let poses = *world.poses();
             let target = position(&poses[0]);
             let mut wheels = [None; N_ROBOTS];
-            wheels[0] = Some(plan.next().unwrap_or((0.5, 0.5)));
+            wheels[0] = Some(if runner {
+                // Straight for a point beyond the gate's middle.
+                let arena = world.arena();
+                let axis = arena.gate_axis();
+                let out = (arena.o1 + arena.o2) / 2.0 + Vec2::new(axis.y, -axis.x);
+                chase(&poses[0], out, params.max_speed, params.axle)
+            } else {
+                plan.next().unwrap_or((0.5, 0.5))
+            });
             for i in 1..N_ROBOTS {
                 if chasers[i - 1] {
                     wheels[i] = Some(chase(&poses[i], target, params.max_speed, params.axle));
@@ -371,8 +451,7 @@ proptest! {
                 prop_assert_eq!(book.end_tick, Some(world.tick()));
             }
         }
-        eprintln!("STAT {:?} {:?}", world.outcome(), world.bookkeeping().sufficient_condition);
-        prop_assert!(world.tick() <= 300);
+        prop_assert!(world.tick() <= 500);
         assert_frozen(&mut world);
     }
 }

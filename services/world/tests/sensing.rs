@@ -46,7 +46,8 @@ start = "random"
 ];
 
 fn room(which: usize, d: f64) -> Scenario {
-    Scenario::from_toml(&ROOMS[which].replace("{D}", &format!("{d:?}"))).expect("test room is valid")
+    Scenario::from_toml(&ROOMS[which].replace("{D}", &format!("{d:?}")))
+        .expect("test room is valid")
 }
 
 fn with_evader(s: &Scenario, x: f64, y: f64, heading: f64) -> Option<Scenario> {
@@ -117,7 +118,11 @@ fn check(world: &World, agent: AgentId, expect: &Expect) -> Result<(), TestCaseE
     prop_assert_eq!(obs.game_over, u8::from(world.outcome() != Outcome::Running));
     prop_assert_eq!(obs.wheels, expect.wheels[me]);
     // Crash-only echo: the memory of the last command the world accepted from this agent.
-    prop_assert!(obs.memory == expect.memory[me], "agent {} memory is not its last accepted block", me);
+    prop_assert!(
+        obs.memory == expect.memory[me],
+        "agent {} memory is not its last accepted block",
+        me
+    );
 
     // Robots: exactly those within D, each once, with its true pose; empty slots empty.
     let mut seen = [false; N_ROBOTS];
@@ -128,16 +133,36 @@ fn check(world: &World, agent: AgentId, expect: &Expect) -> Result<(), TestCaseE
         }
         prop_assert_eq!(slot.present, 1);
         let j = slot.index as usize;
-        prop_assert!(j < N_ROBOTS && j != me && !seen[j], "agent {} slot {:?}", me, slot);
+        prop_assert!(
+            j < N_ROBOTS && j != me && !seen[j],
+            "agent {} slot {:?}",
+            me,
+            slot
+        );
         seen[j] = true;
         prop_assert_eq!(slot.pose, poses[j]);
         prop_assert_eq!(slot.reserved, [0; 6]);
         let dist = (v2(poses[j].position()) - here).norm();
-        prop_assert!(dist <= d, "agent {} sees robot {} at {} > D = {}", me, j, dist, d);
+        prop_assert!(
+            dist <= d,
+            "agent {} sees robot {} at {} > D = {}",
+            me,
+            j,
+            dist,
+            d
+        );
     }
     for j in (0..N_ROBOTS).filter(|&j| j != me) {
         let dist = (v2(poses[j].position()) - here).norm();
-        prop_assert_eq!(seen[j], dist <= d, "agent {} robot {} at {} (D = {})", me, j, dist, d);
+        prop_assert_eq!(
+            seen[j],
+            dist <= d,
+            "agent {} robot {} at {} (D = {})",
+            me,
+            j,
+            dist,
+            d
+        );
     }
 
     // Beams: only meaningful from inside the room (an escaped evader is out of the game).
@@ -147,16 +172,40 @@ fn check(world: &World, agent: AgentId, expect: &Expect) -> Result<(), TestCaseE
             let range = obs.beams[i];
             let exact = arena.room.ray_cast(here, dir);
             if range == NO_HIT {
-                prop_assert!(exact > d, "beam {} NO_HIT but the wall is {} away", i, exact);
+                prop_assert!(
+                    exact > d,
+                    "beam {} NO_HIT but the wall is {} away",
+                    i,
+                    exact
+                );
                 let far = here + dir * d;
-                prop_assert!(arena.room.clearance(far) >= -1e-12, "beam {}: the point at D is outside", i);
+                prop_assert!(
+                    arena.room.clearance(far) >= -1e-12,
+                    "beam {}: the point at D is outside",
+                    i
+                );
             } else {
-                prop_assert!((0.0..=d).contains(&range), "beam {} range {} (D = {})", i, range, d);
+                prop_assert!(
+                    (0.0..=d).contains(&range),
+                    "beam {} range {} (D = {})",
+                    i,
+                    range,
+                    d
+                );
                 prop_assert_eq!(range, exact);
                 let hit = here + dir * range;
-                prop_assert!(arena.room.clearance(hit).abs() < 1e-9, "beam {} hit {:?} is off the boundary", i, hit);
+                prop_assert!(
+                    arena.room.clearance(hit).abs() < 1e-9,
+                    "beam {} hit {:?} is off the boundary",
+                    i,
+                    hit
+                );
                 // It is the first boundary crossing: a little further is outside.
-                prop_assert!(arena.room.clearance(hit + dir * 1e-6) < 0.0, "beam {} stops short", i);
+                prop_assert!(
+                    arena.room.clearance(hit + dir * 1e-6) < 0.0,
+                    "beam {} stops short",
+                    i
+                );
             }
         }
     }
@@ -165,18 +214,39 @@ fn check(world: &World, agent: AgentId, expect: &Expect) -> Result<(), TestCaseE
     let (o1, o2) = (arena.o1, arena.o2);
     let gap = (closest_on_segment(here, o1, o2) - here).norm();
     if (gap - d).abs() > 1e-9 {
-        prop_assert_eq!(obs.gate_visible == 1, gap <= d, "agent {} gate {} away (D = {})", me, gap, d);
+        prop_assert_eq!(
+            obs.gate_visible == 1,
+            gap <= d,
+            "agent {} gate {} away (D = {})",
+            me,
+            gap,
+            d
+        );
     }
     if obs.gate_visible == 1 {
         let axis = (o2 - o1).normalize();
         for end in obs.gate_seen {
             let q = v2(end);
-            prop_assert!((closest_on_segment(q, o1, o2) - q).norm() < 1e-9, "{:?} is off the gate", q);
+            prop_assert!(
+                (closest_on_segment(q, o1, o2) - q).norm() < 1e-9,
+                "{:?} is off the gate",
+                q
+            );
             prop_assert!((q - here).norm() <= d + 1e-9, "{:?} is beyond D", q);
         }
         if let Some((lo, hi)) = gate_chord(o1, o2, here, d) {
-            prop_assert!((v2(obs.gate_seen[0]) - (o1 + axis * lo)).norm() < 1e-7, "{:?} vs {}", obs.gate_seen, lo);
-            prop_assert!((v2(obs.gate_seen[1]) - (o1 + axis * hi)).norm() < 1e-7, "{:?} vs {}", obs.gate_seen, hi);
+            prop_assert!(
+                (v2(obs.gate_seen[0]) - (o1 + axis * lo)).norm() < 1e-7,
+                "{:?} vs {}",
+                obs.gate_seen,
+                lo
+            );
+            prop_assert!(
+                (v2(obs.gate_seen[1]) - (o1 + axis * hi)).norm() < 1e-7,
+                "{:?} vs {}",
+                obs.gate_seen,
+                hi
+            );
         }
     } else {
         prop_assert_eq!(obs.gate_visible, 0);
@@ -230,8 +300,17 @@ fn order() -> impl Strategy<Value = Order> {
         2 => (0.0f64..0.5).prop_map(|v| (v, v)),
         1 => (0.2f64..0.5, -0.05f64..0.05).prop_map(|(v, d)| (v - d, v + d)),
     ];
-    (0u8..12, wheels, prop_oneof![1 => Just(0u8), 4 => any::<u8>()])
-        .prop_map(|(send, (left, right), memory)| Order { send, left, right, memory })
+    (
+        0u8..12,
+        wheels,
+        prop_oneof![1 => Just(0u8), 4 => any::<u8>()],
+    )
+        .prop_map(|(send, (left, right), memory)| Order {
+            send,
+            left,
+            right,
+            memory,
+        })
 }
 
 fn memory_block(tag: u8, tick: u64, agent: usize) -> [u8; MEMORY_BYTES] {
@@ -278,7 +357,10 @@ fn play(mut world: World, segments: &[([Order; N_ROBOTS], u32)]) -> Result<(), T
             expect = next;
             // The frame records the block each agent's next observation will echo, trimmed.
             for i in 0..N_ROBOTS {
-                let used = expect.memory[i].iter().rposition(|&b| b != 0).map_or(0, |p| p + 1);
+                let used = expect.memory[i]
+                    .iter()
+                    .rposition(|&b| b != 0)
+                    .map_or(0, |p| p + 1);
                 prop_assert_eq!(&frame.memories[i][..], &expect.memory[i][..used]);
             }
             check_all(&world, &expect)?;
@@ -347,9 +429,18 @@ fn seen_indices(obs: &Observation) -> Vec<u8> {
 #[test]
 fn robots_come_into_view_at_distance_d() {
     let mut world = World::new(paper_with_evader(0.5, 1.2025, -FRAC_PI_2), 0).expect("world");
-    assert_eq!(seen_indices(&world.observe(AgentId::Pursuer(1))), vec![2, 3]);
-    assert_eq!(seen_indices(&world.observe(AgentId::Pursuer(2))), vec![1, 3]);
-    assert_eq!(seen_indices(&world.observe(AgentId::Pursuer(3))), vec![1, 2]);
+    assert_eq!(
+        seen_indices(&world.observe(AgentId::Pursuer(1))),
+        vec![2, 3]
+    );
+    assert_eq!(
+        seen_indices(&world.observe(AgentId::Pursuer(2))),
+        vec![1, 3]
+    );
+    assert_eq!(
+        seen_indices(&world.observe(AgentId::Pursuer(3))),
+        vec![1, 2]
+    );
     // Distance to P2 at (0.5, 0.1) at tick k: 1.1025 − 0.005·k, first ≤ 1 at k = 21.
     for k in 0..=21 {
         assert_eq!(world.tick(), k);
@@ -385,7 +476,11 @@ fn beams_by_hand() {
     ];
     for i in 0..N_BEAMS {
         match near.iter().find(|(j, _)| *j == i) {
-            Some((_, range)) => assert!((obs.beams[i] - range).abs() < 1e-12, "beam {i}: {}", obs.beams[i]),
+            Some((_, range)) => assert!(
+                (obs.beams[i] - range).abs() < 1e-12,
+                "beam {i}: {}",
+                obs.beams[i]
+            ),
             // Beam 3 at 3π/8 from straight down would hit the floor 0.6/cos(3π/8) = 1.57 away.
             None => assert_eq!(obs.beams[i], NO_HIT, "beam {i}"),
         }
@@ -405,8 +500,16 @@ fn gate_seen_by_hand() {
     assert_eq!(e.gate_visible, 1);
     // Foot of the perpendicular at x = 1.8, 0.5 off: the disc meets y = 0 from 1.8 − √0.75.
     let from = 1.8 - 0.75f64.sqrt();
-    assert!((e.gate_seen[0][0] - from).abs() < 1e-12 && e.gate_seen[0][1] == 0.0, "{:?}", e.gate_seen);
-    assert!((e.gate_seen[1][0] - 1.0).abs() < 1e-12 && e.gate_seen[1][1] == 0.0, "{:?}", e.gate_seen);
+    assert!(
+        (e.gate_seen[0][0] - from).abs() < 1e-12 && e.gate_seen[0][1] == 0.0,
+        "{:?}",
+        e.gate_seen
+    );
+    assert!(
+        (e.gate_seen[1][0] - 1.0).abs() < 1e-12 && e.gate_seen[1][1] == 0.0,
+        "{:?}",
+        e.gate_seen
+    );
     assert_eq!(e.gate, GateKnowledge::default());
 }
 
@@ -429,8 +532,16 @@ fn gate_knowledge_by_hand() {
             } else {
                 assert_eq!(obs.gate.known, 1);
                 assert_eq!([obs.gate.o1, obs.gate.o2], gate, "room {which}");
-                assert!((obs.gate.theta1 - theta1).abs() < 1e-12, "room {which}: θ1 {}", obs.gate.theta1);
-                assert!((obs.gate.theta2 - theta2).abs() < 1e-12, "room {which}: θ2 {}", obs.gate.theta2);
+                assert!(
+                    (obs.gate.theta1 - theta1).abs() < 1e-12,
+                    "room {which}: θ1 {}",
+                    obs.gate.theta1
+                );
+                assert!(
+                    (obs.gate.theta2 - theta2).abs() < 1e-12,
+                    "room {which}: θ2 {}",
+                    obs.gate.theta2
+                );
             }
         }
     }
@@ -467,7 +578,9 @@ fn memory_is_the_last_accepted_block() {
     }
     // A good command with an all-zero block clears it.
     let cleared = command(&world, 2, 0.1, 0.1);
-    let frame = world.step(&[None, None, Some(cleared), None]).expect("frame");
+    let frame = world
+        .step(&[None, None, Some(cleared), None])
+        .expect("frame");
     assert!(frame.memories[2].is_empty());
     assert_eq!(world.observe(agent).memory, [0; MEMORY_BYTES]);
     // Nobody else's memory was touched.
