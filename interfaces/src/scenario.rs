@@ -391,6 +391,22 @@ impl Scenario {
         validate_polygon(&vertices)?;
         let (gate, gate_edge) = validate_gate(&vertices, file.environment.gate, radius, sensing_range)?;
         let (theta1, theta2) = gate_angles(&vertices, gate, gate_edge);
+        for (k, start) in pursuer_starts(gate, theta1, theta2, radius).iter().enumerate() {
+            let clearance = min_wall_distance(&vertices, [start[0], start[1]]);
+            if clearance < radius - 1e-9 {
+                return Err(invalid(
+                    "environment.gate",
+                    format!(
+                        "pursuer P{} would start at ({:.3}, {:.3}), {:.3} m from a wall, closer than r = {radius}: \
+                         the gate is too short or its corner too sharp",
+                        k + 1,
+                        start[0],
+                        start[1],
+                        clearance
+                    ),
+                ));
+            }
+        }
 
         let evader_start = match &file.evader.start {
             StartSpec::Word(w) if w == "random" => EvaderStart::Random,
@@ -438,10 +454,37 @@ impl Scenario {
         })
     }
 
+    /// The pursuers' start poses `[x, y, heading]` (Eq. 2, 3).
+    pub fn pursuer_starts(&self) -> [[f64; 3]; 3] {
+        pursuer_starts(self.gate, self.theta1, self.theta2, self.params.radius)
+    }
+
     /// Number of ticks after which the game times out.
     pub fn max_ticks(&self) -> u64 {
         (self.timeout / self.params.dt).round() as u64
     }
+}
+
+/// The pursuers' start poses `[x, y, heading]` (Eq. 2, 3): P_i at (2i−1)/6 of the way from O1
+/// to O2, moved r inwards so that its body stands on the gate, heading θ1 − (2i−1)(θ1−θ2)/6
+/// from the gate axis (room-frame heading in (−π, π]).
+pub fn pursuer_starts(gate: [[f64; 2]; 2], theta1: f64, theta2: f64, radius: f64) -> [[f64; 3]; 3] {
+    let along = sub(gate[1], gate[0]);
+    let len = norm(along);
+    let axis = [along[0] / len, along[1] / len];
+    let inward = [-axis[1], axis[0]];
+    let axis_angle = axis[1].atan2(axis[0]);
+    let mut starts = [[0.0; 3]; 3];
+    for (k, start) in starts.iter_mut().enumerate() {
+        let f = (2.0 * (k + 1) as f64 - 1.0) / 6.0;
+        let heading = axis_angle + theta1 - (2.0 * (k + 1) as f64 - 1.0) * (theta1 - theta2) / 6.0;
+        *start = [
+            gate[0][0] + along[0] * f + inward[0] * radius,
+            gate[0][1] + along[1] * f + inward[1] * radius,
+            heading.sin().atan2(heading.cos()),
+        ];
+    }
+    starts
 }
 
 /// Signed distance from `p` to the line of edge i (positive inside a counter-clockwise polygon),

@@ -346,7 +346,7 @@ fn triangle_corner_gates_have_the_hand_computed_angles() {
     // direction (-3, 3) makes 135° = 3π/4 with the gate axis (1, 0).
     let s = load_valid("triangle");
     assert_eq!(s.name, "triangle");
-    assert_eq!(s.gate, [[3.0, 0.0], [4.0, 0.0]]);
+    assert_eq!(s.gate, [[2.0, 0.0], [4.0, 0.0]]);
     assert_eq!(s.gate_edge, 0);
     assert_eq!(s.theta1, PI);
     assert_close("theta2", s.theta2, 0.75 * PI);

@@ -13,25 +13,22 @@ pub fn integrate(pose: Pose, left: f64, right: f64, axle: f64, dt: f64) -> Pose 
 }
 
 /// Pose at fraction `s` ∈ [0, 1] of the step's arc.
+///
+/// The displacement is the chord of the arc, written in the form that stays exact for tiny
+/// turn rates: length v·t·sinc(ωt/2), direction θ + ωt/2. (The textbook form
+/// `v/ω·(sin(θ+ωt) − sin θ)` cancels catastrophically as ω → 0.)
 pub fn arc_point(pose: Pose, left: f64, right: f64, axle: f64, dt: f64, s: f64) -> Pose {
     let v = (right + left) / 2.0;
     let omega = (right - left) / axle;
     let t = dt * s;
-    let theta = pose.heading;
-    let (x, y) = if omega.abs() < 1e-12 {
-        (pose.x + v * t * theta.cos(), pose.y + v * t * theta.sin())
-    } else {
-        let radius = v / omega;
-        let turned = theta + omega * t;
-        (
-            pose.x + radius * (turned.sin() - theta.sin()),
-            pose.y - radius * (turned.cos() - theta.cos()),
-        )
-    };
+    let half = omega * t / 2.0;
+    let sinc = if half.abs() < 1e-4 { 1.0 - half * half / 6.0 } else { half.sin() / half };
+    let chord = v * t * sinc;
+    let direction = pose.heading + half;
     Pose {
-        x,
-        y,
-        heading: wrap_angle(theta + omega * t),
+        x: pose.x + chord * direction.cos(),
+        y: pose.y + chord * direction.sin(),
+        heading: wrap_angle(pose.heading + omega * t),
     }
 }
 

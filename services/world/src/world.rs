@@ -108,30 +108,14 @@ pub fn agent_seed(seed: u64, index: usize) -> u64 {
     z ^ (z >> 31)
 }
 
-/// The pursuers' start poses (Eq. 2, 3): P_i at (2i−1)/6 of the way from O1 to O2, moved r
-/// inwards so that its body stands on the gate, heading θ1 − (2i−1)(θ1−θ2)/6 from the gate axis.
+/// The pursuers' start poses (Eq. 2, 3); see [`Scenario::pursuer_starts`].
 pub fn pursuer_starts(scenario: &Scenario) -> [Pose; N_PURSUERS] {
-    let o1 = v2(scenario.gate[0]);
-    let o2 = v2(scenario.gate[1]);
-    let axis = (o2 - o1).normalize();
-    let inward = Vec2::new(-axis.y, axis.x);
-    let axis_angle = axis.y.atan2(axis.x);
-    let mut starts = [Pose::default(); N_PURSUERS];
-    for (k, start) in starts.iter_mut().enumerate() {
-        let i = (k + 1) as f64;
-        let p = o1 + (o2 - o1) * ((2.0 * i - 1.0) / 6.0) + inward * scenario.params.radius;
-        let heading = scenario.theta1 - (2.0 * i - 1.0) * (scenario.theta1 - scenario.theta2) / 6.0;
-        *start = Pose {
-            x: p.x,
-            y: p.y,
-            heading: wrap_angle(axis_angle + heading),
-        };
-    }
-    starts
+    scenario.pursuer_starts().map(|[x, y, heading]| Pose { x, y, heading })
 }
 
+/// NaN counts as 0; anything else, infinities included, is clamped to ±Vmax.
 fn sanitize_speed(value: f64, max: f64) -> (f64, bool) {
-    if !value.is_finite() {
+    if value.is_nan() {
         (0.0, true)
     } else if value.abs() > max {
         (value.clamp(-max, max), true)

@@ -4,7 +4,7 @@
 //! bookkeeping adds up.
 
 use pegsim_geometry::{v2, wrap_angle, Vec2};
-use pegsim_interfaces::scenario::{Scenario, PAPER_TOML};
+use pegsim_interfaces::scenario::{Scenario, ScenarioError, PAPER_TOML};
 use pegsim_interfaces::{AgentId, Outcome, Pose, WheelCommand, N_ROBOTS, PROTOCOL_VERSION};
 use pegsim_world::{Frame, World};
 use proptest::prelude::*;
@@ -202,11 +202,9 @@ fn sanitised_ok(commanded: f64, applied: f64, max: f64) -> bool {
     if applied.is_nan() || applied.abs() > max {
         return false;
     }
+    // NaN counts as 0; everything else, infinities included, is clamped to ±Vmax.
     if commanded.is_nan() {
         applied == 0.0
-    } else if commanded.is_infinite() {
-        // The documentation says ±Vmax; the world gives 0. Both stop short of the limit.
-        applied == 0.0 || applied == max.copysign(commanded)
     } else {
         applied == commanded.clamp(-max, max)
     }
@@ -326,7 +324,7 @@ fn play_and_check(
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 96, ..ProptestConfig::default() })]
+    #![proptest_config(ProptestConfig { cases: 256, failure_persistence: None, ..ProptestConfig::default() })]
 
     #[test]
     fn random_commands_in_the_paper_room(seed in any::<u64>(), segments in segments()) {
@@ -370,8 +368,7 @@ fn pursuer_starts_are_clear_of_the_walls() {
 #[test]
 fn misaddressed_commands_are_refused_and_the_robot_stays() {
     let mut world = World::new(Scenario::paper(), 3).expect("world");
-    // Get everyone moving first, so that a refused command visibly stops nothing in its tracks
-    // but the robot itself.
+    // Everyone moving first, so that a refused command has something to stop.
     for _ in 0..5 {
         world
             .step(&commands(&world, [Some((0.3, 0.4)); N_ROBOTS]))
@@ -595,13 +592,11 @@ fn distance_at_full_speed_is_n_dt_vmax() {
     assert!((end.x - start.x - expected * 0.7f64.cos()).abs() < 1e-9);
 }
 
-/// Pursuers start r inside the gate's wall, but nothing keeps them r from the neighbouring
-/// wall when the gate sits at a corner and is short, or the corner is acute: P1 then starts
-/// inside the wall's slack and (a step being far shorter than the overlap) cannot move at all.
-/// Ignored until the world or the scenario validation handles it (reported, not fixed here).
+/// Eq. 2 puts the pursuers on the gate; next to a corner gate that is short, or at an acute
+/// corner, a start would lie closer than r to the neighbouring wall (a robot that could never
+/// move) or outside the room. Such a scenario is refused, naming the gate and the pursuer.
 #[test]
-#[ignore = "world bug: pursuers can start closer than r to the wall next to a corner gate"]
-fn pursuers_start_clear_of_the_walls_next_to_a_corner_gate() {
+fn a_gate_whose_pursuer_starts_would_touch_a_wall_is_refused() {
     let short_gate = PAPER_TOML.replace(
         "gate = [[0.0, 0.0], [1.0, 0.0]]",
         "gate = [[0.0, 0.0], [0.3, 0.0]]",
@@ -613,12 +608,49 @@ gate = [[3.0, 0.5], [0.0, 0.0]]
 [evader]
 start = "random"
 "#;
-    for text in [acute, short_gate.as_str()] {
-        let mut world = World::new(scenario(text), 0).expect("world");
-        assert_clear_of_walls(&world);
-        // And P1 can drive off its start straight into the room.
-        let before = world.poses()[1];
-        drive(&mut world, 1, 0.5, 0.5, 20);
-        assert!((position(&world.poses()[1]) - position(&before)).norm() > 0.09);
+    for (text, who) in [(short_gate.as_str(), "P1"), (acute, "P3")] {
+        match Scenario::from_toml(text) {
+            Err(ScenarioError::Invalid { field, reason }) => {
+                assert_eq!(field, "environment.gate");
+                assert!(reason.contains(who), "{reason}");
+            }
+            other => panic!("expected a refusal naming {who}, got {other:?}"),
+        }
+    }
+    // Every start of an accepted scenario is clear of the walls, and can move.
+    let mut world = World::new(scenario(PAPER_TOML), 0).expect("world");
+    assert_clear_of_walls(&world);
+    let before = world.poses()[1];
+    drive(&mut world, 1, 0.5, 0.5, 20);
+    let moved = (position(&world.poses()[1]) - position(&before)).norm();
+    assert!(moved > 0.09, "P1 moved {moved} m from {before:?}");
+}
+
+/// A step along a nearly straight arc (ω just above the 1e-12 rad/s at which `arc_point`
+/// switches to its straight-line formula) must cover v·dt, like a straight one. The arc
+/// formula `x + v/ω · (sin(θ + ωt) − sin θ)` cancels catastrophically there: the radius v/ω is
+/// ~3e11 m, and the robot moves about 1 % too far or too short, sideways too.
+#[test]
+fn nearly_straight_steps_are_as_long_as_the_wheels_allow() {
+    for heading in [0.3, 1.0, 2.5] {
+        let mut world = World::new(with_evader(PAPER_TOML, 3.0, 2.0, heading), 0).expect("world");
+        let params = world.scenario().params;
+        // ω = (right − left) / L = 1.5e-12 rad/s at v = 0.4 m/s.
+        let d = 1.5e-12 * params.axle / 2.0;
+        let start = world.poses()[0];
+        drive(&mut world, 0, 0.4 - d, 0.4 + d, 1);
+        let end = world.poses()[0];
+        let step = 0.4 * params.dt;
+        let moved = position(&end) - position(&start);
+        let along = Vec2::new(heading.cos(), heading.sin());
+        assert!(
+            (moved.dot(&along) - step).abs() < 1e-12,
+            "heading {heading}: moved {moved:?}, {} along, not {step}",
+            moved.dot(&along)
+        );
+        assert!(
+            moved.dot(&Vec2::new(-along.y, along.x)).abs() < 1e-12,
+            "heading {heading}: sideways {moved:?}"
+        );
     }
 }

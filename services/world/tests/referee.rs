@@ -385,7 +385,7 @@ fn evader_wheels() -> impl Strategy<Value = (f64, f64)> {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 96, ..ProptestConfig::default() })]
+    #![proptest_config(ProptestConfig { cases: 256, failure_persistence: None, ..ProptestConfig::default() })]
 
     /// Pursuers chase, the evader wanders or runs for the gate: at every tick the outcome
     /// is what the referee's rules say of the poses, detection is booked at the first tick a

@@ -389,7 +389,7 @@ fn near_start(s: &Scenario, k: usize, phi: f64, extra: f64) -> Scenario {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 64, ..ProptestConfig::default() })]
+    #![proptest_config(ProptestConfig { cases: 256, failure_persistence: None, ..ProptestConfig::default() })]
 
     /// The evader starts anywhere (random from the seed), robots drive about at random.
     #[test]
