@@ -38,7 +38,14 @@ mod tests {
     use proptest::prelude::*;
 
     fn params() -> RobotParams {
-        RobotParams { radius: 0.1, axle: 0.2, max_speed: 0.5, sensing_range: 1.0, dt: 0.01, capture_epsilon: 0.01 }
+        RobotParams {
+            radius: 0.1,
+            axle: 0.2,
+            max_speed: 0.5,
+            sensing_range: 1.0,
+            dt: 0.01,
+            capture_epsilon: 0.01,
+        }
     }
 
     #[test]

@@ -99,8 +99,11 @@ mod tests {
 
     #[test]
     fn clip_segment_to_disc_keeps_only_the_inner_part() {
-        let (p, q) = clip_segment_to_disc(v2([-2.0, 0.0]), v2([2.0, 0.0]), v2([0.0, 0.0]), 1.0).expect("hits");
+        let (p, q) = clip_segment_to_disc(v2([-2.0, 0.0]), v2([2.0, 0.0]), v2([0.0, 0.0]), 1.0)
+            .expect("hits");
         assert!((p - v2([-1.0, 0.0])).norm() < 1e-12 && (q - v2([1.0, 0.0])).norm() < 1e-12);
-        assert!(clip_segment_to_disc(v2([-2.0, 2.0]), v2([2.0, 2.0]), v2([0.0, 0.0]), 1.0).is_none());
+        assert!(
+            clip_segment_to_disc(v2([-2.0, 2.0]), v2([2.0, 2.0]), v2([0.0, 0.0]), 1.0).is_none()
+        );
     }
 }

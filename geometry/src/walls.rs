@@ -7,7 +7,7 @@
 //! outside the room, and drop the part of a wanted velocity that points into a near wall
 //! (STRATEGY.md section 4.4, rules 2–4).
 
-use pegsim_interfaces::{Observation, N_BEAMS, NO_HIT};
+use pegsim_interfaces::{Observation, NO_HIT, N_BEAMS};
 use serde::{Deserialize, Serialize};
 
 use crate::{unit, v2, Vec2};
@@ -44,7 +44,8 @@ impl WallLine {
     }
 
     fn same_as(&self, other: &WallLine) -> bool {
-        (v2(self.normal) - v2(other.normal)).norm() < 1e-3 && (self.offset - other.offset).abs() < 1e-3
+        (v2(self.normal) - v2(other.normal)).norm() < 1e-3
+            && (self.offset - other.offset).abs() < 1e-3
     }
 }
 
@@ -66,7 +67,9 @@ pub fn lines_from_beams(obs: &Observation) -> Vec<WallLine> {
     let origin = v2(obs.pose.position());
     let mut lines: Vec<WallLine> = Vec::new();
     for i in 0..N_BEAMS {
-        let (Some(a), Some(m), Some(b)) = (hits[i], hits[(i + 1) % N_BEAMS], hits[(i + 2) % N_BEAMS]) else {
+        let (Some(a), Some(m), Some(b)) =
+            (hits[i], hits[(i + 1) % N_BEAMS], hits[(i + 2) % N_BEAMS])
+        else {
             continue;
         };
         let Some(line) = WallLine::through(a, b, origin) else {
@@ -97,7 +100,10 @@ pub fn outside(known: &[WallLine], p: Vec2, margin: f64) -> bool {
 
 /// Smallest distance of `p` to any known line (infinity when none is known).
 pub fn clearance(known: &[WallLine], p: Vec2) -> f64 {
-    known.iter().map(|l| l.distance(p)).fold(f64::INFINITY, f64::min)
+    known
+        .iter()
+        .map(|l| l.distance(p))
+        .fold(f64::INFINITY, f64::min)
 }
 
 /// Drop the part of `wanted` that points into a wall nearer than `margin` (rule 4).
@@ -123,7 +129,10 @@ mod tests {
     use pegsim_interfaces::Pose;
 
     fn obs_at(x: f64, y: f64, heading: f64, beams: [f64; N_BEAMS]) -> Observation {
-        let mut obs = Observation { beams, ..Observation::default() };
+        let mut obs = Observation {
+            beams,
+            ..Observation::default()
+        };
         obs.pose = Pose { x, y, heading };
         obs.params.sensing_range = 1.0;
         obs
@@ -149,7 +158,10 @@ mod tests {
 
     #[test]
     fn velocity_into_a_near_wall_is_dropped() {
-        let wall = WallLine { normal: [0.0, 1.0], offset: 0.0 };
+        let wall = WallLine {
+            normal: [0.0, 1.0],
+            offset: 0.0,
+        };
         let v = bound_velocity(Vec2::new(1.0, -1.0), Vec2::new(0.0, 0.1), &[wall], 0.2);
         assert!((v - Vec2::new(1.0, 0.0)).norm() < 1e-12);
         let far = bound_velocity(Vec2::new(1.0, -1.0), Vec2::new(0.0, 0.5), &[wall], 0.2);

@@ -68,7 +68,9 @@ pub fn encode_block<T: Serialize>(value: &T, block: &mut [u8]) -> Result<(), Cod
 /// Decode a block written by [`encode_block`]; `Ok(None)` for an empty block.
 pub fn decode_block<T: DeserializeOwned>(block: &[u8]) -> Result<Option<T>, CodecError> {
     if block.len() < 2 {
-        return Err(CodecError::Decode("block shorter than its length prefix".into()));
+        return Err(CodecError::Decode(
+            "block shorter than its length prefix".into(),
+        ));
     }
     let len = u16::from_le_bytes([block[0], block[1]]) as usize;
     if len == 0 {
@@ -94,7 +96,12 @@ mod tests {
     #[test]
     fn golden_bytes_pin_the_wire_format() {
         // If this changes, recordings and memory blocks of older builds no longer read.
-        let bytes = encode(&Sample { a: 300, b: vec![1.5], c: "hi".into() }).expect("encode");
+        let bytes = encode(&Sample {
+            a: 300,
+            b: vec![1.5],
+            c: "hi".into(),
+        })
+        .expect("encode");
         assert_eq!(
             bytes,
             vec![251, 44, 1, 1, 0, 0, 0, 0, 0, 0, 248, 63, 2, b'h', b'i']
@@ -103,7 +110,11 @@ mod tests {
 
     #[test]
     fn block_round_trip_and_empty_block() {
-        let value = Sample { a: 7, b: vec![0.25, -3.0], c: "x".into() };
+        let value = Sample {
+            a: 7,
+            b: vec![0.25, -3.0],
+            c: "x".into(),
+        };
         let mut block = [0u8; 64];
         assert!(decode_block::<Sample>(&block).expect("empty").is_none());
         encode_block(&value, &mut block).expect("fits");
@@ -112,9 +123,16 @@ mod tests {
 
     #[test]
     fn block_too_small_is_refused() {
-        let value = Sample { a: 7, b: vec![0.0; 20], c: String::new() };
+        let value = Sample {
+            a: 7,
+            b: vec![0.0; 20],
+            c: String::new(),
+        };
         let mut block = [0u8; 16];
-        assert!(matches!(encode_block(&value, &mut block), Err(CodecError::TooLarge { .. })));
+        assert!(matches!(
+            encode_block(&value, &mut block),
+            Err(CodecError::TooLarge { .. })
+        ));
     }
 
     #[test]

@@ -37,5 +37,8 @@ pub const N_BEAMS: usize = 16;
 pub const MEMORY_BYTES: usize = 1024;
 /// Size of the opaque, pursuer-defined part of a team message.
 pub const TEAM_PAYLOAD_BYTES: usize = 768;
+/// The tick a process puts in the message it repeats at start-up to say "I am here" (an agent's
+/// command, the coordinator's team state); the world starts tick 0 once everyone has said it.
+pub const HELLO_TICK: u64 = u64::MAX;
 /// A beam that hit nothing within the sensing range reports this value.
 pub const NO_HIT: f64 = -1.0;

@@ -33,6 +33,11 @@ pub fn team_down(run_id: &str) -> String {
     format!("{}/team/down", run_prefix(run_id))
 }
 
+/// The event service that wakes one process: `wake/world`, `wake/coordinator`, `wake/<agent>`.
+pub fn wake(run_id: &str, who: &str) -> String {
+    format!("{}/wake/{who}", run_prefix(run_id))
+}
+
 /// A run id is safe in a service name: ASCII letters, digits, `-` and `_`, 1 to 64 characters.
 pub fn valid_run_id(run_id: &str) -> bool {
     !run_id.is_empty()

@@ -304,7 +304,10 @@ fn norm(a: [f64; 2]) -> f64 {
 
 fn positive(field: &str, value: f64) -> Result<f64, ScenarioError> {
     if !value.is_finite() {
-        return Err(invalid(field, format!("must be a finite number, got {value}")));
+        return Err(invalid(
+            field,
+            format!("must be a finite number, got {value}"),
+        ));
     }
     if value <= 0.0 {
         return Err(invalid(field, format!("must be positive, got {value}")));
@@ -330,8 +333,8 @@ impl Scenario {
 
     /// Parse and validate TOML text.
     pub fn from_toml(text: &str) -> Result<Scenario, ScenarioError> {
-        let file: ScenarioFile =
-            toml::from_str(text).map_err(|e| ScenarioError::Parse(e.to_string().trim().to_string()))?;
+        let file: ScenarioFile = toml::from_str(text)
+            .map_err(|e| ScenarioError::Parse(e.to_string().trim().to_string()))?;
         Scenario::from_file(file)
     }
 
@@ -378,7 +381,10 @@ impl Scenario {
         let dt = positive("game.dt", game.dt)?;
         let timeout = positive("game.timeout", game.timeout)?;
         if timeout / dt > 1.0e8 {
-            return Err(invalid("game.timeout", "more than 10^8 ticks; raise game.dt or lower the timeout"));
+            return Err(invalid(
+                "game.timeout",
+                "more than 10^8 ticks; raise game.dt or lower the timeout",
+            ));
         }
         if !game.capture_epsilon.is_finite() || game.capture_epsilon < 0.0 {
             return Err(invalid(
@@ -389,9 +395,13 @@ impl Scenario {
 
         let vertices = file.environment.vertices.clone();
         validate_polygon(&vertices)?;
-        let (gate, gate_edge) = validate_gate(&vertices, file.environment.gate, radius, sensing_range)?;
+        let (gate, gate_edge) =
+            validate_gate(&vertices, file.environment.gate, radius, sensing_range)?;
         let (theta1, theta2) = gate_angles(&vertices, gate, gate_edge);
-        for (k, start) in pursuer_starts(gate, theta1, theta2, radius).iter().enumerate() {
+        for (k, start) in pursuer_starts(gate, theta1, theta2, radius)
+            .iter()
+            .enumerate()
+        {
             let clearance = min_wall_distance(&vertices, [start[0], start[1]]);
             if clearance < radius - 1e-9 {
                 return Err(invalid(
@@ -418,17 +428,26 @@ impl Scenario {
             }
             StartSpec::Fixed(f) => {
                 if !(f.x.is_finite() && f.y.is_finite() && f.heading.is_finite()) {
-                    return Err(invalid("evader.start", "x, y and heading must be finite numbers"));
+                    return Err(invalid(
+                        "evader.start",
+                        "x, y and heading must be finite numbers",
+                    ));
                 }
                 let p = [f.x, f.y];
                 let clearance = min_wall_distance(&vertices, p);
                 if clearance < radius {
                     return Err(invalid(
                         "evader.start",
-                        format!("({}, {}) is not inside the room at least r = {radius} from every wall", f.x, f.y),
+                        format!(
+                            "({}, {}) is not inside the room at least r = {radius} from every wall",
+                            f.x, f.y
+                        ),
                     ));
                 }
-                EvaderStart::Fixed { position: p, heading: f.heading }
+                EvaderStart::Fixed {
+                    position: p,
+                    heading: f.heading,
+                }
             }
         };
 
@@ -504,11 +523,17 @@ pub fn min_wall_distance(vertices: &[[f64; 2]], p: [f64; 2]) -> f64 {
 fn validate_polygon(vertices: &[[f64; 2]]) -> Result<(), ScenarioError> {
     const FIELD: &str = "environment.vertices";
     if vertices.len() < 3 {
-        return Err(invalid(FIELD, format!("need at least 3 vertices, got {}", vertices.len())));
+        return Err(invalid(
+            FIELD,
+            format!("need at least 3 vertices, got {}", vertices.len()),
+        ));
     }
     for (i, v) in vertices.iter().enumerate() {
         if !(v[0].is_finite() && v[1].is_finite()) {
-            return Err(invalid(FIELD, format!("vertex {i} is not a finite point: {v:?}")));
+            return Err(invalid(
+                FIELD,
+                format!("vertex {i} is not a finite point: {v:?}"),
+            ));
         }
     }
     let n = vertices.len();
@@ -517,7 +542,10 @@ fn validate_polygon(vertices: &[[f64; 2]]) -> Result<(), ScenarioError> {
         let a = vertices[i];
         let b = vertices[(i + 1) % n];
         if norm(sub(b, a)) < 1e-9 {
-            return Err(invalid(FIELD, format!("vertices {i} and {} coincide", (i + 1) % n)));
+            return Err(invalid(
+                FIELD,
+                format!("vertices {i} and {} coincide", (i + 1) % n),
+            ));
         }
         area2 += cross(a, b);
     }
@@ -531,7 +559,8 @@ fn validate_polygon(vertices: &[[f64; 2]]) -> Result<(), ScenarioError> {
         let prev = vertices[(i + n - 1) % n];
         let here = vertices[i];
         let next = vertices[(i + 1) % n];
-        let turn = cross(sub(here, prev), sub(next, here)) / (norm(sub(here, prev)) * norm(sub(next, here)));
+        let turn = cross(sub(here, prev), sub(next, here))
+            / (norm(sub(here, prev)) * norm(sub(next, here)));
         if turn <= 1e-9 {
             return Err(invalid(
                 FIELD,
@@ -548,7 +577,10 @@ fn validate_polygon(vertices: &[[f64; 2]]) -> Result<(), ScenarioError> {
         total += angle_from(sub(here, prev), sub(next, here));
     }
     if (total - std::f64::consts::TAU).abs() > 1e-6 {
-        return Err(invalid(FIELD, "the boundary winds around more than once: not a simple convex polygon"));
+        return Err(invalid(
+            FIELD,
+            "the boundary winds around more than once: not a simple convex polygon",
+        ));
     }
     Ok(())
 }
@@ -561,7 +593,10 @@ fn validate_gate(
 ) -> Result<([[f64; 2]; 2], usize), ScenarioError> {
     const FIELD: &str = "environment.gate";
     if !gate.iter().all(|p| p[0].is_finite() && p[1].is_finite()) {
-        return Err(invalid(FIELD, format!("ends must be finite points, got {gate:?}")));
+        return Err(invalid(
+            FIELD,
+            format!("ends must be finite points, got {gate:?}"),
+        ));
     }
     let length = norm(sub(gate[1], gate[0]));
     if length < 1e-9 {
@@ -570,13 +605,19 @@ fn validate_gate(
     if length <= 2.0 * radius {
         return Err(invalid(
             FIELD,
-            format!("length {length} m is no wider than a robot (2r = {} m): nobody could pass", 2.0 * radius),
+            format!(
+                "length {length} m is no wider than a robot (2r = {} m): nobody could pass",
+                2.0 * radius
+            ),
         ));
     }
     if length > 6.0 * sensing_range + 1e-12 {
         return Err(invalid(
             FIELD,
-            format!("length {length} m exceeds 6D = {} m (paper Sec. 2)", 6.0 * sensing_range),
+            format!(
+                "length {length} m exceeds 6D = {} m (paper Sec. 2)",
+                6.0 * sensing_range
+            ),
         ));
     }
     let n = vertices.len();
@@ -598,7 +639,10 @@ fn validate_gate(
             return Ok((ordered, i));
         }
     }
-    Err(invalid(FIELD, format!("the ends {gate:?} do not lie on one edge of the room")))
+    Err(invalid(
+        FIELD,
+        format!("the ends {gate:?} do not lie on one edge of the room"),
+    ))
 }
 
 /// How far a point may lie off an edge and still count as on it: relative to the room's size,
@@ -673,7 +717,10 @@ mod tests {
 
     #[test]
     fn reversed_gate_is_ordered_counter_clockwise() {
-        let text = PAPER_TOML.replace("gate = [[0.0, 0.0], [1.0, 0.0]]", "gate = [[1.0, 0.0], [0.0, 0.0]]");
+        let text = PAPER_TOML.replace(
+            "gate = [[0.0, 0.0], [1.0, 0.0]]",
+            "gate = [[1.0, 0.0], [0.0, 0.0]]",
+        );
         let s = Scenario::from_toml(&text).expect("valid");
         assert_eq!(s.gate, [[0.0, 0.0], [1.0, 0.0]]);
     }

@@ -12,7 +12,9 @@ use crate::{MEMORY_BYTES, N_BEAMS, N_ROBOTS};
 
 /// Physical parameters every robot shares, and the control step.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, serde::Serialize, serde::Deserialize)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, serde::Serialize, serde::Deserialize,
+)]
 #[type_name("pegsim::RobotParams")]
 pub struct RobotParams {
     /// Body radius r in metres.

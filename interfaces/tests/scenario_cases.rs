@@ -34,7 +34,6 @@ const VALIDATED_FIELDS: &[&str] = &[
     "evader.start",
 ];
 
-
 /// Cases that must exist by name (so that deleting one is noticed, not just a drop in count).
 const REQUIRED_INVALID: &[&str] = &[
     "not_convex",
@@ -289,9 +288,7 @@ fn check_invalid(path: &Path) -> Vec<String> {
 #[test]
 fn every_invalid_file_is_refused_with_its_expected_message() {
     let files = case_files("invalid");
-    let checked: Vec<&PathBuf> = files
-        .iter()
-        .collect();
+    let checked: Vec<&PathBuf> = files.iter().collect();
     assert!(
         checked.len() >= MIN_INVALID_CASES,
         "only {} invalid cases in {}; expected at least {MIN_INVALID_CASES}",

@@ -8,6 +8,8 @@
 #![warn(missing_docs)]
 #![forbid(unsafe_code)]
 
+pub mod ipc;
+
 use pegsim_interfaces::{TeamMessage, TeamState, N_PURSUERS, PROTOCOL_VERSION};
 
 /// Why a message was not relayed.
@@ -46,12 +48,17 @@ impl Default for Coordinator {
 impl Coordinator {
     /// All three pursuers alive.
     pub fn new() -> Coordinator {
-        Coordinator { alive: [true; N_PURSUERS] }
+        Coordinator {
+            alive: [true; N_PURSUERS],
+        }
     }
 
     /// Mark pursuer `pursuer` (1..=3) alive or lost; out-of-range numbers are ignored.
     pub fn set_alive(&mut self, pursuer: u8, alive: bool) {
-        if let Some(slot) = (pursuer as usize).checked_sub(1).and_then(|i| self.alive.get_mut(i)) {
+        if let Some(slot) = (pursuer as usize)
+            .checked_sub(1)
+            .and_then(|i| self.alive.get_mut(i))
+        {
             *slot = alive;
         }
     }
@@ -67,10 +74,16 @@ impl Coordinator {
             return Err(Refusal::Version(msg.version));
         }
         if msg.from != slot {
-            return Err(Refusal::WrongSender { slot, from: msg.from });
+            return Err(Refusal::WrongSender {
+                slot,
+                from: msg.from,
+            });
         }
         if msg.tick != tick {
-            return Err(Refusal::WrongTick { expected: tick, found: msg.tick });
+            return Err(Refusal::WrongTick {
+                expected: tick,
+                found: msg.tick,
+            });
         }
         Ok(())
     }
@@ -105,7 +118,11 @@ mod tests {
     use super::*;
 
     fn msg(from: u8, tick: u64) -> TeamMessage {
-        TeamMessage { from, tick, ..TeamMessage::default() }
+        TeamMessage {
+            from,
+            tick,
+            ..TeamMessage::default()
+        }
     }
 
     #[test]

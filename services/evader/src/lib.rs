@@ -62,13 +62,18 @@ pub fn avoidance_heading(evader: Vec2, pursuers: &[(Vec2, f64)]) -> Option<f64> 
         [] => None,
         [(_, heading)] => Some(*heading),
         _ => {
-            let mut bearings: Vec<f64> = pursuers.iter().map(|(p, _)| angle_of(p - evader)).collect();
+            let mut bearings: Vec<f64> =
+                pursuers.iter().map(|(p, _)| angle_of(p - evader)).collect();
             bearings.sort_by(f64::total_cmp);
             let n = bearings.len();
             let mut best = (f64::NEG_INFINITY, 0.0);
             for i in 0..n {
                 let from = bearings[i];
-                let to = if i + 1 < n { bearings[i + 1] } else { bearings[0] + std::f64::consts::TAU };
+                let to = if i + 1 < n {
+                    bearings[i + 1]
+                } else {
+                    bearings[0] + std::f64::consts::TAU
+                };
                 let gap = to - from;
                 if gap > best.0 {
                     best = (gap, from + gap / 2.0);
@@ -102,7 +107,11 @@ pub fn wanted_velocity(obs: &Observation, memory: &mut EvaderMemory) -> (Vec2, C
         if outward.norm() > 0.0 && outward.dot(&(target - here)) < 0.0 {
             outward = -outward;
         }
-        let outward = if outward.norm() > 0.0 { outward.normalize() } else { Vec2::zeros() };
+        let outward = if outward.norm() > 0.0 {
+            outward.normalize()
+        } else {
+            Vec2::zeros()
+        };
         let aim = target + outward * params.radius * 2.0;
         memory.following_wall = false;
         let to_aim = aim - here;
@@ -126,7 +135,10 @@ pub fn wanted_velocity(obs: &Observation, memory: &mut EvaderMemory) -> (Vec2, C
             return (bounded.normalize() * speed, Case::Avoid);
         }
         // Pinned at a wall: run along it, away from the nearest pursuer (rule 4).
-        if let Some(wall) = walls.iter().min_by(|a, b| a.distance(here).total_cmp(&b.distance(here))) {
+        if let Some(wall) = walls
+            .iter()
+            .min_by(|a, b| a.distance(here).total_cmp(&b.distance(here)))
+        {
             let n = v2(wall.normal);
             let tangent = Vec2::new(-n.y, n.x);
             let nearest = pursuers
@@ -134,7 +146,11 @@ pub fn wanted_velocity(obs: &Observation, memory: &mut EvaderMemory) -> (Vec2, C
                 .min_by(|a, b| (a.0 - here).norm().total_cmp(&(b.0 - here).norm()))
                 .map(|p| p.0)
                 .unwrap_or(here);
-            let t = if tangent.dot(&(here - nearest)) >= 0.0 { tangent } else { -tangent };
+            let t = if tangent.dot(&(here - nearest)) >= 0.0 {
+                tangent
+            } else {
+                -tangent
+            };
             return (t * speed, Case::Avoid);
         }
         return (wanted, Case::Avoid);
@@ -156,7 +172,11 @@ pub fn wanted_velocity(obs: &Observation, memory: &mut EvaderMemory) -> (Vec2, C
             if dist > 1e-9 {
                 let n = away / dist;
                 // side +1: the wall on the left, i.e. clockwise round the room.
-                let tangent = if memory.side >= 0 { Vec2::new(-n.y, n.x) } else { Vec2::new(n.y, -n.x) };
+                let tangent = if memory.side >= 0 {
+                    Vec2::new(-n.y, n.x)
+                } else {
+                    Vec2::new(n.y, -n.x)
+                };
                 let correction = ((STANDOFF * d - dist) * 2.0).clamp(-1.0, 1.0);
                 let wanted = (tangent + n * correction).normalize() * speed;
                 return (bound_velocity(wanted, here, &walls, margin), Case::Boundary);
@@ -208,18 +228,20 @@ mod tests {
     fn two_pursuers_flee_along_the_largest_gap_bisector() {
         // Pursuers east and north: the largest gap runs from north round to east (270°), its
         // bisector points south-west.
-        let h = avoidance_heading(Vec2::zeros(), &[(Vec2::new(1.0, 0.0), 0.0), (Vec2::new(0.0, 1.0), 0.0)])
-            .expect("a heading");
-        assert!((wrap_angle(h - (-3.0 * std::f64::consts::FRAC_PI_4))).abs() < 1e-12, "got {h}");
+        let h = avoidance_heading(
+            Vec2::zeros(),
+            &[(Vec2::new(1.0, 0.0), 0.0), (Vec2::new(0.0, 1.0), 0.0)],
+        )
+        .expect("a heading");
+        assert!(
+            (wrap_angle(h - (-3.0 * std::f64::consts::FRAC_PI_4))).abs() < 1e-12,
+            "got {h}"
+        );
     }
 
     #[test]
     fn three_pursuers_surrounding_leave_through_the_widest_opening() {
-        let ps = [
-            (unit(0.0), 0.0),
-            (unit(1.0), 0.0),
-            (unit(2.0), 0.0),
-        ];
+        let ps = [(unit(0.0), 0.0), (unit(1.0), 0.0), (unit(2.0), 0.0)];
         let h = avoidance_heading(Vec2::zeros(), &ps).expect("a heading");
         // Gaps: 1, 1, 2π−2; widest from 2 round to 2π, bisector 2 + (2π−2)/2 = π + 1.
         assert!((wrap_angle(h - (std::f64::consts::PI + 1.0))).abs() < 1e-12);

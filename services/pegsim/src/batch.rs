@@ -27,7 +27,10 @@ pub const BATCH_FORMAT: u32 = 1;
 
 /// The seed of game `index` of a batch seeded `seed` (splitmix64 of the pair).
 pub fn game_seed(seed: u64, index: u64) -> u64 {
-    pegsim_world::agent_seed(seed.wrapping_add(0x6a09_e667_f3bc_c909u64.wrapping_mul(index)), 7)
+    pegsim_world::agent_seed(
+        seed.wrapping_add(0x6a09_e667_f3bc_c909u64.wrapping_mul(index)),
+        7,
+    )
 }
 
 /// Shard K of N (1-based K), as given on the command line `K/N`.
@@ -42,9 +45,17 @@ pub struct Shard {
 impl std::str::FromStr for Shard {
     type Err = String;
     fn from_str(s: &str) -> Result<Shard, String> {
-        let (k, n) = s.split_once('/').ok_or_else(|| format!("shard must be K/N, got {s:?}"))?;
-        let index: u32 = k.trim().parse().map_err(|_| format!("shard K must be a number, got {k:?}"))?;
-        let count: u32 = n.trim().parse().map_err(|_| format!("shard N must be a number, got {n:?}"))?;
+        let (k, n) = s
+            .split_once('/')
+            .ok_or_else(|| format!("shard must be K/N, got {s:?}"))?;
+        let index: u32 = k
+            .trim()
+            .parse()
+            .map_err(|_| format!("shard K must be a number, got {k:?}"))?;
+        let count: u32 = n
+            .trim()
+            .parse()
+            .map_err(|_| format!("shard N must be a number, got {n:?}"))?;
         if count == 0 || index == 0 || index > count {
             return Err(format!("shard must have 1 ≤ K ≤ N, got {index}/{count}"));
         }
@@ -111,15 +122,30 @@ impl BatchSummary {
     /// The summary of `rows` (taken in (sweep, index) order).
     pub fn of(spec: &BatchSpec, rows: &[GameRow]) -> BatchSummary {
         let mut rows: Vec<&GameRow> = rows.iter().collect();
-        rows.sort_by(|a, b| a.summary.sweep.cmp(&b.summary.sweep).then(a.index.cmp(&b.index)));
+        rows.sort_by(|a, b| {
+            a.summary
+                .sweep
+                .cmp(&b.summary.sweep)
+                .then(a.index.cmp(&b.index))
+        });
         let games = || rows.iter().map(|r| &r.summary);
         let mut by_condition = std::collections::BTreeMap::new();
-        for (key, want) in [("held", Some(true)), ("not_held", Some(false)), ("never_detected", None)] {
-            by_condition.insert(key.to_string(), Stats::of(games().filter(|g| g.sufficient_condition == want)));
+        for (key, want) in [
+            ("held", Some(true)),
+            ("not_held", Some(false)),
+            ("never_detected", None),
+        ] {
+            by_condition.insert(
+                key.to_string(),
+                Stats::of(games().filter(|g| g.sufficient_condition == want)),
+            );
         }
         let mut by_sweep = std::collections::BTreeMap::new();
         for sweep in &spec.sweeps {
-            by_sweep.insert(sweep.as_str().to_string(), Stats::of(games().filter(|g| g.sweep == sweep.as_str())));
+            by_sweep.insert(
+                sweep.as_str().to_string(),
+                Stats::of(games().filter(|g| g.sweep == sweep.as_str())),
+            );
         }
         BatchSummary {
             scenario: spec.scenario.clone(),
@@ -134,7 +160,9 @@ impl BatchSummary {
     pub fn human(&self) -> String {
         fn line(name: &str, s: &Stats) -> String {
             let f = |v: Option<f64>| v.map_or("-".to_string(), |x| format!("{x:.2}"));
-            let ci = s.capture_rate_ci95.map_or("-".into(), |[lo, hi]| format!("[{:.3}, {:.3}]", lo, hi));
+            let ci = s
+                .capture_rate_ci95
+                .map_or("-".into(), |[lo, hi]| format!("[{:.3}, {:.3}]", lo, hi));
             format!(
                 "{name:<16} {:>6} {:>8} {:>7} {:>7} {:>7} {:<16} {:>6} {:>6} {:>6}\n",
                 s.runs,
@@ -151,7 +179,16 @@ impl BatchSummary {
         let mut out = format!("batch of scenario {} (seed {})\n", self.scenario, self.seed);
         out += &format!(
             "{:<16} {:>6} {:>8} {:>7} {:>7} {:>7} {:<16} {:>6} {:>6} {:>6}\n",
-            "", "runs", "captured", "escaped", "timeout", "rate", "95% CI", "it min", "it med", "it max"
+            "",
+            "runs",
+            "captured",
+            "escaped",
+            "timeout",
+            "rate",
+            "95% CI",
+            "it min",
+            "it med",
+            "it max"
         );
         out += &line("all", &self.all);
         for (k, s) in &self.by_sweep {
@@ -192,14 +229,21 @@ pub enum BatchError {
 }
 
 fn io_err(path: &Path, e: impl std::fmt::Display) -> BatchError {
-    BatchError::Io { path: path.display().to_string(), reason: e.to_string() }
+    BatchError::Io {
+        path: path.display().to_string(),
+        reason: e.to_string(),
+    }
 }
 
 /// The (sweep, index) pairs a spec asks for, in order.
 fn jobs(spec: &BatchSpec) -> Vec<(SweepKind, u64)> {
     spec.sweeps
         .iter()
-        .flat_map(|&s| (0..spec.runs).filter(|&i| spec.shard.owns(i)).map(move |i| (s, i)))
+        .flat_map(|&s| {
+            (0..spec.runs)
+                .filter(|&i| spec.shard.owns(i))
+                .map(move |i| (s, i))
+        })
         .collect()
 }
 
@@ -215,19 +259,26 @@ pub fn run(
     let work = jobs(spec);
     let next = AtomicUsize::new(0);
     let done = AtomicUsize::new(0);
-    let results: Mutex<Vec<Result<GameRow, BatchError>>> = Mutex::new(Vec::with_capacity(work.len()));
+    let results: Mutex<Vec<Result<GameRow, BatchError>>> =
+        Mutex::new(Vec::with_capacity(work.len()));
     std::thread::scope(|scope| {
         for _ in 0..threads.max(1) {
             scope.spawn(|| loop {
                 let k = next.fetch_add(1, Ordering::Relaxed);
-                let Some(&(sweep, index)) = work.get(k) else { break };
+                let Some(&(sweep, index)) = work.get(k) else {
+                    break;
+                };
                 let mut s = scenario.clone();
                 s.sweep = sweep;
                 s.source.pursuers.sweep = sweep;
                 let seed = game_seed(spec.seed, index);
                 let row = simulate(s, seed, &mut ())
                     .map(|summary| GameRow { index, summary })
-                    .map_err(|source| BatchError::Game { index, seed, source });
+                    .map_err(|source| BatchError::Game {
+                        index,
+                        seed,
+                        source,
+                    });
                 if let (Ok(r), Some(w)) = (&row, partial) {
                     if let (Ok(line), Ok(mut w)) = (serde_json::to_string(r), w.lock()) {
                         let _ = writeln!(w, "{line}");
@@ -240,8 +291,17 @@ pub fn run(
             });
         }
     });
-    let mut rows = results.into_inner().map_err(|_| BatchError::Merge("a worker panicked".into()))?.into_iter().collect::<Result<Vec<_>, _>>()?;
-    rows.sort_by(|a, b| a.summary.sweep.cmp(&b.summary.sweep).then(a.index.cmp(&b.index)));
+    let mut rows = results
+        .into_inner()
+        .map_err(|_| BatchError::Merge("a worker panicked".into()))?
+        .into_iter()
+        .collect::<Result<Vec<_>, _>>()?;
+    rows.sort_by(|a, b| {
+        a.summary
+            .sweep
+            .cmp(&b.summary.sweep)
+            .then(a.index.cmp(&b.index))
+    });
     Ok(rows)
 }
 
@@ -267,7 +327,8 @@ fn csv_row(r: &GameRow) -> String {
         g.distances_m.pursuers[0],
         g.distances_m.pursuers[1],
         g.distances_m.pursuers[2],
-        g.sufficient_condition.map_or(String::new(), |b| b.to_string()),
+        g.sufficient_condition
+            .map_or(String::new(), |b| b.to_string()),
         g.ticks,
         g.trajectory_hash,
         g.evader_start[0],
@@ -283,7 +344,12 @@ fn write_atomic(path: &Path, text: &str) -> Result<(), BatchError> {
 }
 
 /// Write a finished batch into `dir` (each file replaced whole).
-pub fn write_outputs(dir: &Path, spec: &BatchSpec, rows: &[GameRow], summary: &BatchSummary) -> Result<(), BatchError> {
+pub fn write_outputs(
+    dir: &Path,
+    spec: &BatchSpec,
+    rows: &[GameRow],
+    summary: &BatchSummary,
+) -> Result<(), BatchError> {
     std::fs::create_dir_all(dir).map_err(|e| io_err(dir, e))?;
     let mut jsonl = String::new();
     let mut csv = format!("{CSV_COLUMNS}\n");
@@ -316,33 +382,57 @@ pub fn read_shard(dir: &Path) -> Result<(BatchSpec, Vec<GameRow>), BatchError> {
     let partial = dir.join("games.jsonl.partial");
     if !spec_path.exists() {
         if partial.exists() {
-            let n = std::fs::read_to_string(&partial).map(|t| t.lines().count()).unwrap_or(0);
+            let n = std::fs::read_to_string(&partial)
+                .map(|t| t.lines().count())
+                .unwrap_or(0);
             return Err(BatchError::Merge(format!(
                 "{} is unfinished: the batch was stopped after {n} games (games.jsonl.partial) — re-run it",
                 dir.display()
             )));
         }
-        return Err(BatchError::Merge(format!("{} holds no batch (no batch.json)", dir.display())));
+        return Err(BatchError::Merge(format!(
+            "{} holds no batch (no batch.json)",
+            dir.display()
+        )));
     }
     let text = std::fs::read_to_string(&spec_path).map_err(|e| io_err(&spec_path, e))?;
-    let spec: BatchSpec = serde_json::from_str(&text).map_err(|e| io_err(&spec_path, format!("not a batch spec: {e}")))?;
+    let spec: BatchSpec = serde_json::from_str(&text)
+        .map_err(|e| io_err(&spec_path, format!("not a batch spec: {e}")))?;
     if spec.format != BATCH_FORMAT {
-        return Err(io_err(&spec_path, format!("batch format {} (this build reads {BATCH_FORMAT})", spec.format)));
+        return Err(io_err(
+            &spec_path,
+            format!(
+                "batch format {} (this build reads {BATCH_FORMAT})",
+                spec.format
+            ),
+        ));
     }
     let rows_path = dir.join("games.jsonl");
     let text = std::fs::read_to_string(&rows_path).map_err(|e| io_err(&rows_path, e))?;
     let mut rows = Vec::new();
     for (n, line) in text.lines().enumerate() {
-        let row: GameRow = serde_json::from_str(line).map_err(|e| io_err(&rows_path, format!("line {}: {e}", n + 1)))?;
+        let row: GameRow = serde_json::from_str(line)
+            .map_err(|e| io_err(&rows_path, format!("line {}: {e}", n + 1)))?;
         rows.push(row);
     }
     let expected = jobs(&spec);
-    let mut got: Vec<(String, u64)> = rows.iter().map(|r| (r.summary.sweep.clone(), r.index)).collect();
+    let mut got: Vec<(String, u64)> = rows
+        .iter()
+        .map(|r| (r.summary.sweep.clone(), r.index))
+        .collect();
     got.sort();
-    let mut want: Vec<(String, u64)> = expected.iter().map(|(s, i)| (s.as_str().to_string(), *i)).collect();
+    let mut want: Vec<(String, u64)> = expected
+        .iter()
+        .map(|(s, i)| (s.as_str().to_string(), *i))
+        .collect();
     want.sort();
     if got != want {
-        let missing: Vec<String> = want.iter().filter(|w| !got.contains(w)).take(5).map(|(s, i)| format!("{s}#{i}")).collect();
+        let missing: Vec<String> = want
+            .iter()
+            .filter(|w| !got.contains(w))
+            .take(5)
+            .map(|(s, i)| format!("{s}#{i}"))
+            .collect();
         return Err(BatchError::Merge(format!(
             "{}: {} rows where the shard needs {} (missing e.g. {:?}; extra or duplicate rows otherwise)",
             rows_path.display(),
@@ -353,7 +443,12 @@ pub fn read_shard(dir: &Path) -> Result<(BatchSpec, Vec<GameRow>), BatchError> {
     }
     for r in &rows {
         if r.summary.seed != game_seed(spec.seed, r.index) {
-            return Err(BatchError::Merge(format!("{}: game {} has seed {}, not the batch's", rows_path.display(), r.index, r.summary.seed)));
+            return Err(BatchError::Merge(format!(
+                "{}: game {} has seed {}, not the batch's",
+                rows_path.display(),
+                r.index,
+                r.summary.seed
+            )));
         }
     }
     Ok((spec, rows))
@@ -385,13 +480,24 @@ pub fn merge(dirs: &[PathBuf]) -> Result<(BatchSpec, Vec<GameRow>), BatchError> 
         }
         let slot = &mut seen[spec.shard.index as usize - 1];
         if *slot {
-            return Err(BatchError::Merge(format!("shard {}/{count} given twice", spec.shard.index)));
+            return Err(BatchError::Merge(format!(
+                "shard {}/{count} given twice",
+                spec.shard.index
+            )));
         }
         *slot = true;
     }
-    let missing: Vec<String> = seen.iter().enumerate().filter(|(_, s)| !**s).map(|(i, _)| format!("{}/{count}", i + 1)).collect();
+    let missing: Vec<String> = seen
+        .iter()
+        .enumerate()
+        .filter(|(_, s)| !**s)
+        .map(|(i, _)| format!("{}/{count}", i + 1))
+        .collect();
     if !missing.is_empty() {
-        return Err(BatchError::Merge(format!("shards missing: {}", missing.join(", "))));
+        return Err(BatchError::Merge(format!(
+            "shards missing: {}",
+            missing.join(", ")
+        )));
     }
     let mut spec = first.clone();
     spec.shard = Shard::WHOLE;

@@ -8,7 +8,9 @@ use std::convert::Infallible;
 
 use pegsim_coordinator::Coordinator;
 use pegsim_interfaces::scenario::Scenario;
-use pegsim_interfaces::{GroundTruth, Observation, TeamMessage, TeamState, WheelCommand, N_PURSUERS, N_ROBOTS};
+use pegsim_interfaces::{
+    GroundTruth, Observation, TeamMessage, TeamState, WheelCommand, N_PURSUERS, N_ROBOTS,
+};
 use pegsim_world::recording::{Header, RecordingError};
 use pegsim_world::service::{self, FrameSink, LoopError, WorldLink};
 use pegsim_world::{Frame, GameSummary, World, WorldError};
@@ -54,7 +56,11 @@ pub struct InMemoryTransport {
 impl WorldLink for InMemoryTransport {
     type Error = Infallible;
 
-    fn publish(&mut self, observations: &[Observation; N_ROBOTS], truth: &GroundTruth) -> Result<(), Infallible> {
+    fn publish(
+        &mut self,
+        observations: &[Observation; N_ROBOTS],
+        truth: &GroundTruth,
+    ) -> Result<(), Infallible> {
         self.observations = observations.to_vec();
         self.truth = *truth;
         Ok(())
@@ -102,7 +108,11 @@ pub fn play(scenario: Scenario, seed: u64, sink: &mut dyn FrameSink) -> Result<W
 }
 
 /// Play a game and summarise it.
-pub fn simulate(scenario: Scenario, seed: u64, sink: &mut dyn FrameSink) -> Result<GameSummary, GameError> {
+pub fn simulate(
+    scenario: Scenario,
+    seed: u64,
+    sink: &mut dyn FrameSink,
+) -> Result<GameSummary, GameError> {
     let world = play(scenario, seed, sink)?;
     Ok(GameSummary::from_world(&world, "in-process"))
 }

@@ -9,6 +9,7 @@
 pub mod batch;
 pub mod export;
 pub mod inproc;
+pub mod launcher;
 pub mod plot;
 pub mod stats;
 

@@ -13,7 +13,11 @@ use pegsim_interfaces::scenario::{Scenario, ScenarioError};
 use pegsim_world::recording::{read_file, Recorder};
 
 #[derive(Parser, Debug)]
-#[command(name = "pegsim", version, about = "Multi-robot pursuit-evasion simulator (three pursuers, one evader)")]
+#[command(
+    name = "pegsim",
+    version,
+    about = "Multi-robot pursuit-evasion simulator (three pursuers, one evader)"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -35,6 +39,40 @@ enum Command {
         /// Write the recording to this file (refused if it exists).
         #[arg(long)]
         record: Option<PathBuf>,
+        /// Print one JSON object instead of the human summary.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Play one game with one process per robot over iceoryx2 (world, coordinator, three
+    /// pursuers, evader) and print its summary.
+    Run {
+        /// `paper` (built in) or a scenario TOML file.
+        #[arg(long, default_value = "paper")]
+        scenario: String,
+        /// Game seed.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Override the scenario's sweep.
+        #[arg(long, value_enum)]
+        sweep: Option<SweepArg>,
+        /// Run id (service names start with pegsim/<run-id>/); default: a fresh one.
+        #[arg(long)]
+        run_id: Option<String>,
+        /// How long the world waits for a tick's commands, ms.
+        #[arg(long, default_value_t = 5000)]
+        deadline_ms: u64,
+        /// Wait strategy of every process: block, spin-then-block, spin-then-block:<µs>.
+        #[arg(long, default_value = "block")]
+        wait: pegsim_transport::WaitStrategy,
+        /// Write the recording to this file (refused if it exists).
+        #[arg(long)]
+        record: Option<PathBuf>,
+        /// Pace ticks to the wall clock (for `pegsim watch`).
+        #[arg(long)]
+        realtime: bool,
+        /// With --realtime: game seconds per wall second.
+        #[arg(long, default_value_t = 1.0)]
+        speed: f64,
         /// Print one JSON object instead of the human summary.
         #[arg(long)]
         json: bool,
@@ -136,7 +174,8 @@ enum FormatArg {
 struct UsageError(String);
 
 fn load_scenario(name: &str, sweep: Option<SweepArg>) -> anyhow::Result<Scenario> {
-    let mut scenario = Scenario::resolve(name).map_err(|e: ScenarioError| UsageError(e.to_string()))?;
+    let mut scenario =
+        Scenario::resolve(name).map_err(|e: ScenarioError| UsageError(e.to_string()))?;
     if let Some(s) = sweep {
         scenario.sweep = match s {
             SweepArg::Default => pegsim_interfaces::scenario::SweepKind::Default,
@@ -149,7 +188,13 @@ fn load_scenario(name: &str, sweep: Option<SweepArg>) -> anyhow::Result<Scenario
 
 fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
-        Command::Sim { scenario, seed, sweep, record, json } => {
+        Command::Sim {
+            scenario,
+            seed,
+            sweep,
+            record,
+            json,
+        } => {
             let scenario = load_scenario(&scenario, sweep)?;
             let summary = match record {
                 Some(path) => {
@@ -167,6 +212,78 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 print!("{}", summary.human());
             }
         }
+        Command::Run {
+            scenario,
+            seed,
+            sweep,
+            run_id,
+            deadline_ms,
+            wait,
+            record,
+            realtime,
+            speed,
+            json,
+        } => {
+            // Validate here, so that bad input is refused before any process starts.
+            load_scenario(&scenario, sweep)?;
+            if let Some(path) = &record {
+                if path.exists() {
+                    return Err(UsageError(format!(
+                        "{} exists; the recording is never overwritten",
+                        path.display()
+                    ))
+                    .into());
+                }
+            }
+            if !(speed.is_finite() && speed > 0.0) {
+                return Err(
+                    UsageError(format!("--speed must be a positive number, got {speed}")).into(),
+                );
+            }
+            let run_id = run_id.unwrap_or_else(pegsim::launcher::fresh_run_id);
+            if !pegsim_interfaces::names::valid_run_id(&run_id) {
+                return Err(UsageError(format!(
+                    "run id {run_id:?} must be 1-64 letters, digits, '-' or '_'"
+                ))
+                .into());
+            }
+            let cfg = pegsim::launcher::RunConfig {
+                run_id,
+                scenario,
+                seed,
+                sweep: sweep.map(|s| {
+                    if s == SweepArg::Paper {
+                        "paper".to_string()
+                    } else {
+                        "default".to_string()
+                    }
+                }),
+                record,
+                deadline_ms,
+                wait: wait.to_string(),
+                realtime,
+                speed,
+                limit: std::time::Duration::from_secs(3600),
+            };
+            let (value, processes) = pegsim::launcher::run(&cfg)?;
+            if json {
+                println!("{value}");
+            } else {
+                let summary: pegsim_world::GameSummary = serde_json::from_value(value.clone())?;
+                print!("{}", summary.human());
+                if let Some(t) = value.get("tick_wall_us") {
+                    println!(
+                        "  wall time per tick: median {} µs, p99 {} µs over {} ticks",
+                        t["median"], t["p99"], t["n"]
+                    );
+                }
+                let list: Vec<String> = processes
+                    .iter()
+                    .map(|p| format!("{} {}", p.role, p.pid))
+                    .collect();
+                println!("  run {}: {}", cfg.run_id, list.join(", "));
+            }
+        }
         Command::Batch(args) => batch(args)?,
         Command::Export { file, format, out } => {
             let recording = read_file(&file).map_err(|e| UsageError(e.to_string()))?;
@@ -176,7 +293,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             };
             match out {
                 Some(path) => {
-                    let f = std::fs::File::create(&path).with_context(|| format!("creating {}", path.display()))?;
+                    let f = std::fs::File::create(&path)
+                        .with_context(|| format!("creating {}", path.display()))?;
                     export(&recording, format, &mut std::io::BufWriter::new(f))?;
                 }
                 // A reader that stops early (`| head`) is not a failure.
@@ -188,7 +306,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         }
         Command::Plot { file, out } => {
             let recording = read_file(&file).map_err(|e| UsageError(e.to_string()))?;
-            let svg = pegsim::plot::trajectories_svg(&recording).map_err(|e| UsageError(e.to_string()))?;
+            let svg = pegsim::plot::trajectories_svg(&recording)
+                .map_err(|e| UsageError(e.to_string()))?;
             std::fs::write(&out, svg).with_context(|| format!("writing {}", out.display()))?;
         }
     }
@@ -233,21 +352,26 @@ fn batch(args: BatchArgs) -> anyhow::Result<()> {
         sweeps,
         shard: args.shard.unwrap_or(Shard::WHOLE),
     };
-    let threads = args.jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let threads = args
+        .jobs
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
     let partial = match &args.out {
         Some(dir) => {
             std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
             // A directory being rewritten is not a finished batch until the end.
             let _ = std::fs::remove_file(dir.join("batch.json"));
             let path = dir.join("games.jsonl.partial");
-            let f = std::fs::File::create(&path).with_context(|| format!("creating {}", path.display()))?;
-            Some(std::sync::Mutex::new(Box::new(std::io::LineWriter::new(f)) as Box<dyn std::io::Write + Send>))
+            let f = std::fs::File::create(&path)
+                .with_context(|| format!("creating {}", path.display()))?;
+            Some(std::sync::Mutex::new(
+                Box::new(std::io::LineWriter::new(f)) as Box<dyn std::io::Write + Send>
+            ))
         }
         None => None,
     };
     let show = std::io::stdout().is_terminal();
     let progress = |done: usize, total: usize| {
-        if show && (done % 10 == 0 || done == total) {
+        if show && (done.is_multiple_of(10) || done == total) {
             eprint!("\r  {done}/{total} games");
             if done == total {
                 eprintln!();

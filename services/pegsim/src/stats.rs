@@ -111,10 +111,18 @@ impl Stats {
         let runs = games.len();
         let captured = count("captured");
         let interception: Vec<f64> = games.iter().filter_map(|g| g.interception_time_s).collect();
-        let game_time: Vec<f64> = games.iter().filter(|g| g.outcome == "captured").map(|g| g.game_time_s).collect();
-        let detected: Vec<&&GameSummary> = games.iter().filter(|g| g.detection_time_s.is_some()).collect();
+        let game_time: Vec<f64> = games
+            .iter()
+            .filter(|g| g.outcome == "captured")
+            .map(|g| g.game_time_s)
+            .collect();
+        let detected: Vec<&&GameSummary> = games
+            .iter()
+            .filter(|g| g.detection_time_s.is_some())
+            .collect();
         let mean = |f: &dyn Fn(&GameSummary) -> f64| {
-            (!detected.is_empty()).then(|| detected.iter().map(|g| f(g)).sum::<f64>() / detected.len() as f64)
+            (!detected.is_empty())
+                .then(|| detected.iter().map(|g| f(g)).sum::<f64>() / detected.len() as f64)
         };
         Stats {
             runs,
@@ -148,14 +156,20 @@ mod tests {
         assert_eq!(quantile(&v, 0.1), Some(1.4));
         assert_eq!(quantile(&[], 0.5), None);
         let s = Spread::of(&[3.0, 1.0, 2.0]);
-        assert_eq!((s.min, s.median, s.max, s.mean), (Some(1.0), Some(2.0), Some(3.0), Some(2.0)));
+        assert_eq!(
+            (s.min, s.median, s.max, s.mean),
+            (Some(1.0), Some(2.0), Some(3.0), Some(2.0))
+        );
     }
 
     #[test]
     fn wilson_interval_matches_a_hand_computation() {
         // 95 of 100: centre (0.95 + 1.92/100)/(1.0384) ≈ 0.9334, half ≈ 0.0447.
         let [lo, hi] = wilson95(95, 100).expect("interval");
-        assert!((lo - 0.8883).abs() < 1e-3 && (hi - 0.9785).abs() < 1e-3, "{lo} {hi}");
+        assert!(
+            (lo - 0.8883).abs() < 1e-3 && (hi - 0.9785).abs() < 1e-3,
+            "{lo} {hi}"
+        );
         let [lo, hi] = wilson95(0, 10).expect("interval");
         assert_eq!(lo, 0.0);
         assert!(hi > 0.2 && hi < 0.35);

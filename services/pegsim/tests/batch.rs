@@ -65,7 +65,10 @@ fn same_call_same_summary_and_shards_merge_to_the_whole() {
     let (spec, merged_rows) = batch::merge(&[b.clone(), a.clone()]).expect("merge");
     let merged = BatchSummary::of(&spec, &merged_rows);
     assert_eq!(merged, whole);
-    assert_eq!(serde_json::to_string(&merged).expect("json"), serde_json::to_string(&whole).expect("json"));
+    assert_eq!(
+        serde_json::to_string(&merged).expect("json"),
+        serde_json::to_string(&whole).expect("json")
+    );
 }
 
 #[test]
@@ -93,7 +96,11 @@ fn merge_refuses_missing_duplicate_foreign_and_unfinished_shards() {
     assert!(e.contains("rows where the shard needs"), "{e}");
 
     // A garbled line.
-    std::fs::write(torn.join("games.jsonl"), text.replacen("\"outcome\"", "\"outc", 1)).expect("write");
+    std::fs::write(
+        torn.join("games.jsonl"),
+        text.replacen("\"outcome\"", "\"outc", 1),
+    )
+    .expect("write");
     assert!(err(&[a.clone(), torn.clone()]).contains("line 1"));
 
     // A batch killed half-way: only the partial file is there.
@@ -108,7 +115,8 @@ fn merge_refuses_missing_duplicate_foreign_and_unfinished_shards() {
     let mut foreign = spec(Shard { index: 2, count: 2 });
     foreign.seed = 6;
     let rows = batch::run(&foreign, &Scenario::paper(), 2, &|_, _| {}, None).expect("batch");
-    batch::write_outputs(&other, &foreign, &rows, &BatchSummary::of(&foreign, &rows)).expect("write");
+    batch::write_outputs(&other, &foreign, &rows, &BatchSummary::of(&foreign, &rows))
+        .expect("write");
     assert!(err(&[a, other]).contains("another batch"));
 }
 

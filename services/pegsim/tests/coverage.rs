@@ -9,7 +9,9 @@
 
 use pegsim_coordinator::Coordinator;
 use pegsim_interfaces::scenario::{FixedStart, Scenario, StartSpec};
-use pegsim_interfaces::{AgentId, Outcome, SeenRobot, TeamState, WheelCommand, N_PURSUERS, N_ROBOTS, PROTOCOL_VERSION};
+use pegsim_interfaces::{
+    AgentId, Outcome, SeenRobot, TeamState, WheelCommand, N_PURSUERS, N_ROBOTS, PROTOCOL_VERSION,
+};
 use pegsim_world::World;
 
 const GRID: f64 = 0.25;
@@ -27,7 +29,12 @@ fn play_still(scenario: Scenario, hide: bool) -> (World, Vec<[f64; 2]>) {
     let mut trail = Vec::new();
     while world.outcome() == Outcome::Running {
         let mut commands: [Option<WheelCommand>; N_ROBOTS] = [None; N_ROBOTS];
-        commands[0] = Some(WheelCommand { version: PROTOCOL_VERSION, agent: 0, tick: world.tick(), ..WheelCommand::default() });
+        commands[0] = Some(WheelCommand {
+            version: PROTOCOL_VERSION,
+            agent: 0,
+            tick: world.tick(),
+            ..WheelCommand::default()
+        });
         let mut up = [None; N_PURSUERS];
         for p in 1..=N_PURSUERS {
             let mut obs = world.observe(AgentId::Pursuer(p as u8));
@@ -40,7 +47,10 @@ fn play_still(scenario: Scenario, hide: bool) -> (World, Vec<[f64; 2]>) {
             }
             trail.push(obs.pose.position());
             let (cmd, msg) = pegsim_pursuer::decide(&obs, &team);
-            assert!(!hide || cmd.phase == pegsim_interfaces::Phase::Sweep.code(), "a hidden evader was detected");
+            assert!(
+                !hide || cmd.phase == pegsim_interfaces::Phase::Sweep.code(),
+                "a hidden evader was detected"
+            );
             commands[p] = Some(cmd);
             up[p - 1] = Some(msg);
         }
@@ -76,7 +86,11 @@ fn grid(scenario: &Scenario) -> Vec<[f64; 2]> {
 
 fn with_evader_at(scenario: &Scenario, p: [f64; 2]) -> Scenario {
     let mut file = scenario.source.clone();
-    file.evader.start = StartSpec::Fixed(FixedStart { x: p[0], y: p[1], heading: 0.0 });
+    file.evader.start = StartSpec::Fixed(FixedStart {
+        x: p[0],
+        y: p[1],
+        heading: 0.0,
+    });
     Scenario::from_file(file).expect("valid")
 }
 
@@ -97,7 +111,12 @@ fn sweep_trail(name: &str, scenario: &Scenario, points: &[[f64; 2]]) -> Vec<[f64
             .copied()
             .filter(|p| starts.iter().all(|s| (s.x - p[0]).hypot(s.y - p[1]) >= d))
             .max_by(|a, b| {
-                let far = |p: &[f64; 2]| trail.iter().map(|q| (p[0] - q[0]).hypot(p[1] - q[1])).fold(f64::INFINITY, f64::min);
+                let far = |p: &[f64; 2]| {
+                    trail
+                        .iter()
+                        .map(|q| (p[0] - q[0]).hypot(p[1] - q[1]))
+                        .fold(f64::INFINITY, f64::min)
+                };
                 far(a).total_cmp(&far(b))
             })
             .expect("an admissible spot");
@@ -116,7 +135,13 @@ fn check_room(name: &str, text: &str) {
         .copied()
         .filter(|p| !trail.iter().any(|q| (p[0] - q[0]).hypot(p[1] - q[1]) <= d))
         .collect();
-    assert!(missed.is_empty(), "{name}: {} of {} grid points never within D of a pursuer, e.g. {:?}", missed.len(), points.len(), &missed[..missed.len().min(8)]);
+    assert!(
+        missed.is_empty(),
+        "{name}: {} of {} grid points never within D of a pursuer, e.g. {:?}",
+        missed.len(),
+        points.len(),
+        &missed[..missed.len().min(8)]
+    );
 
     // Confirm on real games: a motionless evader at every 17th admissible grid point is detected.
     let starts = pegsim_world::pursuer_starts(&scenario);
@@ -126,7 +151,10 @@ fn check_room(name: &str, text: &str) {
             continue;
         }
         let (world, _) = play_still(with_evader_at(&scenario, *p), false);
-        assert!(world.bookkeeping().detection_tick.is_some(), "{name}: motionless evader at {p:?} not detected");
+        assert!(
+            world.bookkeeping().detection_tick.is_some(),
+            "{name}: motionless evader at {p:?} not detected"
+        );
         played += 1;
     }
     assert!(played >= 3, "{name}: too few confirmation games");
@@ -134,12 +162,18 @@ fn check_room(name: &str, text: &str) {
 
 #[test]
 fn default_sweep_covers_the_paper_room() {
-    check_room("paper", &room("[[0,0],[6.5,0],[6.5,5.5],[0,5.5]]", "[[0,0],[1,0]]"));
+    check_room(
+        "paper",
+        &room("[[0,0],[6.5,0],[6.5,5.5],[0,5.5]]", "[[0,0],[1,0]]"),
+    );
 }
 
 #[test]
 fn default_sweep_covers_a_triangle() {
-    check_room("triangle", &room("[[0,0],[7,0],[3,6]]", "[[2.5,0],[3.5,0]]"));
+    check_room(
+        "triangle",
+        &room("[[0,0],[7,0],[3,6]]", "[[2.5,0],[3.5,0]]"),
+    );
 }
 
 #[test]
@@ -155,11 +189,17 @@ fn default_sweep_covers_a_hexagon() {
         .collect();
     let y = c - r * (std::f64::consts::PI / 3.0).sin();
     let gate = format!("[[{:.12},{y:.12}],[{:.12},{y:.12}]]", c - 0.5, c + 0.5);
-    check_room("hexagon", &room(&format!("[{}]", vertices.join(",")), &gate));
+    check_room(
+        "hexagon",
+        &room(&format!("[{}]", vertices.join(",")), &gate),
+    );
 }
 
 #[test]
 fn default_sweep_covers_a_long_thin_room() {
     // 3 m wide (≤ 6D), 12 m long, the gate on a short edge.
-    check_room("long thin", &room("[[0,0],[3,0],[3,12],[0,12]]", "[[1,0],[2,0]]"));
+    check_room(
+        "long thin",
+        &room("[[0,0],[3,0],[3,12],[0,12]]", "[[1,0],[2,0]]"),
+    );
 }

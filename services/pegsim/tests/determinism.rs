@@ -40,7 +40,10 @@ fn different_seeds_start_the_evader_elsewhere_and_hash_differently() {
 fn the_two_sweeps_play_different_games() {
     let mut paper = Scenario::paper();
     paper.sweep = SweepKind::Paper;
-    assert_ne!(frames(Scenario::paper(), 3).0.trajectory_hash, frames(paper, 3).0.trajectory_hash);
+    assert_ne!(
+        frames(Scenario::paper(), 3).0.trajectory_hash,
+        frames(paper, 3).0.trajectory_hash
+    );
 }
 
 #[test]
@@ -58,7 +61,10 @@ fn recording_holds_the_game_played() {
     // The header's scenario replays the same game.
     let replayed = Scenario::from_toml(&recording.header.scenario_toml).expect("scenario");
     assert_eq!(replayed, scenario);
-    assert_eq!(frames(replayed, 4).0.trajectory_hash, summary.trajectory_hash);
+    assert_eq!(
+        frames(replayed, 4).0.trajectory_hash,
+        summary.trajectory_hash
+    );
 }
 
 #[test]
@@ -80,6 +86,9 @@ fn agents_are_pure_functions_of_their_inputs() {
             assert_eq!((c1, m1), (c2, m2));
             assert_eq!(Some(c1), bus.commands[p]);
         }
-        assert_eq!(Some(pegsim_evader::decide(&bus.observations[0])), bus.commands[0]);
+        assert_eq!(
+            Some(pegsim_evader::decide(&bus.observations[0])),
+            bus.commands[0]
+        );
     }
 }

@@ -31,7 +31,11 @@ impl GateFrame {
         let o1 = v2(gate.o1);
         let o2 = v2(gate.o2);
         let along = o2 - o1;
-        let u = if along.norm() > 0.0 { along / along.norm() } else { Vec2::new(1.0, 0.0) };
+        let u = if along.norm() > 0.0 {
+            along / along.norm()
+        } else {
+            Vec2::new(1.0, 0.0)
+        };
         GateFrame {
             o1,
             o2,

@@ -36,7 +36,9 @@ use crate::pursuit::{
     triangle_vertices, voronoi_exit, VERTEX_TOLERANCE,
 };
 use crate::sweep::{lanes_step, zigzag_step, LaneState, ZigZagShared};
-use crate::team::{degraded_roles, detection_roles, merge_walls, Stage, Team, TeamPayload, TeamView};
+use crate::team::{
+    degraded_roles, detection_roles, merge_walls, Stage, Team, TeamPayload, TeamView,
+};
 
 /// Rule 4's margin beyond the body radius: within r + this of a known wall line, the part of a
 /// wanted velocity into the wall is dropped.
@@ -154,14 +156,20 @@ fn update_view(ctx: &Ctx, mem: &mut PursuerMemory, own: Option<Sighting>) {
     let Some(&lowest) = live.first() else {
         return;
     };
-    let lost = (1..=N_PURSUERS as u8).any(|id| mem.view.roles[id as usize - 1] != Role::None && !live.contains(&id));
-    let shared_evader = ctx
-        .team
-        .shared_track()
-        .estimate(ctx.team_tick(), ctx.obs.params.dt, ctx.speed());
+    let lost = (1..=N_PURSUERS as u8)
+        .any(|id| mem.view.roles[id as usize - 1] != Role::None && !live.contains(&id));
+    let shared_evader =
+        ctx.team
+            .shared_track()
+            .estimate(ctx.team_tick(), ctx.obs.params.dt, ctx.speed());
     if lost {
         mem.view = TeamView {
-            roles: degraded_roles(&mem.view.roles, &live, &ctx.shared_positions(), shared_evader.map(|e| e.position)),
+            roles: degraded_roles(
+                &mem.view.roles,
+                &live,
+                &ctx.shared_positions(),
+                shared_evader.map(|e| e.position),
+            ),
             epoch: mem.view.epoch + 1,
             proposer: lowest,
             ..mem.view
@@ -180,7 +188,14 @@ fn update_view(ctx: &Ctx, mem: &mut PursuerMemory, own: Option<Sighting>) {
             .filter(|&id| id != f)
             .filter_map(|id| positions[id as usize - 1])
             .collect();
-        if enclosure_complete(e.position, follower, &others, ctx.d(), &ctx.team.shared_walls(), r) {
+        if enclosure_complete(
+            e.position,
+            follower,
+            &others,
+            ctx.d(),
+            &ctx.team.shared_walls(),
+            r,
+        ) {
             mem.view = TeamView {
                 phase: Phase::Capture,
                 epoch: mem.view.epoch + 1,
@@ -204,12 +219,18 @@ fn pursuit_velocity(ctx: &Ctx, mem: &mut PursuerMemory, role: Role, e: &EvaderEs
     let speed = ctx.speed();
     let r = ctx.obs.params.radius;
     let positions = ctx.positions();
-    let follower = mem.view.holder(Role::Follower).and_then(|f| positions[f as usize - 1]);
+    let follower = mem
+        .view
+        .holder(Role::Follower)
+        .and_then(|f| positions[f as usize - 1]);
     match role {
         Role::Follower | Role::None => follow(ctx.here, e, d, speed),
         Role::Guard => {
             let encloser_ready = match mem.view.holder(Role::Encloser) {
-                Some(id) => ctx.team.mate(id).is_some_and(|m| m.payload.stage == Stage::Track),
+                Some(id) => ctx
+                    .team
+                    .mate(id)
+                    .is_some_and(|m| m.payload.stage == Stage::Track),
                 None => false,
             };
             if mem.stage == Stage::Hold && encloser_ready {
@@ -217,7 +238,11 @@ fn pursuit_velocity(ctx: &Ctx, mem: &mut PursuerMemory, role: Role, e: &EvaderEs
             }
             if mem.stage == Stage::Hold {
                 let (a, b) = ctx.frame.inner_ends(r);
-                let c = if (a - e.position).norm() <= (b - e.position).norm() { a } else { b };
+                let c = if (a - e.position).norm() <= (b - e.position).norm() {
+                    a
+                } else {
+                    b
+                };
                 let s = guard_point(ctx.here, e.position, c).unwrap_or(c);
                 return pursuit::limit((s - ctx.here) * pursuit::TRACK_GAIN, speed);
             }
@@ -234,8 +259,15 @@ fn pursuit_velocity(ctx: &Ctx, mem: &mut PursuerMemory, role: Role, e: &EvaderEs
             if mem.vertex == 0 {
                 if let Some(f) = follower {
                     let v = triangle_vertices(e.position, f, d);
-                    let inside: Vec<usize> = (0..2).filter(|&i| !outside(&mem.walls, v[i], r)).collect();
-                    let nearer = |i: usize, j: usize| if (v[i] - ctx.here).norm() <= (v[j] - ctx.here).norm() { i } else { j };
+                    let inside: Vec<usize> =
+                        (0..2).filter(|&i| !outside(&mem.walls, v[i], r)).collect();
+                    let nearer = |i: usize, j: usize| {
+                        if (v[i] - ctx.here).norm() <= (v[j] - ctx.here).norm() {
+                            i
+                        } else {
+                            j
+                        }
+                    };
                     let pick = match inside.as_slice() {
                         [only] => *only,
                         _ => nearer(0, 1),
@@ -260,7 +292,10 @@ fn enclose(ctx: &Ctx, mem: &mut PursuerMemory, e: &EvaderEstimate, follower: Opt
     if mem.stage == Stage::Intercept || mem.stage == Stage::Hold {
         mem.stage = Stage::Intercept;
         match intercept_point(ctx.here, e, d, &mem.walls, margin) {
-            Some(p) if (p - ctx.here).norm() > 0.2 * d && (vertex - ctx.here).norm() > (p - ctx.here).norm() => {
+            Some(p)
+                if (p - ctx.here).norm() > 0.2 * d
+                    && (vertex - ctx.here).norm() > (p - ctx.here).norm() =>
+            {
                 return towards(ctx.here, p, speed);
             }
             Some(_) => mem.stage = Stage::Vertex,
@@ -286,8 +321,13 @@ fn capture_velocity(ctx: &Ctx, mem: &PursuerMemory, e: &EvaderEstimate) -> Vec2 
         return rush;
     }
     let positions = ctx.positions();
-    let ids: Vec<u8> = (1..=N_PURSUERS as u8).filter(|&id| positions[id as usize - 1].is_some()).collect();
-    let points: Vec<Vec2> = ids.iter().filter_map(|&id| positions[id as usize - 1]).collect();
+    let ids: Vec<u8> = (1..=N_PURSUERS as u8)
+        .filter(|&id| positions[id as usize - 1].is_some())
+        .collect();
+    let points: Vec<Vec2> = ids
+        .iter()
+        .filter_map(|&id| positions[id as usize - 1])
+        .collect();
     let Some((rendezvous, across)) = voronoi_exit(e.position, heading_direction(e), &points) else {
         return rush;
     };
@@ -357,7 +397,9 @@ pub fn decide(obs: &Observation, team_state: &TeamState) -> (WheelCommand, TeamM
     }
 
     let margin = obs.params.radius + WALL_MARGIN;
-    let estimate = mem.track.estimate(obs.tick, obs.params.dt, obs.params.max_speed);
+    let estimate = mem
+        .track
+        .estimate(obs.tick, obs.params.dt, obs.params.max_speed);
     let wanted = match (mem.view.phase, estimate) {
         (Phase::Sweep, _) | (_, None) => match SweepKind::from_code(obs.variant) {
             SweepKind::Default => lanes_step(&mut mem.lanes, obs, &mem.walls, &ctx.frame, margin),

@@ -41,7 +41,11 @@ pub fn towards(from: Vec2, target: Vec2, speed: f64) -> Vec2 {
 /// grown past 0.8D (the evader about to leave sensing range), close in as well.
 pub fn follow(me: Vec2, evader: &EvaderEstimate, d: f64, speed: f64) -> Vec2 {
     let offset = evader.position - me;
-    let closing = if offset.norm() > 0.8 * d { offset.normalize() * 0.5 * speed } else { Vec2::zeros() };
+    let closing = if offset.norm() > 0.8 * d {
+        offset.normalize() * 0.5 * speed
+    } else {
+        Vec2::zeros()
+    };
     limit(evader.velocity + closing, speed)
 }
 
@@ -62,14 +66,24 @@ pub fn guard_point(guard: Vec2, evader: Vec2, c: Vec2) -> Option<Vec2> {
         return None;
     }
     let slope = ww - a.dot(&w);
-    let t = if slope <= 0.0 { 1.0 } else { (ww - a.norm_squared()) / (2.0 * slope) };
+    let t = if slope <= 0.0 {
+        1.0
+    } else {
+        (ww - a.norm_squared()) / (2.0 * slope)
+    };
     // Strictly inside the qualifying part.
     Some(c + w * (t.min(1.0) * (1.0 - 1e-6)))
 }
 
 /// Algorithm 4.3: the first point Ff = F + f·step·(cos θe, sin θe) past the face point
 /// F = E + D·(cos θe, sin θe) with d(F,Ff) > d(P,Ff), inside the room as far as known.
-pub fn intercept_point(me: Vec2, evader: &EvaderEstimate, d: f64, walls: &[WallLine], margin: f64) -> Option<Vec2> {
+pub fn intercept_point(
+    me: Vec2,
+    evader: &EvaderEstimate,
+    d: f64,
+    walls: &[WallLine],
+    margin: f64,
+) -> Option<Vec2> {
     let dir = heading_direction(evader);
     let face = evader.position + dir * d;
     (1..=INTERCEPT_CANDIDATES)
@@ -141,7 +155,12 @@ mod tests {
     use pegsim_geometry::walls::WallLine;
 
     fn est(x: f64, y: f64, vx: f64, vy: f64) -> EvaderEstimate {
-        EvaderEstimate { position: Vec2::new(x, y), heading: vy.atan2(vx), velocity: Vec2::new(vx, vy), age: 0 }
+        EvaderEstimate {
+            position: Vec2::new(x, y),
+            heading: vy.atan2(vx),
+            velocity: Vec2::new(vx, vy),
+            age: 0,
+        }
     }
 
     #[test]
@@ -173,7 +192,10 @@ mod tests {
     #[test]
     fn intercept_stops_at_known_walls() {
         let e = est(0.0, 0.0, 0.5, 0.0);
-        let wall = WallLine { normal: [-1.0, 0.0], offset: -1.5 }; // x ≤ 1.5
+        let wall = WallLine {
+            normal: [-1.0, 0.0],
+            offset: -1.5,
+        }; // x ≤ 1.5
         assert!(intercept_point(Vec2::new(5.0, 5.0), &e, 1.0, &[wall], 0.0).is_none());
     }
 
@@ -183,7 +205,10 @@ mod tests {
         let follower = Vec2::new(1.0, 1.5); // φ = 90°
         let v = triangle_vertices(e, follower, 1.0);
         // Vertices at 210° and 330°: both below y = 0.5 − 0.5 = 0 → outside a floor at y = 0.
-        let floor = WallLine { normal: [0.0, 1.0], offset: 0.0 };
+        let floor = WallLine {
+            normal: [0.0, 1.0],
+            offset: 0.0,
+        };
         assert!(v.iter().all(|p| p.y < -0.1));
         assert!(enclosure_complete(e, follower, &[], 1.0, &[floor], 0.1));
         assert!(!enclosure_complete(e, follower, &[], 1.0, &[], 0.1));

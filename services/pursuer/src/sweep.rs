@@ -17,7 +17,7 @@
 
 use pegsim_geometry::walls::{bound_velocity, WallLine};
 use pegsim_geometry::{angle_of, unit, v2, wrap_angle, Vec2};
-use pegsim_interfaces::{Observation, N_BEAMS, NO_HIT};
+use pegsim_interfaces::{Observation, NO_HIT, N_BEAMS};
 use serde::{Deserialize, Serialize};
 
 use crate::frame::GateFrame;
@@ -107,14 +107,24 @@ pub const STUCK: f64 = 0.2;
 /// One step of the lane sweep: the wanted velocity. `margin` is the wall margin of rule 4,
 /// which the caller applies to the result; a shift ends where it would leave nothing of the
 /// wanted motion (the boundary reached), and slides along slanted walls until then.
-pub fn lanes_step(state: &mut LaneState, obs: &Observation, walls: &[WallLine], frame: &GateFrame, margin: f64) -> Vec2 {
+pub fn lanes_step(
+    state: &mut LaneState,
+    obs: &Observation,
+    walls: &[WallLine],
+    frame: &GateFrame,
+    margin: f64,
+) -> Vec2 {
     let d = obs.params.sensing_range;
     let speed = obs.params.max_speed;
     let pos = v2(obs.pose.position());
     let (_, n_cur) = frame.coords(pos);
     if state.stage == LaneStage::Shift {
         let sign = if state.level >= n_cur { 1.0 } else { -1.0 };
-        let hug = if state.hug { -(state.dir as f64) * 0.5 } else { 0.0 };
+        let hug = if state.hug {
+            -(state.dir as f64) * 0.5
+        } else {
+            0.0
+        };
         let wanted = (frame.n * sign + frame.u * hug).normalize() * speed;
         let progress = bound_velocity(wanted, pos, walls, margin).dot(&(frame.n * sign));
         if (state.level - n_cur).abs() < 0.05 * d {
@@ -165,7 +175,9 @@ pub fn beta(k: u32, d: f64, delta: f64) -> f64 {
     let lambda = LAMBDA * d;
     if k <= 1 {
         let h1 = d;
-        std::f64::consts::PI - ((d + lambda) / h1).atan() - (std::f64::consts::FRAC_PI_2 - delta / 6.0)
+        std::f64::consts::PI
+            - ((d + lambda) / h1).atan()
+            - (std::f64::consts::FRAC_PI_2 - delta / 6.0)
     } else {
         let hk = (d / (delta / 6.0).tan() + (k as f64 - 1.0) * (d + lambda)) * (delta / 3.0).tan();
         std::f64::consts::PI - ((d + lambda) / hk).atan()
@@ -181,13 +193,23 @@ pub fn cumulative_turn(leg: u32, d: f64, delta: f64) -> f64 {
         let k = l.div_ceil(2);
         let sign = if k % 2 == 1 { -1.0 } else { 1.0 };
         let b = beta(k, d, delta);
-        total += if l % 2 == 1 { sign * b } else { -sign * (std::f64::consts::PI - b.abs()) };
+        total += if l % 2 == 1 {
+            sign * b
+        } else {
+            -sign * (std::f64::consts::PI - b.abs())
+        };
     }
     total
 }
 
 /// One step of the paper's zig-zag: updates the shared state and returns the wanted velocity.
-pub fn zigzag_step(shared: &mut ZigZagShared, me: u8, obs: &Observation, team: &Team, frame: &GateFrame) -> Vec2 {
+pub fn zigzag_step(
+    shared: &mut ZigZagShared,
+    me: u8,
+    obs: &Observation,
+    team: &Team,
+    frame: &GateFrame,
+) -> Vec2 {
     let d = obs.params.sensing_range;
     let ahead = obs.beams[0];
     shared.boundary_ahead = ahead != NO_HIT && ahead >= 0.0 && ahead <= d;
@@ -202,7 +224,9 @@ pub fn zigzag_step(shared: &mut ZigZagShared, me: u8, obs: &Observation, team: &
         if id == me {
             shared.boundary_ahead
         } else {
-            team.mate(id).is_some_and(|m| m.payload.zigzag.boundary_ahead && m.payload.zigzag.leg == shared.leg)
+            team.mate(id).is_some_and(|m| {
+                m.payload.zigzag.boundary_ahead && m.payload.zigzag.leg == shared.leg
+            })
         }
     };
     let leg_over = if shared.leg == 0 {
@@ -228,7 +252,9 @@ mod tests {
     fn beta_one_matches_the_formula_in_the_paper_room() {
         // Δ = π/2, D = 1, λ = 0.5: π − atan(1.5) − (π/2 − π/12).
         let b = beta(1, 1.0, std::f64::consts::FRAC_PI_2);
-        let expect = std::f64::consts::PI - 1.5f64.atan() - (std::f64::consts::FRAC_PI_2 - std::f64::consts::PI / 12.0);
+        let expect = std::f64::consts::PI
+            - 1.5f64.atan()
+            - (std::f64::consts::FRAC_PI_2 - std::f64::consts::PI / 12.0);
         assert!((b - expect).abs() < 1e-12);
     }
 
@@ -236,7 +262,8 @@ mod tests {
     fn each_zig_and_its_zag_turn_through_a_half_turn_in_total() {
         let delta = std::f64::consts::FRAC_PI_2;
         for k in 1..5u32 {
-            let zig = cumulative_turn(2 * k - 1, 1.0, delta) - cumulative_turn(2 * k - 2, 1.0, delta);
+            let zig =
+                cumulative_turn(2 * k - 1, 1.0, delta) - cumulative_turn(2 * k - 2, 1.0, delta);
             let zag = cumulative_turn(2 * k, 1.0, delta) - cumulative_turn(2 * k - 1, 1.0, delta);
             assert!(((zig.abs() + zag.abs()) - std::f64::consts::PI).abs() < 1e-12);
             assert!(zig.signum() != zag.signum());

@@ -64,12 +64,16 @@ impl Default for TeamView {
 impl TeamView {
     /// Whether `self` should replace `other`.
     pub fn beats(&self, other: &TeamView) -> bool {
-        self.epoch > other.epoch || (self.epoch == other.epoch && self.proposer != 0 && self.proposer < other.proposer)
+        self.epoch > other.epoch
+            || (self.epoch == other.epoch && self.proposer != 0 && self.proposer < other.proposer)
     }
 
     /// The pursuer (1..=3) holding `role`.
     pub fn holder(&self, role: Role) -> Option<u8> {
-        self.roles.iter().position(|&r| r == role).map(|i| i as u8 + 1)
+        self.roles
+            .iter()
+            .position(|&r| r == role)
+            .map(|i| i as u8 + 1)
     }
 }
 
@@ -140,7 +144,9 @@ impl Team {
                     payload,
                 }),
                 Ok(None) => {}
-                Err(e) => tracing::warn!(from = msg.from, error = %e, "undecodable team payload skipped"),
+                Err(e) => {
+                    tracing::warn!(from = msg.from, error = %e, "undecodable team payload skipped")
+                }
             }
         }
         team
@@ -153,7 +159,9 @@ impl Team {
 
     /// Live pursuer numbers, ascending.
     pub fn live(&self) -> Vec<u8> {
-        (1..=N_PURSUERS as u8).filter(|&i| self.alive[i as usize - 1]).collect()
+        (1..=N_PURSUERS as u8)
+            .filter(|&i| self.alive[i as usize - 1])
+            .collect()
     }
 
     /// The best view in the team state.
@@ -251,7 +259,11 @@ pub fn degraded_roles(
                 }
             };
             for &id in live {
-                roles[id as usize - 1] = if id == follower { Role::Follower } else { Role::Guard };
+                roles[id as usize - 1] = if id == follower {
+                    Role::Follower
+                } else {
+                    Role::Guard
+                };
             }
         }
         _ => return *previous,

@@ -64,7 +64,9 @@ impl Arena {
     /// Whether `p` has left the room through the gate: beyond the gate's line, within its span.
     pub fn escaped(&self, p: Vec2) -> bool {
         let t = self.gate_coordinate(p);
-        self.room.edge_distance(self.gate_edge, p) < 0.0 && t >= 0.0 && t <= (self.o2 - self.o1).norm()
+        self.room.edge_distance(self.gate_edge, p) < 0.0
+            && t >= 0.0
+            && t <= (self.o2 - self.o1).norm()
     }
 
     /// The gate ends moved r inwards along the gate: O' and O'' of the sufficient condition.

@@ -22,7 +22,11 @@ pub fn arc_point(pose: Pose, left: f64, right: f64, axle: f64, dt: f64, s: f64) 
     let omega = (right - left) / axle;
     let t = dt * s;
     let half = omega * t / 2.0;
-    let sinc = if half.abs() < 1e-4 { 1.0 - half * half / 6.0 } else { half.sin() / half };
+    let sinc = if half.abs() < 1e-4 {
+        1.0 - half * half / 6.0
+    } else {
+        half.sin() / half
+    };
     let chord = v * t * sinc;
     let direction = pose.heading + half;
     Pose {
@@ -86,13 +90,33 @@ mod tests {
 
     #[test]
     fn straight_line_when_wheels_match() {
-        let end = integrate(Pose { x: 0.0, y: 0.0, heading: 0.0 }, 0.5, 0.5, 0.2, 2.0);
+        let end = integrate(
+            Pose {
+                x: 0.0,
+                y: 0.0,
+                heading: 0.0,
+            },
+            0.5,
+            0.5,
+            0.2,
+            2.0,
+        );
         assert!((end.x - 1.0).abs() < 1e-12 && end.y.abs() < 1e-12 && end.heading == 0.0);
     }
 
     #[test]
     fn spin_in_place_keeps_position() {
-        let end = integrate(Pose { x: 1.0, y: 1.0, heading: 0.0 }, -0.5, 0.5, 0.2, 0.1);
+        let end = integrate(
+            Pose {
+                x: 1.0,
+                y: 1.0,
+                heading: 0.0,
+            },
+            -0.5,
+            0.5,
+            0.2,
+            0.1,
+        );
         assert!((end.x - 1.0).abs() < 1e-12 && (end.y - 1.0).abs() < 1e-12);
         assert!((end.heading - 0.5).abs() < 1e-12);
     }

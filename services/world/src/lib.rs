@@ -10,6 +10,7 @@
 
 pub mod arena;
 pub mod hash;
+pub mod ipc;
 pub mod kinematics;
 pub mod recording;
 pub mod sensing;

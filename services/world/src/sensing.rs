@@ -3,12 +3,18 @@
 //! beyond D is ever reported.
 
 use pegsim_geometry::{arr, clip_segment_to_disc, unit, v2, Vec2};
-use pegsim_interfaces::{GateKnowledge, Observation, Pose, SeenRobot, N_BEAMS, N_ROBOTS, NO_HIT};
+use pegsim_interfaces::{GateKnowledge, Observation, Pose, SeenRobot, NO_HIT, N_BEAMS, N_ROBOTS};
 
 use crate::arena::Arena;
 
 /// Fill the sensor part of `obs` for robot `me` given every robot's pose.
-pub fn sense(arena: &Arena, poses: &[Pose; N_ROBOTS], me: usize, range: f64, obs: &mut Observation) {
+pub fn sense(
+    arena: &Arena,
+    poses: &[Pose; N_ROBOTS],
+    me: usize,
+    range: f64,
+    obs: &mut Observation,
+) {
     let pose = poses[me];
     let here = v2(pose.position());
     obs.pose = pose;

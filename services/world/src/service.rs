@@ -18,7 +18,11 @@ pub trait WorldLink {
 
     /// Publish tick k: each agent's observation (by robot index) and the ground truth; wake
     /// the agents.
-    fn publish(&mut self, observations: &[Observation; N_ROBOTS], truth: &pegsim_interfaces::GroundTruth) -> Result<(), Self::Error>;
+    fn publish(
+        &mut self,
+        observations: &[Observation; N_ROBOTS],
+        truth: &pegsim_interfaces::GroundTruth,
+    ) -> Result<(), Self::Error>;
 
     /// The commands of tick `tick` (by robot index; `None` for an agent that sent none in
     /// time), once the coordinator has relayed the team state of `tick`.
@@ -67,11 +71,16 @@ pub fn observations(world: &World) -> [Observation; N_ROBOTS] {
 }
 
 /// Play one tick; `Ok(None)` once the game is over.
-pub fn tick<L: WorldLink>(world: &mut World, link: &mut L, sink: &mut dyn FrameSink) -> Result<Option<Frame>, LoopError<L::Error>> {
+pub fn tick<L: WorldLink>(
+    world: &mut World,
+    link: &mut L,
+    sink: &mut dyn FrameSink,
+) -> Result<Option<Frame>, LoopError<L::Error>> {
     if world.outcome() != Outcome::Running {
         return Ok(None);
     }
-    link.publish(&observations(world), &world.truth()).map_err(LoopError::Link)?;
+    link.publish(&observations(world), &world.truth())
+        .map_err(LoopError::Link)?;
     let commands = link.collect(world.tick()).map_err(LoopError::Link)?;
     let frame = world.step(&commands);
     if let Some(f) = &frame {
@@ -82,8 +91,13 @@ pub fn tick<L: WorldLink>(world: &mut World, link: &mut L, sink: &mut dyn FrameS
 
 /// Play until the game ends, then publish the final tick (observations flagged `game_over`),
 /// so every agent learns that it is over.
-pub fn run<L: WorldLink>(world: &mut World, link: &mut L, sink: &mut dyn FrameSink) -> Result<(), LoopError<L::Error>> {
+pub fn run<L: WorldLink>(
+    world: &mut World,
+    link: &mut L,
+    sink: &mut dyn FrameSink,
+) -> Result<(), LoopError<L::Error>> {
     while tick(world, link, sink)?.is_some() {}
-    link.publish(&observations(world), &world.truth()).map_err(LoopError::Link)?;
+    link.publish(&observations(world), &world.truth())
+        .map_err(LoopError::Link)?;
     Ok(())
 }

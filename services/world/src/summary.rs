@@ -1,8 +1,8 @@
 //! The summary of one game, as printed by `pegsim sim` and `pegsim run`: a short human
 //! text, or one JSON object.
 
-use pegsim_interfaces::{Outcome, N_PURSUERS};
 use crate::world::World;
+use pegsim_interfaces::{Outcome, N_PURSUERS};
 use serde::{Deserialize, Serialize};
 
 /// Time per phase, seconds.
@@ -130,12 +130,21 @@ impl GameSummary {
             self.distances_m.evader, p[0], p[1], p[2]
         );
         if let Some(c) = self.sufficient_condition {
-            s += &format!("  sufficient condition at detection: {}\n", if c { "held" } else { "did not hold" });
+            s += &format!(
+                "  sufficient condition at detection: {}\n",
+                if c { "held" } else { "did not hold" }
+            );
         }
         if self.clamped_commands > 0 || self.refused_commands > 0 {
-            s += &format!("  commands clamped: {}, refused: {}\n", self.clamped_commands, self.refused_commands);
+            s += &format!(
+                "  commands clamped: {}, refused: {}\n",
+                self.clamped_commands, self.refused_commands
+            );
         }
-        s += &format!("  trajectory hash {} ({})\n", self.trajectory_hash, self.transport);
+        s += &format!(
+            "  trajectory hash {} ({})\n",
+            self.trajectory_hash, self.transport
+        );
         s
     }
 }

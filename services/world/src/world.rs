@@ -110,7 +110,9 @@ pub fn agent_seed(seed: u64, index: usize) -> u64 {
 
 /// The pursuers' start poses (Eq. 2, 3); see [`Scenario::pursuer_starts`].
 pub fn pursuer_starts(scenario: &Scenario) -> [Pose; N_PURSUERS] {
-    scenario.pursuer_starts().map(|[x, y, heading]| Pose { x, y, heading })
+    scenario
+        .pursuer_starts()
+        .map(|[x, y, heading]| Pose { x, y, heading })
 }
 
 /// NaN counts as 0; anything else, infinities included, is clamped to ±Vmax.
@@ -132,11 +134,18 @@ impl World {
         let d = scenario.params.sensing_range;
         let far_from_pursuers = |p: Vec2| starts.iter().all(|s| (position(s) - p).norm() >= d);
         let evader = match scenario.evader_start {
-            EvaderStart::Fixed { position: p, heading } => {
+            EvaderStart::Fixed {
+                position: p,
+                heading,
+            } => {
                 if !far_from_pursuers(v2(p)) {
                     return Err(WorldError::StartTooClose);
                 }
-                Pose { x: p[0], y: p[1], heading: wrap_angle(heading) }
+                Pose {
+                    x: p[0],
+                    y: p[1],
+                    heading: wrap_angle(heading),
+                }
             }
             EvaderStart::Random => {
                 let mut rng = ChaCha8Rng::seed_from_u64(seed);
@@ -146,7 +155,11 @@ impl World {
                     let p = Vec2::new(rng.random_range(lo.x..hi.x), rng.random_range(lo.y..hi.y));
                     if arena.room.clearance(p) >= scenario.params.radius && far_from_pursuers(p) {
                         let heading = rng.random_range(-std::f64::consts::PI..std::f64::consts::PI);
-                        found = Some(Pose { x: p.x, y: p.y, heading });
+                        found = Some(Pose {
+                            x: p.x,
+                            y: p.y,
+                            heading,
+                        });
                         break;
                     }
                 }
@@ -189,7 +202,11 @@ impl World {
 
     /// The evader's start [x, y, heading].
     pub fn evader_start(&self) -> [f64; 3] {
-        [self.evader_start.x, self.evader_start.y, self.evader_start.heading]
+        [
+            self.evader_start.x,
+            self.evader_start.y,
+            self.evader_start.heading,
+        ]
     }
 
     /// The current tick k.
@@ -298,7 +315,13 @@ impl World {
             }
         }
         let stop = arc_point(start, wheels[0], wheels[1], params.axle, params.dt, ok);
-        (Pose { heading: end.heading, ..stop }, ok)
+        (
+            Pose {
+                heading: end.heading,
+                ..stop
+            },
+            ok,
+        )
     }
 
     /// Play tick k: apply `commands` (by robot index; `None` stops the robot), integrate to k+1,
@@ -341,7 +364,10 @@ impl World {
                     reported_capture |= Phase::from_code(cmd.phase) == Some(Phase::Capture);
                 }
             }
-            let used = self.memories[index].iter().rposition(|&b| b != 0).map_or(0, |p| p + 1);
+            let used = self.memories[index]
+                .iter()
+                .rposition(|&b| b != 0)
+                .map_or(0, |p| p + 1);
             memories.push(self.memories[index][..used].to_vec());
         }
 
@@ -402,7 +428,8 @@ impl World {
         };
         if self.outcome != Outcome::Running {
             self.book.end_tick = Some(self.tick);
-            self.hash.add_end(self.tick, self.outcome.code(), &self.poses);
+            self.hash
+                .add_end(self.tick, self.outcome.code(), &self.poses);
         }
         frame.outcome = self.outcome.code();
         Some(frame)

@@ -1,0 +1,132 @@
+//! The coordinator process over iceoryx2: gather every live pursuer's team message of tick k
+//! (or what came by the deadline), relay them as team state k, wake the world.
+
+use std::time::{Duration, Instant};
+
+use pegsim_interfaces::names;
+use pegsim_interfaces::{TeamMessage, TeamState, HELLO_TICK, N_PURSUERS, PROTOCOL_VERSION};
+use pegsim_transport::{
+    listener, notifier, open_node, publisher, subscriber, with_waiter, TransportError, WaitOutcome,
+    WaitStrategy, EVENT_DATA, POLL,
+};
+
+use crate::Coordinator;
+
+/// How the coordinator's run ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum CoordinatorExit {
+    /// The world said the game is over.
+    GameOver,
+    /// SIGINT or SIGTERM.
+    Terminated,
+    /// The launcher died.
+    Orphaned,
+    /// Nothing came for the idle timeout.
+    Idle,
+}
+
+/// Run the coordinator of run `run_id`. `deadline` bounds the wait for the rest of a tick's
+/// messages once the first has come; `idle` the wait for a tick to begin.
+pub fn run(
+    run_id: &str,
+    strategy: WaitStrategy,
+    deadline: Duration,
+    idle: Duration,
+) -> Result<CoordinatorExit, TransportError> {
+    let node = open_node(run_id, "coordinator")?;
+    let up = subscriber::<TeamMessage>(&node, &names::team_up(run_id))?;
+    let down = publisher::<TeamState>(&node, &names::team_down(run_id))?;
+    let world = notifier(&node, &names::wake(run_id, "world"))?;
+    let wake = listener(&node, &names::wake(run_id, "coordinator"))?;
+    let hello = TeamState {
+        tick: HELLO_TICK,
+        valid: 0,
+        ..TeamState::default()
+    };
+    let core = Coordinator::new();
+
+    with_waiter(
+        &wake,
+        strategy,
+        |waiter| -> Result<CoordinatorExit, TransportError> {
+            let mut last: Option<u64> = None;
+            let mut greeted = false;
+            let mut pending: Vec<TeamMessage> = Vec::new();
+            loop {
+                // Wait for the first message of a new tick (saying hello until one comes).
+                let until = Instant::now() + idle;
+                let mut current: Option<u64> = None;
+                let outcome = loop {
+                    if !greeted {
+                        down.send(hello)?;
+                        world.wake(EVENT_DATA)?;
+                    }
+                    let step = (Instant::now() + POLL).min(until);
+                    let outcome = waiter.wait_until(step, &mut || {
+                        up.drain(|m| {
+                            if m.version == PROTOCOL_VERSION && last.is_none_or(|t| m.tick > t) {
+                                pending.push(m);
+                            }
+                        })?;
+                        current = pending.iter().map(|m| m.tick).min();
+                        Ok(current.is_some())
+                    })?;
+                    if waiter.game_over() {
+                        return Ok(CoordinatorExit::GameOver);
+                    }
+                    if outcome != WaitOutcome::TimedOut || Instant::now() >= until {
+                        break outcome;
+                    }
+                };
+                match outcome {
+                    WaitOutcome::Ready => {}
+                    WaitOutcome::Terminated => return Ok(CoordinatorExit::Terminated),
+                    WaitOutcome::Orphaned => return Ok(CoordinatorExit::Orphaned),
+                    WaitOutcome::TimedOut => return Ok(CoordinatorExit::Idle),
+                }
+                greeted = true;
+                let Some(tick) = current else { continue };
+                // Then for every live pursuer's message of that tick.
+                let alive = core.alive();
+                let complete = |pending: &[TeamMessage]| {
+                    (0..N_PURSUERS).all(|i| {
+                        !alive[i]
+                            || pending
+                                .iter()
+                                .any(|m| m.tick == tick && m.from as usize == i + 1)
+                    })
+                };
+                let outcome = waiter.wait_until(Instant::now() + deadline, &mut || {
+                    up.drain(|m| {
+                        if m.version == PROTOCOL_VERSION && m.tick >= tick {
+                            pending.push(m);
+                        }
+                    })?;
+                    Ok(complete(&pending))
+                })?;
+                match outcome {
+                    WaitOutcome::Terminated => return Ok(CoordinatorExit::Terminated),
+                    WaitOutcome::Orphaned => return Ok(CoordinatorExit::Orphaned),
+                    WaitOutcome::TimedOut => tracing::warn!(
+                        tick,
+                        "team messages missing at the deadline; relaying what came"
+                    ),
+                    WaitOutcome::Ready => {}
+                }
+                let mut slots: [Option<TeamMessage>; N_PURSUERS] = [None; N_PURSUERS];
+                for m in pending.iter().filter(|m| m.tick == tick) {
+                    if let Some(slot) = (m.from as usize)
+                        .checked_sub(1)
+                        .and_then(|i| slots.get_mut(i))
+                    {
+                        *slot = Some(*m);
+                    }
+                }
+                pending.retain(|m| m.tick > tick);
+                down.send(core.relay(tick, &slots))?;
+                world.wake(EVENT_DATA)?;
+                last = Some(tick);
+            }
+        },
+    )?
+}

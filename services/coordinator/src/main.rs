@@ -1,0 +1,45 @@
+//! `pegsim-coordinator`: the pursuers' team channel as its own process.
+
+use std::process::ExitCode;
+use std::time::Duration;
+
+use clap::Parser;
+use pegsim_transport::cli::{init_tracing, RunArgs};
+
+#[derive(Parser, Debug)]
+#[command(
+    name = "pegsim-coordinator",
+    version,
+    about = "pegsim's team channel: relays pursuer messages with a one-tick delay"
+)]
+struct Args {
+    #[command(flatten)]
+    run: RunArgs,
+    /// How long to wait for the rest of a tick's team messages, ms.
+    #[arg(long, default_value_t = 5000)]
+    deadline_ms: u64,
+}
+
+fn main() -> ExitCode {
+    let args = Args::parse();
+    init_tracing();
+    if let Err(code) = args.run.check("pegsim-coordinator") {
+        return code;
+    }
+    let deadline = Duration::from_millis(args.deadline_ms);
+    match pegsim_coordinator::ipc::run(
+        &args.run.run_id,
+        args.run.wait,
+        deadline,
+        Duration::from_millis(args.run.idle_ms),
+    ) {
+        Ok(exit) => {
+            tracing::info!(?exit, "coordinator done");
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("pegsim-coordinator: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}

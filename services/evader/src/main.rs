@@ -1,0 +1,28 @@
+//! `pegsim-evader`: the evader as its own process.
+
+use std::process::ExitCode;
+
+use clap::Parser;
+use pegsim_interfaces::AgentId;
+use pegsim_transport::cli::{agent_main, RunArgs};
+
+#[derive(Parser, Debug)]
+#[command(
+    name = "pegsim-evader",
+    version,
+    about = "The pegsim evader: looks for the gate, avoids pursuers"
+)]
+struct Args {
+    #[command(flatten)]
+    run: RunArgs,
+}
+
+fn main() -> ExitCode {
+    let args = Args::parse();
+    agent_main(
+        "pegsim-evader",
+        AgentId::Evader,
+        &args.run,
+        &mut |obs, _team| (pegsim_evader::decide(obs), None),
+    )
+}

@@ -1,0 +1,34 @@
+//! `pegsim-pursuer --id N`: one pursuer as its own process.
+
+use std::process::ExitCode;
+
+use clap::Parser;
+use pegsim_interfaces::AgentId;
+use pegsim_transport::cli::{agent_main, RunArgs};
+
+#[derive(Parser, Debug)]
+#[command(
+    name = "pegsim-pursuer",
+    version,
+    about = "One pegsim pursuer: sweep, pursue, capture"
+)]
+struct Args {
+    /// Which pursuer, 1..=3.
+    #[arg(long, value_parser = clap::value_parser!(u8).range(1..=3))]
+    id: u8,
+    #[command(flatten)]
+    run: RunArgs,
+}
+
+fn main() -> ExitCode {
+    let args = Args::parse();
+    agent_main(
+        "pegsim-pursuer",
+        AgentId::Pursuer(args.id),
+        &args.run,
+        &mut |obs, team| {
+            let (cmd, msg) = pegsim_pursuer::decide(obs, team);
+            (cmd, Some(msg))
+        },
+    )
+}

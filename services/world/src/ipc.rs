@@ -1,0 +1,201 @@
+//! The world process's link over iceoryx2: the [`WorldLink`] that publishes each agent's
+//! observation on its own service, waits (with a deadline) for every command and for the
+//! coordinator's team state of the tick, and publishes ground truth for monitors.
+
+use std::time::{Duration, Instant};
+
+use pegsim_interfaces::names;
+use pegsim_interfaces::{
+    AgentId, GroundTruth, Observation, TeamState, WheelCommand, HELLO_TICK, N_ROBOTS,
+    PROTOCOL_VERSION,
+};
+use pegsim_transport::{
+    notifier, publisher, subscriber, Receiver, Sender, TransportError, WaitOutcome, Waiter, Waker,
+    EVENT_DATA, EVENT_GAME_OVER,
+};
+
+use crate::service::WorldLink;
+
+/// Why the world's link stopped.
+#[derive(Debug, thiserror::Error)]
+pub enum LinkError {
+    /// iceoryx2 failed.
+    #[error(transparent)]
+    Transport(#[from] TransportError),
+    /// SIGINT or SIGTERM.
+    #[error("terminated by a signal")]
+    Terminated,
+    /// The launcher died.
+    #[error("the launcher died")]
+    Orphaned,
+    /// Not every process said hello in time.
+    #[error("start-up timed out after {waited_ms} ms; missing: {missing}")]
+    Startup {
+        /// How long we waited.
+        waited_ms: u64,
+        /// Who never said hello.
+        missing: String,
+    },
+}
+
+/// Wall-clock pacing for `--realtime`.
+#[derive(Debug, Clone, Copy)]
+pub struct Pacing {
+    /// Game seconds per tick.
+    pub dt: f64,
+    /// Speed-up over real time (1 = real time).
+    pub speed: f64,
+}
+
+/// The world's ports.
+pub struct IpcWorldLink<'w, 'a> {
+    observations: Vec<Sender<Observation>>,
+    wakes: Vec<Waker>,
+    commands: Vec<Receiver<WheelCommand>>,
+    team: Receiver<TeamState>,
+    coordinator: Waker,
+    truth: Sender<GroundTruth>,
+    waiter: &'w mut Waiter<'a>,
+    deadline: Duration,
+    pacing: Option<(Pacing, Instant)>,
+    /// Wall time of each tick, publish to the last command (µs).
+    pub tick_micros: Vec<u64>,
+    /// Ticks at which some command or the team state missed the deadline.
+    pub missed_ticks: Vec<u64>,
+    tick_started: Option<Instant>,
+}
+
+fn who(i: usize) -> String {
+    AgentId::from_index(i).map_or_else(|| "coordinator".to_string(), |a| a.name())
+}
+
+impl<'w, 'a> IpcWorldLink<'w, 'a> {
+    /// Open the world's ports of run `run_id` on `node`.
+    pub fn open(
+        node: &pegsim_transport::IpcNode,
+        run_id: &str,
+        waiter: &'w mut Waiter<'a>,
+        deadline: Duration,
+        pacing: Option<Pacing>,
+    ) -> Result<Self, TransportError> {
+        let mut observations = Vec::new();
+        let mut wakes = Vec::new();
+        let mut commands = Vec::new();
+        for agent in AgentId::ALL {
+            observations.push(publisher(node, &names::observation(run_id, agent))?);
+            wakes.push(notifier(node, &names::wake(run_id, &agent.name()))?);
+            commands.push(subscriber(node, &names::command(run_id, agent))?);
+        }
+        Ok(IpcWorldLink {
+            observations,
+            wakes,
+            commands,
+            team: subscriber(node, &names::team_down(run_id))?,
+            coordinator: notifier(node, &names::wake(run_id, "coordinator"))?,
+            truth: publisher(node, &names::truth(run_id))?,
+            waiter,
+            deadline,
+            pacing: pacing.map(|p| (p, Instant::now())),
+            tick_micros: Vec::new(),
+            missed_ticks: Vec::new(),
+            tick_started: None,
+        })
+    }
+
+    /// Wait until every agent and the coordinator have said hello.
+    pub fn await_hellos(&mut self, timeout: Duration) -> Result<(), LinkError> {
+        let start = Instant::now();
+        let mut here = [false; N_ROBOTS + 1];
+        let commands = &self.commands;
+        let team = &self.team;
+        let outcome = self.waiter.wait_until(start + timeout, &mut || {
+            for (i, rx) in commands.iter().enumerate() {
+                rx.drain(|c| here[i] |= c.tick == HELLO_TICK && c.agent as usize == i)?;
+            }
+            team.drain(|s| here[N_ROBOTS] |= s.tick == HELLO_TICK)?;
+            Ok(here.iter().all(|&h| h))
+        })?;
+        match outcome {
+            WaitOutcome::Ready => Ok(()),
+            WaitOutcome::Terminated => Err(LinkError::Terminated),
+            WaitOutcome::Orphaned => Err(LinkError::Orphaned),
+            WaitOutcome::TimedOut => Err(LinkError::Startup {
+                waited_ms: start.elapsed().as_millis() as u64,
+                missing: (0..=N_ROBOTS)
+                    .filter(|&i| !here[i])
+                    .map(who)
+                    .collect::<Vec<_>>()
+                    .join(", "),
+            }),
+        }
+    }
+
+    /// Tell the coordinator the game is over (agents learn it from their last observation).
+    pub fn announce_game_over(&self) -> Result<(), TransportError> {
+        self.coordinator.wake(EVENT_GAME_OVER)
+    }
+}
+
+impl WorldLink for IpcWorldLink<'_, '_> {
+    type Error = LinkError;
+
+    fn publish(
+        &mut self,
+        observations: &[Observation; N_ROBOTS],
+        truth: &GroundTruth,
+    ) -> Result<(), LinkError> {
+        if let Some((p, start)) = self.pacing {
+            // Pacing for people watching, not synchronisation: the lockstep needs no clock.
+            let due = start + Duration::from_secs_f64(truth.tick as f64 * p.dt / p.speed);
+            if let Some(wait) = due.checked_duration_since(Instant::now()) {
+                std::thread::sleep(wait);
+            }
+        }
+        self.tick_started = Some(Instant::now());
+        for (i, obs) in observations.iter().enumerate() {
+            self.observations[i].send(*obs)?;
+            self.wakes[i].wake(EVENT_DATA)?;
+        }
+        self.truth.send(*truth)?;
+        Ok(())
+    }
+
+    fn collect(&mut self, tick: u64) -> Result<[Option<WheelCommand>; N_ROBOTS], LinkError> {
+        let mut pending: [Option<WheelCommand>; N_ROBOTS] = [None; N_ROBOTS];
+        let mut team_ok = false;
+        let commands = &self.commands;
+        let team = &self.team;
+        let outcome = self
+            .waiter
+            .wait_until(Instant::now() + self.deadline, &mut || {
+                for (i, rx) in commands.iter().enumerate() {
+                    rx.drain(|c| {
+                        if c.tick == tick && c.agent as usize == i && c.version == PROTOCOL_VERSION
+                        {
+                            pending[i] = Some(c);
+                        }
+                    })?;
+                }
+                team.drain(|s| team_ok |= s.tick == tick && s.valid == 1)?;
+                Ok(team_ok && pending.iter().all(Option::is_some))
+            })?;
+        match outcome {
+            WaitOutcome::Ready => {}
+            WaitOutcome::Terminated => return Err(LinkError::Terminated),
+            WaitOutcome::Orphaned => return Err(LinkError::Orphaned),
+            WaitOutcome::TimedOut => {
+                let missing: Vec<String> = (0..N_ROBOTS)
+                    .filter(|&i| pending[i].is_none())
+                    .map(who)
+                    .chain((!team_ok).then(|| "coordinator".to_string()))
+                    .collect();
+                tracing::warn!(tick, missing = %missing.join(", "), "missed the deadline; their robots stop this tick");
+                self.missed_ticks.push(tick);
+            }
+        }
+        if let Some(t) = self.tick_started.take() {
+            self.tick_micros.push(t.elapsed().as_micros() as u64);
+        }
+        Ok(pending)
+    }
+}

@@ -1,0 +1,154 @@
+//! `pegsim-world`: the world as its own process. Owns ground truth, publishes each agent's
+//! observation over iceoryx2, steps the game in lockstep, records it, and prints the game's
+//! summary as one JSON object on stdout when the game ends.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Duration;
+
+use clap::Parser;
+use pegsim_interfaces::scenario::{Scenario, SweepKind};
+use pegsim_transport::cli::{init_tracing, RunArgs};
+use pegsim_transport::{listener, open_node, with_waiter};
+use pegsim_world::ipc::{IpcWorldLink, LinkError, Pacing};
+use pegsim_world::recording::{Header, Recorder, FORMAT_VERSION};
+use pegsim_world::service::{self, FrameSink, LoopError};
+use pegsim_world::{GameSummary, World};
+
+#[derive(Parser, Debug)]
+#[command(
+    name = "pegsim-world",
+    version,
+    about = "The pegsim world: physics, sensing, referee, recording"
+)]
+struct Args {
+    #[command(flatten)]
+    run: RunArgs,
+    /// `paper` (built in) or a scenario TOML file.
+    #[arg(long, default_value = "paper")]
+    scenario: String,
+    /// Game seed.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Override the scenario's sweep: default or paper.
+    #[arg(long)]
+    sweep: Option<String>,
+    /// Write the recording to this file (refused if it exists).
+    #[arg(long)]
+    record: Option<PathBuf>,
+    /// How long to wait for a tick's commands and team state, ms.
+    #[arg(long, default_value_t = 5000)]
+    deadline_ms: u64,
+    /// How long to wait for every process to say hello, ms.
+    #[arg(long, default_value_t = 30_000)]
+    startup_ms: u64,
+    /// Pace ticks to the wall clock.
+    #[arg(long)]
+    realtime: bool,
+    /// With --realtime: game seconds per wall second.
+    #[arg(long, default_value_t = 1.0)]
+    speed: f64,
+}
+
+fn percentile(sorted: &[u64], q: f64) -> Option<u64> {
+    (!sorted.is_empty()).then(|| sorted[((sorted.len() - 1) as f64 * q).round() as usize])
+}
+
+fn run(args: Args) -> Result<(), (ExitCode, String)> {
+    let usage = |m: String| (ExitCode::from(2), m);
+    let fail = |m: String| (ExitCode::FAILURE, m);
+    let mut scenario = Scenario::resolve(&args.scenario).map_err(|e| usage(e.to_string()))?;
+    match args.sweep.as_deref() {
+        None => {}
+        Some("default") => scenario.sweep = SweepKind::Default,
+        Some("paper") => scenario.sweep = SweepKind::Paper,
+        Some(other) => {
+            return Err(usage(format!(
+                "--sweep must be default or paper, got {other:?}"
+            )))
+        }
+    }
+    scenario.source.pursuers.sweep = scenario.sweep;
+    if !(args.speed.is_finite() && args.speed > 0.0) {
+        return Err(usage(format!(
+            "--speed must be a positive number, got {}",
+            args.speed
+        )));
+    }
+    let header = Header {
+        format_version: FORMAT_VERSION,
+        scenario_toml: scenario.to_toml(),
+        seed: args.seed,
+        build: format!("pegsim-world {}", env!("CARGO_PKG_VERSION")),
+    };
+    let mut recorder = match &args.record {
+        Some(path) => Some(Recorder::create(path, &header).map_err(|e| usage(e.to_string()))?),
+        None => None,
+    };
+    let pacing = args.realtime.then_some(Pacing {
+        dt: scenario.params.dt,
+        speed: args.speed,
+    });
+    let mut world = World::new(scenario, args.seed).map_err(|e| usage(e.to_string()))?;
+
+    let node = open_node(&args.run.run_id, "world").map_err(|e| fail(e.to_string()))?;
+    let wake = listener(
+        &node,
+        &pegsim_interfaces::names::wake(&args.run.run_id, "world"),
+    )
+    .map_err(|e| fail(e.to_string()))?;
+    let deadline = Duration::from_millis(args.deadline_ms);
+    let outcome = with_waiter(
+        &wake,
+        args.run.wait,
+        |waiter| -> Result<(Vec<u64>, usize), LoopError<LinkError>> {
+            let mut link = IpcWorldLink::open(&node, &args.run.run_id, waiter, deadline, pacing)
+                .map_err(|e| LoopError::Link(e.into()))?;
+            link.await_hellos(Duration::from_millis(args.startup_ms))
+                .map_err(LoopError::Link)?;
+            let sink: &mut dyn FrameSink = match recorder.as_mut() {
+                Some(r) => r,
+                None => &mut (),
+            };
+            let played = service::run(&mut world, &mut link, sink);
+            let _ = link.announce_game_over();
+            played?;
+            Ok((
+                std::mem::take(&mut link.tick_micros),
+                link.missed_ticks.len(),
+            ))
+        },
+    )
+    .map_err(|e| fail(e.to_string()))?;
+    let (mut micros, missed) = outcome.map_err(|e| fail(e.to_string()))?;
+    if let Some(r) = recorder {
+        r.into_inner().map_err(|e| fail(e.to_string()))?;
+    }
+    micros.sort_unstable();
+    let summary = GameSummary::from_world(&world, "iceoryx2");
+    let mut json = serde_json::to_value(&summary).map_err(|e| fail(e.to_string()))?;
+    json["tick_wall_us"] = serde_json::json!({
+        "n": micros.len(),
+        "median": percentile(&micros, 0.5),
+        "p99": percentile(&micros, 0.99),
+        "max": micros.last(),
+    });
+    json["missed_deadline_ticks"] = serde_json::json!(missed);
+    println!("{json}");
+    Ok(())
+}
+
+fn main() -> ExitCode {
+    let args = Args::parse();
+    init_tracing();
+    if let Err(code) = args.run.check("pegsim-world") {
+        return code;
+    }
+    match run(args) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err((code, message)) => {
+            eprintln!("pegsim-world: {message}");
+            code
+        }
+    }
+}

@@ -1,0 +1,148 @@
+//! The agent side of the lockstep tick, for the evader and the pursuers alike.
+//!
+//! An agent subscribes to its own observation service only (never the ground truth), waits for
+//! observation k (pursuers also for the team state of k−1), decides, and publishes its command
+//! k (pursuers also their team message k), then wakes the world (and the coordinator). Until
+//! its first observation it repeats a hello command so the world knows it is up.
+
+use std::time::{Duration, Instant};
+
+use pegsim_interfaces::names;
+use pegsim_interfaces::{
+    AgentId, Observation, TeamMessage, TeamState, WheelCommand, HELLO_TICK, PROTOCOL_VERSION,
+};
+
+use crate::{
+    listener, notifier, open_node, publisher, subscriber, with_waiter, Receiver, Sender,
+    TransportError, WaitOutcome, WaitStrategy, Waker, EVENT_DATA, POLL,
+};
+
+/// The decision of one tick: the command, and for pursuers the team message.
+pub type Decide<'a> =
+    dyn FnMut(&Observation, &TeamState) -> (WheelCommand, Option<TeamMessage>) + 'a;
+
+/// How an agent's run ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum AgentExit {
+    /// The world said the game is over.
+    GameOver,
+    /// SIGINT or SIGTERM.
+    Terminated,
+    /// The launcher died.
+    Orphaned,
+    /// No observation came for the idle timeout.
+    Idle,
+}
+
+struct TeamPorts {
+    up: Sender<TeamMessage>,
+    down: Receiver<TeamState>,
+    wake: Waker,
+}
+
+/// Run agent `agent` of run `run_id` until the game ends. `idle` bounds the wait for the next
+/// observation (a world that never comes).
+pub fn run(
+    run_id: &str,
+    agent: AgentId,
+    strategy: WaitStrategy,
+    idle: Duration,
+    decide: &mut Decide,
+) -> Result<AgentExit, TransportError> {
+    let node = open_node(run_id, &agent.name())?;
+    let obs_in: Receiver<Observation> = subscriber(&node, &names::observation(run_id, agent))?;
+    let cmd_out: Sender<WheelCommand> = publisher(&node, &names::command(run_id, agent))?;
+    let world = notifier(&node, &names::wake(run_id, "world"))?;
+    let team = match agent {
+        AgentId::Pursuer(_) => Some(TeamPorts {
+            up: publisher(&node, &names::team_up(run_id))?,
+            down: subscriber(&node, &names::team_down(run_id))?,
+            wake: notifier(&node, &names::wake(run_id, "coordinator"))?,
+        }),
+        AgentId::Evader => None,
+    };
+    let wake = listener(&node, &names::wake(run_id, &agent.name()))?;
+    let index = agent.index() as u8;
+    let hello = WheelCommand {
+        version: PROTOCOL_VERSION,
+        agent: index,
+        tick: HELLO_TICK,
+        ..WheelCommand::default()
+    };
+
+    with_waiter(
+        &wake,
+        strategy,
+        |waiter| -> Result<AgentExit, TransportError> {
+            let mut latest: Option<Observation> = None;
+            let mut team_state = TeamState::default();
+            let mut team_tick: Option<u64> = None;
+            let mut last_tick: Option<u64> = None;
+            let mut greeted = false;
+            loop {
+                let until = Instant::now() + idle;
+                let outcome = loop {
+                    if !greeted {
+                        cmd_out.send(hello)?;
+                        world.wake(EVENT_DATA)?;
+                    }
+                    let step = (Instant::now() + POLL).min(until);
+                    let outcome = waiter.wait_until(step, &mut || {
+                        obs_in.drain(|o| {
+                            if o.version == PROTOCOL_VERSION
+                                && last_tick.is_none_or(|t| o.tick > t || o.game_over == 1)
+                            {
+                                latest = Some(o);
+                            }
+                        })?;
+                        if let Some(t) = &team {
+                            t.down.drain(|s| {
+                                if s.version == PROTOCOL_VERSION
+                                    && s.tick != HELLO_TICK
+                                    && s.valid == 1
+                                {
+                                    team_state = s;
+                                    team_tick = Some(s.tick);
+                                }
+                            })?;
+                        }
+                        let Some(o) = &latest else { return Ok(false) };
+                        // Pursuers decide on the team state of k−1 (none exists before tick 1).
+                        let team_ready = team.is_none()
+                            || o.tick == 0
+                            || o.game_over == 1
+                            || team_tick.is_some_and(|t| t + 1 >= o.tick);
+                        Ok(team_ready)
+                    })?;
+                    if outcome != WaitOutcome::TimedOut || Instant::now() >= until {
+                        break outcome;
+                    }
+                };
+                match outcome {
+                    WaitOutcome::Ready => {}
+                    WaitOutcome::Terminated => return Ok(AgentExit::Terminated),
+                    WaitOutcome::Orphaned => return Ok(AgentExit::Orphaned),
+                    WaitOutcome::TimedOut => return Ok(AgentExit::Idle),
+                }
+                greeted = true;
+                let Some(obs) = latest.take() else { continue };
+                if obs.game_over == 1 {
+                    return Ok(AgentExit::GameOver);
+                }
+                let team_in = if team_tick.is_some_and(|t| t + 1 == obs.tick) {
+                    team_state
+                } else {
+                    TeamState::default()
+                };
+                let (cmd, msg) = decide(&obs, &team_in);
+                cmd_out.send(cmd)?;
+                world.wake(EVENT_DATA)?;
+                if let (Some(t), Some(m)) = (&team, msg) {
+                    t.up.send(m)?;
+                    t.wake.wake(EVENT_DATA)?;
+                }
+                last_tick = Some(obs.tick);
+            }
+        },
+    )?
+}

@@ -1,0 +1,462 @@
+//! pegsim-transport: the iceoryx2 wiring every pegsim process shares.
+//!
+//! - [`open_node`]: a node named for its run and role, after cleaning up what dead nodes of
+//!   earlier (crashed) runs left behind;
+//! - [`publisher`], [`subscriber`], [`notifier`], [`listener`]: every service of a run is opened
+//!   through these with one set of settings, so that any process may create it and any other
+//!   open it, in any order;
+//! - [`Waiter`]: blocks on the process's one wake-up listener through a WaitSet, with a
+//!   deadline, a wait strategy, and a check that the parent (the launcher) is still alive;
+//!   SIGINT/SIGTERM end the wait.
+//!
+//! Data always travels in publish-subscribe samples; events only wake the reader, who then
+//! looks at its subscribers. A lost or duplicate wake-up therefore never loses or repeats data.
+
+#![warn(missing_docs)]
+
+pub mod agent;
+pub mod cli;
+
+use std::time::{Duration, Instant};
+
+use iceoryx2::node::{NodeState, NodeView};
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+
+/// The iceoryx2 service flavour of pegsim: inter-process.
+pub type Svc = ipc::Service;
+
+/// A node of pegsim's service flavour.
+pub type IpcNode = Node<Svc>;
+
+/// Event id: "there is new data for you".
+pub const EVENT_DATA: EventId = EventId::new(1);
+/// Event id: "the game is over" (to the coordinator, which reads no observations).
+pub const EVENT_GAME_OVER: EventId = EventId::new(2);
+
+/// How often a wait wakes up at the latest, to check the parent process and signals.
+pub const POLL: Duration = Duration::from_millis(100);
+
+/// Why a transport operation failed; every variant names the service or node.
+#[derive(Debug, thiserror::Error)]
+pub enum TransportError {
+    /// A node could not be created.
+    #[error("iceoryx2 node {name}: {reason}")]
+    Node {
+        /// Node name.
+        name: String,
+        /// Why.
+        reason: String,
+    },
+    /// A service could not be created or opened (e.g. another payload type).
+    #[error("iceoryx2 service {service}: {reason}")]
+    Service {
+        /// Service name.
+        service: String,
+        /// Why.
+        reason: String,
+    },
+    /// Sending, receiving or waiting failed.
+    #[error("iceoryx2 {what} on {service}: {reason}")]
+    Io {
+        /// What was attempted.
+        what: &'static str,
+        /// Service name.
+        service: String,
+        /// Why.
+        reason: String,
+    },
+}
+
+fn service_err(service: &str, e: impl std::fmt::Debug) -> TransportError {
+    TransportError::Service {
+        service: service.to_string(),
+        reason: format!("{e:?}"),
+    }
+}
+
+/// How a process waits for its wake-up.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum WaitStrategy {
+    /// Block in the OS until woken (or the deadline).
+    #[default]
+    Block,
+    /// Poll for up to the given time, then block: lower latency, more CPU.
+    SpinThenBlock(Duration),
+}
+
+impl std::str::FromStr for WaitStrategy {
+    type Err = String;
+    fn from_str(s: &str) -> Result<WaitStrategy, String> {
+        match s {
+            "block" => Ok(WaitStrategy::Block),
+            "spin-then-block" => Ok(WaitStrategy::SpinThenBlock(Duration::from_micros(50))),
+            other => match other.strip_prefix("spin-then-block:") {
+                Some(us) => us
+                    .parse::<u64>()
+                    .map(|us| WaitStrategy::SpinThenBlock(Duration::from_micros(us)))
+                    .map_err(|_| format!("spin time must be microseconds, got {us:?}")),
+                None => Err(format!("wait strategy must be block, spin-then-block or spin-then-block:<µs>, got {other:?}")),
+            },
+        }
+    }
+}
+
+impl std::fmt::Display for WaitStrategy {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            WaitStrategy::Block => write!(f, "block"),
+            WaitStrategy::SpinThenBlock(d) => write!(f, "spin-then-block:{}", d.as_micros()),
+        }
+    }
+}
+
+/// The iceoryx2 configuration every pegsim process uses: iceoryx2's defaults (the domain the
+/// `iox2` command-line tool inspects), built once without looking for config files.
+pub fn config() -> &'static Config {
+    static CONFIG: std::sync::OnceLock<Config> = std::sync::OnceLock::new();
+    CONFIG.get_or_init(Config::default)
+}
+
+/// Remove the stale resources of every dead node (processes killed with SIGKILL leave their
+/// shared memory until someone does this). Returns how many dead nodes were cleaned.
+pub fn cleanup_dead_nodes() -> usize {
+    let mut cleaned = 0;
+    let result = Node::<Svc>::list(config(), |state| {
+        if let NodeState::Dead(dead) = state {
+            let name = dead
+                .details()
+                .as_ref()
+                .map(|d| d.name().to_string())
+                .unwrap_or_default();
+            match dead.try_remove_stale_resources() {
+                Ok(()) => {
+                    cleaned += 1;
+                    tracing::info!(node = %name, "removed the stale resources of a dead node");
+                }
+                Err(e) => tracing::warn!(node = %name, error = ?e, "could not clean a dead node"),
+            }
+        }
+        CallbackProgression::Continue
+    });
+    if let Err(e) = result {
+        tracing::warn!(error = ?e, "could not list nodes for dead-node cleanup");
+    }
+    cleaned
+}
+
+/// A node for `role` in run `run_id` (named `pegsim-<run>-<role>`), after dead-node cleanup.
+pub fn open_node(run_id: &str, role: &str) -> Result<Node<Svc>, TransportError> {
+    cleanup_dead_nodes();
+    let name = format!("pegsim-{run_id}-{role}");
+    let node_name = NodeName::new(&name).map_err(|e| TransportError::Node {
+        name: name.clone(),
+        reason: format!("{e:?}"),
+    })?;
+    let node = NodeBuilder::new()
+        .name(&node_name)
+        .config(config())
+        .signal_handling_mode(SignalHandlingMode::HandleTerminationRequests)
+        .create::<Svc>()
+        .map_err(|e| TransportError::Node {
+            name,
+            reason: format!("{e:?}"),
+        })?;
+    // iceoryx2 installs its SIGINT/SIGTERM handler on the first wait, not at creation; until
+    // then a SIGTERM would kill the process without cleanup. Install it now.
+    let _ = node.wait(Duration::ZERO);
+    Ok(node)
+}
+
+fn service_name(name: &str) -> Result<ServiceName, TransportError> {
+    ServiceName::new(name).map_err(|e| service_err(name, e))
+}
+
+fn pubsub<T: ZeroCopySend + std::fmt::Debug + 'static>(
+    node: &Node<Svc>,
+    name: &str,
+) -> Result<
+    iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, T, ()>,
+    TransportError,
+> {
+    node.service_builder(&service_name(name)?)
+        .publish_subscribe::<T>()
+        .max_publishers(4)
+        .max_subscribers(8)
+        .max_nodes(16)
+        .history_size(0)
+        .subscriber_max_buffer_size(8)
+        .enable_safe_overflow(true)
+        .open_or_create()
+        .map_err(|e| service_err(name, e))
+}
+
+fn event(
+    node: &Node<Svc>,
+    name: &str,
+) -> Result<iceoryx2::service::port_factory::event::PortFactory<Svc>, TransportError> {
+    node.service_builder(&service_name(name)?)
+        .event()
+        .max_notifiers(8)
+        .max_listeners(4)
+        .max_nodes(16)
+        .open_or_create()
+        .map_err(|e| service_err(name, e))
+}
+
+/// A publisher of `T` on `name`.
+pub fn publisher<T: ZeroCopySend + std::fmt::Debug + 'static>(
+    node: &Node<Svc>,
+    name: &str,
+) -> Result<Sender<T>, TransportError> {
+    let port = pubsub::<T>(node, name)?
+        .publisher_builder()
+        .create()
+        .map_err(|e| service_err(name, e))?;
+    Ok(Sender {
+        port,
+        service: name.to_string(),
+    })
+}
+
+/// A subscriber of `T` on `name`.
+pub fn subscriber<T: ZeroCopySend + std::fmt::Debug + 'static>(
+    node: &Node<Svc>,
+    name: &str,
+) -> Result<Receiver<T>, TransportError> {
+    let port = pubsub::<T>(node, name)?
+        .subscriber_builder()
+        .create()
+        .map_err(|e| service_err(name, e))?;
+    Ok(Receiver {
+        port,
+        service: name.to_string(),
+    })
+}
+
+/// A notifier on the event service `name`.
+pub fn notifier(node: &Node<Svc>, name: &str) -> Result<Waker, TransportError> {
+    let port = event(node, name)?
+        .notifier_builder()
+        .create()
+        .map_err(|e| service_err(name, e))?;
+    Ok(Waker {
+        port,
+        service: name.to_string(),
+    })
+}
+
+/// A listener on the event service `name`.
+pub fn listener(node: &Node<Svc>, name: &str) -> Result<Listener<Svc>, TransportError> {
+    event(node, name)?
+        .listener_builder()
+        .create()
+        .map_err(|e| service_err(name, e))
+}
+
+/// A publisher that knows its service's name, for errors.
+pub struct Sender<T: ZeroCopySend + std::fmt::Debug + 'static> {
+    port: Publisher<Svc, T, ()>,
+    service: String,
+}
+
+impl<T: ZeroCopySend + std::fmt::Debug + Copy + 'static> Sender<T> {
+    /// Publish a copy of `value`.
+    pub fn send(&self, value: T) -> Result<(), TransportError> {
+        self.port
+            .send_copy(value)
+            .map(|_| ())
+            .map_err(|e| TransportError::Io {
+                what: "send",
+                service: self.service.clone(),
+                reason: format!("{e:?}"),
+            })
+    }
+}
+
+/// A subscriber that knows its service's name, for errors.
+pub struct Receiver<T: ZeroCopySend + std::fmt::Debug + 'static> {
+    port: Subscriber<Svc, T, ()>,
+    service: String,
+}
+
+impl<T: ZeroCopySend + std::fmt::Debug + Copy + 'static> Receiver<T> {
+    /// Take every sample waiting, oldest first, handing a copy of each to `f`.
+    pub fn drain(&self, mut f: impl FnMut(T)) -> Result<usize, TransportError> {
+        let mut n = 0;
+        loop {
+            match self.port.receive() {
+                Ok(Some(sample)) => {
+                    f(*sample.payload());
+                    n += 1;
+                }
+                Ok(None) => return Ok(n),
+                Err(e) => {
+                    return Err(TransportError::Io {
+                        what: "receive",
+                        service: self.service.clone(),
+                        reason: format!("{e:?}"),
+                    })
+                }
+            }
+        }
+    }
+}
+
+/// A notifier that knows its service's name, for errors.
+pub struct Waker {
+    port: Notifier<Svc>,
+    service: String,
+}
+
+impl Waker {
+    /// Wake the listeners with `id`.
+    pub fn wake(&self, id: EventId) -> Result<(), TransportError> {
+        self.port
+            .notify_with_custom_event_id(id)
+            .map(|_| ())
+            .map_err(|e| TransportError::Io {
+                what: "notify",
+                service: self.service.clone(),
+                reason: format!("{e:?}"),
+            })
+    }
+}
+
+/// How a wait ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum WaitOutcome {
+    /// The condition holds.
+    Ready,
+    /// The deadline passed first.
+    TimedOut,
+    /// SIGINT or SIGTERM: the process should end.
+    Terminated,
+    /// The parent process (the launcher) died: the process should end.
+    Orphaned,
+}
+
+/// Waits on one listener through a WaitSet; see [`with_waiter`].
+pub struct Waiter<'a> {
+    waitset: &'a WaitSet<Svc>,
+    guard: WaitSetGuard<'a, 'a, Svc>,
+    listener: &'a Listener<Svc>,
+    strategy: WaitStrategy,
+    parent: u32,
+    game_over: bool,
+}
+
+/// Run `f` with a [`Waiter`] on `listener`. The WaitSet lives for the whole call, so a
+/// process's main loop runs inside it.
+pub fn with_waiter<R>(
+    listener: &Listener<Svc>,
+    strategy: WaitStrategy,
+    f: impl FnOnce(&mut Waiter<'_>) -> R,
+) -> Result<R, TransportError> {
+    let waitset = WaitSetBuilder::new()
+        .signal_handling_mode(SignalHandlingMode::HandleTerminationRequests)
+        .create::<Svc>()
+        .map_err(|e| service_err("waitset", e))?;
+    let guard = waitset
+        .attach_notification(listener)
+        .map_err(|e| service_err("waitset", e))?;
+    let mut waiter = Waiter {
+        waitset: &waitset,
+        guard,
+        listener,
+        strategy,
+        parent: std::os::unix::process::parent_id(),
+        game_over: false,
+    };
+    Ok(f(&mut waiter))
+}
+
+impl Waiter<'_> {
+    /// Whether a game-over event has arrived.
+    pub fn game_over(&self) -> bool {
+        self.game_over
+    }
+
+    fn drain_events(&mut self) {
+        let mut over = false;
+        let _ = self.listener.try_wait(|e| {
+            if e.id == EVENT_GAME_OVER {
+                over = true;
+            }
+        });
+        self.game_over |= over;
+    }
+
+    /// Wait until `ready()` returns true, the deadline passes, a signal arrives or the parent
+    /// dies. `ready` is called first, then after every wake-up; it should drain the process's
+    /// subscribers and say whether what it waits for has come.
+    pub fn wait_until(
+        &mut self,
+        deadline: Instant,
+        ready: &mut dyn FnMut() -> Result<bool, TransportError>,
+    ) -> Result<WaitOutcome, TransportError> {
+        loop {
+            if ready()? {
+                return Ok(WaitOutcome::Ready);
+            }
+            if std::os::unix::process::parent_id() != self.parent {
+                return Ok(WaitOutcome::Orphaned);
+            }
+            let now = Instant::now();
+            if now >= deadline {
+                return Ok(WaitOutcome::TimedOut);
+            }
+            if let WaitStrategy::SpinThenBlock(spin) = self.strategy {
+                let until = (now + spin).min(deadline);
+                let mut hit = false;
+                while Instant::now() < until {
+                    if ready()? {
+                        hit = true;
+                        break;
+                    }
+                    std::hint::spin_loop();
+                }
+                if hit {
+                    self.drain_events();
+                    return Ok(WaitOutcome::Ready);
+                }
+            }
+            let timeout = (deadline - Instant::now().min(deadline)).min(POLL);
+            let listener = self.listener;
+            let guard = &self.guard;
+            let mut over = false;
+            let result = self.waitset.wait_and_process_once_with_timeout(
+                |id| {
+                    if id.has_event_from(guard) {
+                        // Drain, or the WaitSet wakes again at once for the same events.
+                        let _ = listener.try_wait(|e| {
+                            if e.id == EVENT_GAME_OVER {
+                                over = true;
+                            }
+                        });
+                    }
+                    CallbackProgression::Continue
+                },
+                timeout,
+            );
+            self.game_over |= over;
+            match result {
+                Ok(iceoryx2::waitset::WaitSetRunResult::TerminationRequest)
+                | Ok(iceoryx2::waitset::WaitSetRunResult::Interrupt) => {
+                    return Ok(WaitOutcome::Terminated)
+                }
+                Ok(_) => {}
+                Err(e) => {
+                    return Err(TransportError::Io {
+                        what: "wait",
+                        service: "waitset".into(),
+                        reason: format!("{e:?}"),
+                    })
+                }
+            }
+        }
+    }
+}
