@@ -49,19 +49,59 @@ impl RunArgs {
     }
 }
 
+/// A fault an agent can be told to inject into every command it sends (fault drills and the
+/// tests of the world's input checks).
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Corruption {
+    /// NaN wheel speeds.
+    Nan,
+    /// Infinite wheel speeds.
+    Inf,
+    /// Wheel speeds ten times the limit.
+    Overspeed,
+}
+
+impl Corruption {
+    /// Apply to a command.
+    pub fn apply(self, cmd: &mut pegsim_interfaces::WheelCommand) {
+        let (left, right) = match self {
+            Corruption::Nan => (f64::NAN, f64::NAN),
+            Corruption::Inf => (f64::INFINITY, f64::NEG_INFINITY),
+            Corruption::Overspeed => (10.0 * cmd.left, 10.0 * cmd.right + 5.0),
+        };
+        cmd.left = left;
+        cmd.right = right;
+    }
+}
+
+/// Flags of the agent processes.
+#[derive(clap::Args, Debug, Clone)]
+pub struct AgentArgs {
+    /// The run.
+    #[command(flatten)]
+    pub run: RunArgs,
+    /// Fault drill: corrupt every command sent.
+    #[arg(long, value_enum, hide = true)]
+    pub corrupt: Option<Corruption>,
+}
+
 /// The whole `main` of an agent process.
-pub fn agent_main(program: &str, agent: AgentId, args: &RunArgs, decide: &mut Decide) -> ExitCode {
+pub fn agent_main(program: &str, agent: AgentId, args: &AgentArgs, decide: &mut Decide) -> ExitCode {
     init_tracing();
-    if let Err(code) = args.check(program) {
+    if let Err(code) = args.run.check(program) {
         return code;
     }
-    match agent::run(
-        &args.run_id,
-        agent,
-        args.wait,
-        Duration::from_millis(args.idle_ms),
-        decide,
-    ) {
+    let corrupt = args.corrupt;
+    let mut decide_and_corrupt = |obs: &pegsim_interfaces::Observation, team: &pegsim_interfaces::TeamState| {
+        let (mut cmd, msg) = decide(obs, team);
+        if let Some(c) = corrupt {
+            c.apply(&mut cmd);
+        }
+        (cmd, msg)
+    };
+    let run = &args.run;
+    let idle = Duration::from_millis(run.idle_ms);
+    match agent::run(&run.run_id, agent, run.wait, idle, &mut decide_and_corrupt) {
         Ok(exit) => {
             tracing::info!(?exit, "{program} done");
             match exit {

@@ -4,7 +4,7 @@ use std::process::ExitCode;
 
 use clap::Parser;
 use pegsim_interfaces::AgentId;
-use pegsim_transport::cli::{agent_main, RunArgs};
+use pegsim_transport::cli::{agent_main, AgentArgs};
 
 #[derive(Parser, Debug)]
 #[command(
@@ -14,7 +14,7 @@ use pegsim_transport::cli::{agent_main, RunArgs};
 )]
 struct Args {
     #[command(flatten)]
-    run: RunArgs,
+    agent: AgentArgs,
 }
 
 fn main() -> ExitCode {
@@ -22,7 +22,7 @@ fn main() -> ExitCode {
     agent_main(
         "pegsim-evader",
         AgentId::Evader,
-        &args.run,
+        &args.agent,
         &mut |obs, _team| (pegsim_evader::decide(obs), None),
     )
 }

@@ -4,7 +4,7 @@ use std::process::ExitCode;
 
 use clap::Parser;
 use pegsim_interfaces::AgentId;
-use pegsim_transport::cli::{agent_main, RunArgs};
+use pegsim_transport::cli::{agent_main, AgentArgs};
 
 #[derive(Parser, Debug)]
 #[command(
@@ -17,7 +17,7 @@ struct Args {
     #[arg(long, value_parser = clap::value_parser!(u8).range(1..=3))]
     id: u8,
     #[command(flatten)]
-    run: RunArgs,
+    agent: AgentArgs,
 }
 
 fn main() -> ExitCode {
@@ -25,7 +25,7 @@ fn main() -> ExitCode {
     agent_main(
         "pegsim-pursuer",
         AgentId::Pursuer(args.id),
-        &args.run,
+        &args.agent,
         &mut |obs, team| {
             let (cmd, msg) = pegsim_pursuer::decide(obs, team);
             (cmd, Some(msg))
