@@ -528,6 +528,16 @@ fn validate_polygon(vertices: &[[f64; 2]]) -> Result<(), ScenarioError> {
             format!("need at least 3 vertices, got {}", vertices.len()),
         ));
     }
+    if vertices.len() > crate::truth::MAX_TRUTH_VERTICES {
+        return Err(invalid(
+            FIELD,
+            format!(
+                "at most {} vertices, got {}",
+                crate::truth::MAX_TRUTH_VERTICES,
+                vertices.len()
+            ),
+        ));
+    }
     for (i, v) in vertices.iter().enumerate() {
         if !(v[0].is_finite() && v[1].is_finite()) {
             return Err(invalid(

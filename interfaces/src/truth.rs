@@ -30,4 +30,15 @@ pub struct GroundTruth {
     pub wheels: [[f64; 2]; N_ROBOTS],
     /// Distance travelled by each robot since the first detection, in metres.
     pub distances: [f64; N_ROBOTS],
+    /// Number of room vertices in `room` (monitors draw the room from it).
+    pub room_vertices: u8,
+    /// Padding, always zero.
+    pub reserved2: [u8; 7],
+    /// The room's vertices (the first `room_vertices`; a room with more is cut short).
+    pub room: [[f64; 2]; MAX_TRUTH_VERTICES],
+    /// The gate's ends.
+    pub gate: [[f64; 2]; 2],
 }
+
+/// Most room vertices ground truth carries.
+pub const MAX_TRUTH_VERTICES: usize = 32;

@@ -86,19 +86,25 @@ pub struct AgentArgs {
 }
 
 /// The whole `main` of an agent process.
-pub fn agent_main(program: &str, agent: AgentId, args: &AgentArgs, decide: &mut Decide) -> ExitCode {
+pub fn agent_main(
+    program: &str,
+    agent: AgentId,
+    args: &AgentArgs,
+    decide: &mut Decide,
+) -> ExitCode {
     init_tracing();
     if let Err(code) = args.run.check(program) {
         return code;
     }
     let corrupt = args.corrupt;
-    let mut decide_and_corrupt = |obs: &pegsim_interfaces::Observation, team: &pegsim_interfaces::TeamState| {
-        let (mut cmd, msg) = decide(obs, team);
-        if let Some(c) = corrupt {
-            c.apply(&mut cmd);
-        }
-        (cmd, msg)
-    };
+    let mut decide_and_corrupt =
+        |obs: &pegsim_interfaces::Observation, team: &pegsim_interfaces::TeamState| {
+            let (mut cmd, msg) = decide(obs, team);
+            if let Some(c) = corrupt {
+                c.apply(&mut cmd);
+            }
+            (cmd, msg)
+        };
     let run = &args.run;
     let idle = Duration::from_millis(run.idle_ms);
     match agent::run(&run.run_id, agent, run.wait, idle, &mut decide_and_corrupt) {

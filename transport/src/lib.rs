@@ -137,6 +137,10 @@ pub fn cleanup_dead_nodes() -> usize {
                     cleaned += 1;
                     tracing::info!(node = %name, "removed the stale resources of a dead node");
                 }
+                // Processes of one run start together and race to clean the same dead node.
+                Err(iceoryx2::node::NodeCleanupFailure::AnotherInstanceIsCleaningUpTheNode) => {
+                    tracing::debug!(node = %name, "another process is cleaning this dead node")
+                }
                 Err(e) => tracing::warn!(node = %name, error = ?e, "could not clean a dead node"),
             }
         }
@@ -146,6 +150,22 @@ pub fn cleanup_dead_nodes() -> usize {
         tracing::warn!(error = ?e, "could not list nodes for dead-node cleanup");
     }
     cleaned
+}
+
+/// The names of every iceoryx2 service in pegsim's domain.
+pub fn service_names() -> Vec<String> {
+    use iceoryx2::service::Service as _;
+    let mut names = Vec::new();
+    let result = Svc::list(config(), |svc| {
+        names.push(svc.static_details.name().as_str().to_string());
+        CallbackProgression::Continue
+    });
+    if let Err(e) = result {
+        tracing::warn!(error = ?e, "could not list services");
+    }
+    names.sort();
+    names.dedup();
+    names
 }
 
 /// A node for `role` in run `run_id` (named `pegsim-<run>-<role>`), after dead-node cleanup.

@@ -12,6 +12,7 @@ pub mod inproc;
 pub mod launcher;
 pub mod plot;
 pub mod stats;
+pub mod watch;
 
 pub use inproc::{play, simulate, GameError};
 pub use pegsim_world::GameSummary;

@@ -77,6 +77,15 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Show a live run in the terminal (start it with `pegsim run --realtime`).
+    Watch {
+        /// The run to watch; default: the only live one.
+        #[arg(long)]
+        run_id: Option<String>,
+        /// Give up after this long without ground truth, seconds.
+        #[arg(long, default_value_t = 10.0)]
+        quiet_s: f64,
+    },
     /// Play many independent games in parallel and summarise them (`batch merge DIR...` merges
     /// shards).
     #[command(args_conflicts_with_subcommands = true)]
@@ -283,6 +292,20 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                     .collect();
                 println!("  run {}: {}", cfg.run_id, list.join(", "));
             }
+        }
+        Command::Watch { run_id, quiet_s } => {
+            let quiet = std::time::Duration::try_from_secs_f64(quiet_s).map_err(|_| {
+                UsageError(format!(
+                    "--quiet-s must be a positive number, got {quiet_s}"
+                ))
+            })?;
+            let last = pegsim::watch::watch(run_id, quiet, &mut std::io::stdout().lock())
+                .map_err(|e| UsageError(e.to_string()))?;
+            println!(
+                "game over at tick {}: {}",
+                last.tick,
+                pegsim_interfaces::Outcome::from_code(last.outcome).map_or("?", |o| o.as_str())
+            );
         }
         Command::Batch(args) => batch(args)?,
         Command::Export { file, format, out } => {

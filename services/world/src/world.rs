@@ -19,6 +19,7 @@ use crate::arena::Arena;
 use crate::hash::TrajectoryHash;
 use crate::kinematics::{arc_point, integrate, path_length};
 use crate::sensing::{distance, gate_knowledge, position, sense};
+use pegsim_interfaces::truth::MAX_TRUTH_VERTICES;
 
 /// Bisection steps when cutting a step short at a wall (2^-40 of a step).
 const WALL_BISECTION_STEPS: u32 = 40;
@@ -280,6 +281,16 @@ impl World {
             poses: self.poses,
             wheels: self.wheels,
             distances: self.book.distances,
+            room_vertices: self.scenario.vertices.len().min(MAX_TRUTH_VERTICES) as u8,
+            reserved2: [0; 7],
+            room: {
+                let mut room = [[0.0; 2]; MAX_TRUTH_VERTICES];
+                for (slot, v) in room.iter_mut().zip(&self.scenario.vertices) {
+                    *slot = *v;
+                }
+                room
+            },
+            gate: self.scenario.gate,
         }
     }
 
