@@ -140,7 +140,30 @@ impl Children {
             .collect()
     }
 
-    /// Kill every child still running and reap it.
+    /// Ask every child still running to stop (SIGTERM: iceoryx2 lets it drop its node and
+    /// shared memory), give them `grace` to do so, then SIGKILL what is left, and reap all.
+    pub fn stop_all(&mut self, grace: Duration) {
+        for (_, c) in &mut self.procs {
+            if let Ok(None) = c.try_wait() {
+                let _ = nix::sys::signal::kill(
+                    nix::unistd::Pid::from_raw(c.id() as i32),
+                    nix::sys::signal::Signal::SIGTERM,
+                );
+            }
+        }
+        let until = Instant::now() + grace;
+        while Instant::now() < until
+            && self
+                .procs
+                .iter_mut()
+                .any(|(_, c)| matches!(c.try_wait(), Ok(None)))
+        {
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        self.kill_all();
+    }
+
+    /// Kill every child still running (SIGKILL) and reap it.
     pub fn kill_all(&mut self) {
         for (_, c) in &mut self.procs {
             if let Ok(None) = c.try_wait() {
@@ -153,7 +176,7 @@ impl Children {
 
 impl Drop for Children {
     fn drop(&mut self) {
-        self.kill_all();
+        self.stop_all(Duration::from_secs(2));
     }
 }
 
@@ -241,7 +264,7 @@ pub fn run(cfg: &RunConfig) -> Result<(serde_json::Value, Vec<ProcessInfo>), Lau
                 if !status.success() {
                     let pid = child.id();
                     let role = role.clone();
-                    children.kill_all();
+                    children.stop_all(Duration::from_secs(2));
                     return Err(LaunchError::Child {
                         role,
                         pid,
@@ -254,7 +277,7 @@ pub fn run(cfg: &RunConfig) -> Result<(serde_json::Value, Vec<ProcessInfo>), Lau
             break;
         }
         if started.elapsed() > cfg.limit {
-            children.kill_all();
+            children.stop_all(Duration::from_secs(2));
             return Err(LaunchError::Timeout(cfg.limit));
         }
         // Polling the children's exit status (no signal handling in safe Rust): 5 ms is far

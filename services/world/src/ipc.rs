@@ -134,6 +134,20 @@ impl<'w, 'a> IpcWorldLink<'w, 'a> {
     pub fn announce_game_over(&self) -> Result<(), TransportError> {
         self.coordinator.wake(EVENT_GAME_OVER)
     }
+
+    /// The world is stopping before the game ended (a signal): flag `observations` as the
+    /// last and send them, and tell the coordinator, so every process of the run ends too.
+    pub fn announce_stop(
+        &mut self,
+        mut observations: [Observation; N_ROBOTS],
+    ) -> Result<(), TransportError> {
+        for (i, obs) in observations.iter_mut().enumerate() {
+            obs.game_over = 1;
+            self.observations[i].send(*obs)?;
+            self.wakes[i].wake(EVENT_DATA)?;
+        }
+        self.announce_game_over()
+    }
 }
 
 impl WorldLink for IpcWorldLink<'_, '_> {

@@ -111,7 +111,17 @@ fn run(args: Args) -> Result<(), (ExitCode, String)> {
                 None => &mut (),
             };
             let played = service::run(&mut world, &mut link, sink);
-            let _ = link.announce_game_over();
+            let told = match &played {
+                // Stopped by a signal mid-game: flag the last observations so every
+                // process of the run ends too.
+                Err(LoopError::Link(LinkError::Terminated)) => {
+                    link.announce_stop(service::observations(&world))
+                }
+                _ => link.announce_game_over(),
+            };
+            if let Err(e) = told {
+                tracing::warn!(error = %e, "could not tell the run's processes that it ended");
+            }
             played?;
             Ok((
                 std::mem::take(&mut link.tick_micros),
