@@ -10,7 +10,7 @@
 use pegsim_interfaces::{Observation, NO_HIT, N_BEAMS};
 use serde::{Deserialize, Serialize};
 
-use crate::{unit, v2, Vec2};
+use crate::{v2, Vec2};
 
 /// A wall line: the room lies where `normal · p >= offset` (normal is unit, pointing inward).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -52,10 +52,11 @@ impl WallLine {
 /// The hit points of the beams that hit something, by beam index.
 pub fn beam_hits(obs: &Observation) -> [Option<Vec2>; N_BEAMS] {
     let origin = v2(obs.pose.position());
+    let dirs = crate::beam_directions(obs.pose.heading);
     let mut hits = [None; N_BEAMS];
     for (i, &range) in obs.beams.iter().enumerate() {
         if range != NO_HIT && range.is_finite() && range >= 0.0 {
-            hits[i] = Some(origin + unit(obs.beam_angle(i)) * range);
+            hits[i] = Some(origin + dirs[i] * range);
         }
     }
     hits

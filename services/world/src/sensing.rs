@@ -2,8 +2,8 @@
 //! part of the gate within D; pursuers also get their a-priori knowledge of the gate. Nothing
 //! beyond D is ever reported.
 
-use pegsim_geometry::{arr, clip_segment_to_disc, unit, v2, Vec2};
-use pegsim_interfaces::{GateKnowledge, Observation, Pose, SeenRobot, NO_HIT, N_BEAMS, N_ROBOTS};
+use pegsim_geometry::{arr, beam_directions, clip_segment_to_disc, v2, Vec2};
+use pegsim_interfaces::{GateKnowledge, Observation, Pose, SeenRobot, NO_HIT, N_ROBOTS};
 
 use crate::arena::Arena;
 
@@ -38,10 +38,9 @@ pub fn sense(
         slot += 1;
     }
 
-    for i in 0..N_BEAMS {
-        let dir = unit(obs.beam_angle(i));
+    for (beam, dir) in obs.beams.iter_mut().zip(beam_directions(pose.heading)) {
         let hit = arena.room.ray_cast(here, dir);
-        obs.beams[i] = if hit <= range { hit } else { NO_HIT };
+        *beam = if hit <= range { hit } else { NO_HIT };
     }
 
     match clip_segment_to_disc(arena.o1, arena.o2, here, range) {
