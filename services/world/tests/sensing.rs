@@ -192,7 +192,15 @@ fn check(world: &World, agent: AgentId, expect: &Expect) -> Result<(), TestCaseE
                     range,
                     d
                 );
-                prop_assert_eq!(range, exact);
+                // The world rotates a precomputed ring instead of taking sin/cos per beam:
+                // the same direction to the last few bits.
+                prop_assert!(
+                    (range - exact).abs() <= 1e-12 * (1.0 + exact),
+                    "beam {} range {} vs exact {}",
+                    i,
+                    range,
+                    exact
+                );
                 let hit = here + dir * range;
                 prop_assert!(
                     arena.room.clearance(hit).abs() < 1e-9,
