@@ -19,4 +19,4 @@ pub mod summary;
 pub mod world;
 
 pub use summary::GameSummary;
-pub use world::{agent_seed, pursuer_starts, Bookkeeping, Frame, World, WorldError};
+pub use world::{agent_seed, pursuer_starts, Bookkeeping, Frame, ResumeError, World, WorldError};

@@ -315,6 +315,32 @@ impl Recorder<std::io::BufWriter<std::fs::File>> {
     }
 }
 
+impl Recorder<std::io::BufWriter<std::fs::File>> {
+    /// Reopen an existing recording to append to it (a restarted world): read it, cut off a
+    /// torn tail (the partial frame a crash left, which no reader uses), and continue after the
+    /// last whole frame. A damaged file is refused, never appended to.
+    pub fn resume(path: &std::path::Path) -> Result<(Recording, Self), RecordingError> {
+        let label = path.display().to_string();
+        let recording = read_file(path)?;
+        let end = match recording.torn {
+            Some(t) => t.offset,
+            None => std::fs::metadata(path).map_err(|e| io_error(&label, &e))?.len(),
+        };
+        let file = std::fs::OpenOptions::new().write(true).open(path).map_err(|e| io_error(&label, &e))?;
+        file.set_len(end).map_err(|e| io_error(&label, &e))?;
+        let mut file = file;
+        std::io::Seek::seek(&mut file, std::io::SeekFrom::Start(end)).map_err(|e| io_error(&label, &e))?;
+        let recorder = Recorder {
+            writer: std::io::BufWriter::new(file),
+            path: label,
+            offset: end,
+            frames: recording.frames.len() as u64,
+            failed: false,
+        };
+        Ok((recording, recorder))
+    }
+}
+
 /// Little-endian u32 at `pos`, or `None` if the bytes end first.
 fn u32_at(bytes: &[u8], pos: usize) -> Option<u32> {
     let end = pos.checked_add(WORD_BYTES)?;

@@ -37,6 +37,20 @@ pub enum WorldError {
     StartTooClose,
 }
 
+/// Why a world could not resume from a recording.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ResumeError {
+    /// The game could not be set up.
+    #[error(transparent)]
+    World(WorldError),
+    /// Replaying the recording does not give the recorded game.
+    #[error("the recording does not replay: frame of tick {tick} differs from the game (another scenario, seed or build?)")]
+    Mismatch {
+        /// The first tick that differs.
+        tick: u64,
+    },
+}
+
 /// One tick of the recording: the state at tick k and what was applied from k to k+1.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Frame {
@@ -444,6 +458,45 @@ impl World {
         }
         frame.outcome = self.outcome.code();
         Some(frame)
+    }
+
+    /// The world as it stood after the recorded `frames` (a restarted world resuming from its
+    /// recording): a new game of `scenario` and `seed`, replayed frame by frame with the wheel
+    /// speeds, memories, phases and roles each frame holds. Every frame's poses are checked
+    /// against the replay, so a recording of another game is refused, naming the tick.
+    pub fn resume(scenario: Scenario, seed: u64, frames: &[Frame]) -> Result<World, ResumeError> {
+        let mut world = World::new(scenario, seed).map_err(ResumeError::World)?;
+        for frame in frames {
+            let poses = world.poses.map(|p| [p.x, p.y, p.heading]);
+            if frame.tick != world.tick || poses != frame.poses {
+                return Err(ResumeError::Mismatch { tick: frame.tick });
+            }
+            let mut commands: [Option<WheelCommand>; N_ROBOTS] = [None; N_ROBOTS];
+            for (i, slot) in commands.iter_mut().enumerate() {
+                if !frame.commanded[i] {
+                    continue;
+                }
+                let mut memory = [0u8; MEMORY_BYTES];
+                let recorded = frame.memories.get(i).map_or(&[][..], Vec::as_slice);
+                let n = recorded.len().min(MEMORY_BYTES);
+                memory[..n].copy_from_slice(&recorded[..n]);
+                *slot = Some(WheelCommand {
+                    version: PROTOCOL_VERSION,
+                    agent: i as u8,
+                    phase: frame.phase,
+                    role: if i > 0 { frame.roles[i - 1] } else { Role::None.code() },
+                    tick: frame.tick,
+                    left: frame.wheels[i][0],
+                    right: frame.wheels[i][1],
+                    memory,
+                    ..WheelCommand::default()
+                });
+            }
+            if world.step(&commands).is_none() {
+                return Err(ResumeError::Mismatch { tick: frame.tick });
+            }
+        }
+        Ok(world)
     }
 
     /// The paper's sufficient condition at detection by pursuer `detector` (Sec. 4.1):
