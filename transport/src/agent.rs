@@ -90,8 +90,9 @@ pub fn run(
                     let outcome = waiter.wait_until(step, &mut || {
                         obs_in.drain(|o| {
                             if o.version == PROTOCOL_VERSION
-                                && last_tick.is_none_or(|t| o.tick > t || o.game_over == 1)
+                                && last_tick.is_none_or(|t| o.tick >= t || o.game_over == 1)
                             {
+                                tracing::trace!(tick = o.tick, game_over = o.game_over, "observation");
                                 latest = Some(o);
                             }
                         })?;

@@ -32,6 +32,9 @@ pub struct RunArgs {
     /// Exit when nothing comes for this long, ms.
     #[arg(long, default_value_t = 60_000)]
     pub idle_ms: u64,
+    /// When a process misses its deadline: pause (hold the clock) or stall (run on).
+    #[arg(long, default_value = "pause")]
+    pub policy: crate::LossPolicy,
 }
 
 impl RunArgs {

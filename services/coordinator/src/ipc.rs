@@ -6,6 +6,7 @@ use std::time::{Duration, Instant};
 use pegsim_interfaces::names;
 use pegsim_interfaces::{TeamMessage, TeamState, HELLO_TICK, N_PURSUERS, PROTOCOL_VERSION};
 use pegsim_transport::{
+    LossPolicy,
     listener, notifier, open_node, publisher, subscriber, with_waiter, TransportError, WaitOutcome,
     WaitStrategy, EVENT_DATA, POLL,
 };
@@ -30,6 +31,7 @@ pub enum CoordinatorExit {
 pub fn run(
     run_id: &str,
     strategy: WaitStrategy,
+    policy: LossPolicy,
     deadline: Duration,
     idle: Duration,
 ) -> Result<CoordinatorExit, TransportError> {
@@ -64,7 +66,7 @@ pub fn run(
                     let step = (Instant::now() + POLL).min(until);
                     let outcome = waiter.wait_until(step, &mut || {
                         up.drain(|m| {
-                            if m.version == PROTOCOL_VERSION && last.is_none_or(|t| m.tick > t) {
+                            if m.version == PROTOCOL_VERSION && last.is_none_or(|t| m.tick >= t) {
                                 pending.push(m);
                             }
                         })?;
@@ -96,22 +98,36 @@ pub fn run(
                                 .any(|m| m.tick == tick && m.from as usize == i + 1)
                     })
                 };
-                let outcome = waiter.wait_until(Instant::now() + deadline, &mut || {
-                    up.drain(|m| {
-                        if m.version == PROTOCOL_VERSION && m.tick >= tick {
-                            pending.push(m);
-                        }
+                loop {
+                    let outcome = waiter.wait_until(Instant::now() + deadline, &mut || {
+                        up.drain(|m| {
+                            if m.version == PROTOCOL_VERSION && m.tick >= tick {
+                                pending.push(m);
+                            }
+                        })?;
+                        Ok(complete(&pending))
                     })?;
-                    Ok(complete(&pending))
-                })?;
-                match outcome {
-                    WaitOutcome::Terminated => return Ok(CoordinatorExit::Terminated),
-                    WaitOutcome::Orphaned => return Ok(CoordinatorExit::Orphaned),
-                    WaitOutcome::TimedOut => tracing::warn!(
-                        tick,
-                        "team messages missing at the deadline; relaying what came"
-                    ),
-                    WaitOutcome::Ready => {}
+                    match outcome {
+                        WaitOutcome::Terminated => return Ok(CoordinatorExit::Terminated),
+                        WaitOutcome::Orphaned => return Ok(CoordinatorExit::Orphaned),
+                        WaitOutcome::Ready => break,
+                        WaitOutcome::TimedOut if waiter.game_over() => {
+                            return Ok(CoordinatorExit::GameOver)
+                        }
+                        WaitOutcome::TimedOut if policy == LossPolicy::Pause => {
+                            tracing::warn!(tick, "team messages missing; holding the tick (pause)")
+                        }
+                        WaitOutcome::TimedOut => {
+                            tracing::warn!(tick, "team messages missing; relaying what came (stall)");
+                            break;
+                        }
+                    }
+                }
+                // A tick relayed before (its messages re-sent to a restarted world or
+                // coordinator) is relayed again only whole, so it is the same team state.
+                if last == Some(tick) && !complete(&pending) {
+                    pending.retain(|m| m.tick > tick);
+                    continue;
                 }
                 let mut slots: [Option<TeamMessage>; N_PURSUERS] = [None; N_PURSUERS];
                 for m in pending.iter().filter(|m| m.tick == tick) {
@@ -123,7 +139,15 @@ pub fn run(
                     }
                 }
                 pending.retain(|m| m.tick > tick);
-                down.send(core.relay(tick, &slots))?;
+                // Under stall, a pursuer whose message did not come is lost to the team this
+                // tick (it re-joins when its messages come again).
+                let mut relay = core.clone();
+                if policy == LossPolicy::Stall {
+                    for (i, slot) in slots.iter().enumerate() {
+                        relay.set_alive(i as u8 + 1, slot.is_some());
+                    }
+                }
+                down.send(relay.relay(tick, &slots))?;
                 world.wake(EVENT_DATA)?;
                 last = Some(tick);
             }

@@ -30,6 +30,7 @@ fn main() -> ExitCode {
     match pegsim_coordinator::ipc::run(
         &args.run.run_id,
         args.run.wait,
+        args.run.policy,
         deadline,
         Duration::from_millis(args.run.idle_ms),
     ) {

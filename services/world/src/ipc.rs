@@ -10,6 +10,7 @@ use pegsim_interfaces::{
     PROTOCOL_VERSION,
 };
 use pegsim_transport::{
+    LossPolicy,
     notifier, publisher, subscriber, Receiver, Sender, TransportError, WaitOutcome, Waiter, Waker,
     EVENT_DATA, EVENT_GAME_OVER,
 };
@@ -58,6 +59,8 @@ pub struct IpcWorldLink<'w, 'a> {
     waiter: &'w mut Waiter<'a>,
     deadline: Duration,
     pacing: Option<(Pacing, Instant)>,
+    policy: LossPolicy,
+    last_published: Option<[Observation; N_ROBOTS]>,
     /// Wall time of each tick, publish to the last command (µs).
     pub tick_micros: Vec<u64>,
     /// Ticks at which some command or the team state missed the deadline.
@@ -77,6 +80,7 @@ impl<'w, 'a> IpcWorldLink<'w, 'a> {
         waiter: &'w mut Waiter<'a>,
         deadline: Duration,
         pacing: Option<Pacing>,
+        policy: LossPolicy,
     ) -> Result<Self, TransportError> {
         let mut observations = Vec::new();
         let mut wakes = Vec::new();
@@ -96,6 +100,8 @@ impl<'w, 'a> IpcWorldLink<'w, 'a> {
             waiter,
             deadline,
             pacing: pacing.map(|p| (p, Instant::now())),
+            policy,
+            last_published: None,
             tick_micros: Vec::new(),
             missed_ticks: Vec::new(),
             tick_started: None,
@@ -166,6 +172,7 @@ impl WorldLink for IpcWorldLink<'_, '_> {
             }
         }
         self.tick_started = Some(Instant::now());
+        self.last_published = Some(*observations);
         for (i, obs) in observations.iter().enumerate() {
             self.observations[i].send(*obs)?;
             self.wakes[i].wake(EVENT_DATA)?;
@@ -177,34 +184,74 @@ impl WorldLink for IpcWorldLink<'_, '_> {
     fn collect(&mut self, tick: u64) -> Result<[Option<WheelCommand>; N_ROBOTS], LinkError> {
         let mut pending: [Option<WheelCommand>; N_ROBOTS] = [None; N_ROBOTS];
         let mut team_ok = false;
-        let commands = &self.commands;
-        let team = &self.team;
-        let outcome = self
-            .waiter
-            .wait_until(Instant::now() + self.deadline, &mut || {
+        let started = self.tick_started.unwrap_or_else(Instant::now);
+        let mut reported = false;
+        loop {
+            let commands = &self.commands;
+            let team = &self.team;
+            let senders = &self.observations;
+            let wakes = &self.wakes;
+            let last = &self.last_published;
+            let mut resent: Vec<usize> = Vec::new();
+            let outcome = self.waiter.wait_until(Instant::now() + self.deadline, &mut || {
+                // A hello during a tick is a restarted process: hand it (for the coordinator:
+                // the pursuers, who answer again identically) the observation of this tick.
+                let mut republish = [false; N_ROBOTS];
                 for (i, rx) in commands.iter().enumerate() {
                     rx.drain(|c| {
-                        if c.tick == tick && c.agent as usize == i && c.version == PROTOCOL_VERSION
-                        {
+                        if c.version != PROTOCOL_VERSION || c.agent as usize != i {
+                            return;
+                        }
+                        if c.tick == tick {
                             pending[i] = Some(c);
+                        } else if c.tick == HELLO_TICK {
+                            republish[i] = true;
                         }
                     })?;
                 }
-                team.drain(|s| team_ok |= s.tick == tick && s.valid == 1)?;
+                team.drain(|s| {
+                    team_ok |= s.tick == tick && s.valid == 1;
+                    if s.tick == HELLO_TICK {
+                        republish[1..].iter_mut().for_each(|r| *r = true);
+                    }
+                })?;
+                if let Some(obs) = last {
+                    for (i, _) in republish.iter().enumerate().filter(|(_, &r)| r) {
+                        senders[i].send(obs[i])?;
+                        wakes[i].wake(EVENT_DATA)?;
+                        resent.push(i);
+                    }
+                }
                 Ok(team_ok && pending.iter().all(Option::is_some))
             })?;
-        match outcome {
-            WaitOutcome::Ready => {}
-            WaitOutcome::Terminated => return Err(LinkError::Terminated),
-            WaitOutcome::Orphaned => return Err(LinkError::Orphaned),
-            WaitOutcome::TimedOut => {
-                let missing: Vec<String> = (0..N_ROBOTS)
-                    .filter(|&i| pending[i].is_none())
-                    .map(who)
-                    .chain((!team_ok).then(|| "coordinator".to_string()))
-                    .collect();
-                tracing::warn!(tick, missing = %missing.join(", "), "missed the deadline; their robots stop this tick");
-                self.missed_ticks.push(tick);
+            for i in resent {
+                tracing::info!(tick, who = %who(i), "a restarted process said hello; observation sent again");
+            }
+            match outcome {
+                WaitOutcome::Ready => break,
+                WaitOutcome::Terminated => return Err(LinkError::Terminated),
+                WaitOutcome::Orphaned => return Err(LinkError::Orphaned),
+                WaitOutcome::TimedOut => {
+                    let missing: Vec<String> = (0..N_ROBOTS)
+                        .filter(|&i| pending[i].is_none())
+                        .map(who)
+                        .chain((!team_ok).then(|| "coordinator".to_string()))
+                        .collect();
+                    if !reported {
+                        reported = true;
+                        self.missed_ticks.push(tick);
+                        tracing::warn!(
+                            tick,
+                            missing = %missing.join(", "),
+                            detected_after_ms = started.elapsed().as_millis() as u64,
+                            policy = %self.policy,
+                            "missed the deadline"
+                        );
+                    }
+                    if self.policy == LossPolicy::Stall {
+                        break;
+                    }
+                }
             }
         }
         if let Some(t) = self.tick_started.take() {

@@ -45,6 +45,9 @@ struct Args {
     /// Pace ticks to the wall clock.
     #[arg(long)]
     realtime: bool,
+    /// Restarted world: continue the game from the recording (--record) if it exists.
+    #[arg(long)]
+    resume: bool,
     /// With --realtime: game seconds per wall second.
     #[arg(long, default_value_t = 1.0)]
     speed: f64,
@@ -81,7 +84,20 @@ fn run(args: Args) -> Result<(), (ExitCode, String)> {
         seed: args.seed,
         build: format!("pegsim-world {}", env!("CARGO_PKG_VERSION")),
     };
+    // A restarted world (--resume) continues its recording; a new one never overwrites.
+    let mut resumed_frames = None;
     let mut recorder = match &args.record {
+        Some(path) if args.resume && path.exists() => {
+            let (recording, recorder) = Recorder::resume(path).map_err(|e| fail(e.to_string()))?;
+            if recording.header.scenario_toml != header.scenario_toml || recording.header.seed != args.seed {
+                return Err(usage(format!(
+                    "{} records another game (scenario or seed differ); refusing to resume it",
+                    path.display()
+                )));
+            }
+            resumed_frames = Some(recording.frames);
+            Some(recorder)
+        }
         Some(path) => Some(Recorder::create(path, &header).map_err(|e| usage(e.to_string()))?),
         None => None,
     };
@@ -89,7 +105,15 @@ fn run(args: Args) -> Result<(), (ExitCode, String)> {
         dt: scenario.params.dt,
         speed: args.speed,
     });
-    let mut world = World::new(scenario, args.seed).map_err(|e| usage(e.to_string()))?;
+    let resuming = resumed_frames.is_some();
+    let mut world = match resumed_frames {
+        Some(frames) => {
+            let world = World::resume(scenario, args.seed, &frames).map_err(|e| fail(e.to_string()))?;
+            tracing::info!(tick = world.tick(), "resumed from the recording");
+            world
+        }
+        None => World::new(scenario, args.seed).map_err(|e| usage(e.to_string()))?,
+    };
 
     let node = open_node(&args.run.run_id, "world").map_err(|e| fail(e.to_string()))?;
     let wake = listener(
@@ -102,10 +126,14 @@ fn run(args: Args) -> Result<(), (ExitCode, String)> {
         &wake,
         args.run.wait,
         |waiter| -> Result<(Vec<u64>, usize), LoopError<LinkError>> {
-            let mut link = IpcWorldLink::open(&node, &args.run.run_id, waiter, deadline, pacing)
+            let mut link = IpcWorldLink::open(&node, &args.run.run_id, waiter, deadline, pacing, args.run.policy)
                 .map_err(|e| LoopError::Link(e.into()))?;
-            link.await_hellos(Duration::from_millis(args.startup_ms))
-                .map_err(LoopError::Link)?;
+            // A resumed world's agents are (mostly) still there and waiting; one that is not
+            // says hello and is handed its observation again (see IpcWorldLink::collect).
+            if !resuming {
+                link.await_hellos(Duration::from_millis(args.startup_ms))
+                    .map_err(LoopError::Link)?;
+            }
             let sink: &mut dyn FrameSink = match recorder.as_mut() {
                 Some(r) => r,
                 None => &mut (),

@@ -42,8 +42,12 @@ impl FrameSink for () {
 }
 
 impl<W: std::io::Write> FrameSink for Recorder<W> {
+    /// Each frame goes to the operating system before the next tick is published: a world
+    /// killed at any moment leaves every tick its agents have seen answered on disk (but the
+    /// last), so a restarted world resumes no further back than they are.
     fn frame(&mut self, frame: &Frame) -> Result<(), RecordingError> {
-        self.write_frame(frame)
+        self.write_frame(frame)?;
+        self.flush()
     }
 }
 
