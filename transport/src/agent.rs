@@ -85,6 +85,16 @@ pub fn run(
                     if !greeted {
                         cmd_out.send(hello)?;
                         world.wake(EVENT_DATA)?;
+                        // A (re)started pursuer also asks the coordinator for the last team
+                        // state, which was relayed before it existed.
+                        if let Some(t) = &team {
+                            t.up.send(TeamMessage {
+                                from: index,
+                                tick: HELLO_TICK,
+                                ..TeamMessage::default()
+                            })?;
+                            t.wake.wake(EVENT_DATA)?;
+                        }
                     }
                     let step = (Instant::now() + POLL).min(until);
                     let outcome = waiter.wait_until(step, &mut || {
@@ -92,7 +102,11 @@ pub fn run(
                             if o.version == PROTOCOL_VERSION
                                 && last_tick.is_none_or(|t| o.tick >= t || o.game_over == 1)
                             {
-                                tracing::trace!(tick = o.tick, game_over = o.game_over, "observation");
+                                tracing::trace!(
+                                    tick = o.tick,
+                                    game_over = o.game_over,
+                                    "observation"
+                                );
                                 latest = Some(o);
                             }
                         })?;

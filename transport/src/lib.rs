@@ -168,6 +168,26 @@ pub fn service_names() -> Vec<String> {
     names
 }
 
+/// The names of every node (alive or dead) in pegsim's domain.
+pub fn node_names() -> Vec<String> {
+    let mut names = Vec::new();
+    let result = Node::<Svc>::list(config(), |state| {
+        let details = match &state {
+            NodeState::Alive(v) => v.details().clone(),
+            NodeState::Dead(v) => v.details().clone(),
+            _ => None,
+        };
+        if let Some(d) = details {
+            names.push(d.name().to_string());
+        }
+        CallbackProgression::Continue
+    });
+    if let Err(e) = result {
+        tracing::warn!(error = ?e, "could not list nodes");
+    }
+    names
+}
+
 /// A node for `role` in run `run_id` (named `pegsim-<run>-<role>`), after dead-node cleanup.
 pub fn open_node(run_id: &str, role: &str) -> Result<Node<Svc>, TransportError> {
     cleanup_dead_nodes();

@@ -6,9 +6,8 @@ use std::time::{Duration, Instant};
 use pegsim_interfaces::names;
 use pegsim_interfaces::{TeamMessage, TeamState, HELLO_TICK, N_PURSUERS, PROTOCOL_VERSION};
 use pegsim_transport::{
-    LossPolicy,
-    listener, notifier, open_node, publisher, subscriber, with_waiter, TransportError, WaitOutcome,
-    WaitStrategy, EVENT_DATA, POLL,
+    listener, notifier, open_node, publisher, subscriber, with_waiter, LossPolicy, TransportError,
+    WaitOutcome, WaitStrategy, EVENT_DATA, POLL,
 };
 
 use crate::Coordinator;
@@ -52,6 +51,8 @@ pub fn run(
         strategy,
         |waiter| -> Result<CoordinatorExit, TransportError> {
             let mut last: Option<u64> = None;
+            let mut last_state: Option<TeamState> = None;
+            let mut asked = false;
             let mut greeted = false;
             let mut pending: Vec<TeamMessage> = Vec::new();
             loop {
@@ -66,10 +67,19 @@ pub fn run(
                     let step = (Instant::now() + POLL).min(until);
                     let outcome = waiter.wait_until(step, &mut || {
                         up.drain(|m| {
-                            if m.version == PROTOCOL_VERSION && last.is_none_or(|t| m.tick >= t) {
+                            if m.version != PROTOCOL_VERSION {
+                            } else if m.tick == HELLO_TICK {
+                                asked = true;
+                            } else if last.is_none_or(|t| m.tick >= t) {
                                 pending.push(m);
                             }
                         })?;
+                        // A restarted pursuer asks for the team state it missed.
+                        if std::mem::take(&mut asked) {
+                            if let Some(state) = &last_state {
+                                down.send(*state)?;
+                            }
+                        }
                         current = pending.iter().map(|m| m.tick).min();
                         Ok(current.is_some())
                     })?;
@@ -101,10 +111,18 @@ pub fn run(
                 loop {
                     let outcome = waiter.wait_until(Instant::now() + deadline, &mut || {
                         up.drain(|m| {
-                            if m.version == PROTOCOL_VERSION && m.tick >= tick {
+                            if m.version != PROTOCOL_VERSION {
+                            } else if m.tick == HELLO_TICK {
+                                asked = true;
+                            } else if m.tick >= tick {
                                 pending.push(m);
                             }
                         })?;
+                        if std::mem::take(&mut asked) {
+                            if let Some(state) = &last_state {
+                                down.send(*state)?;
+                            }
+                        }
                         Ok(complete(&pending))
                     })?;
                     match outcome {
@@ -118,7 +136,10 @@ pub fn run(
                             tracing::warn!(tick, "team messages missing; holding the tick (pause)")
                         }
                         WaitOutcome::TimedOut => {
-                            tracing::warn!(tick, "team messages missing; relaying what came (stall)");
+                            tracing::warn!(
+                                tick,
+                                "team messages missing; relaying what came (stall)"
+                            );
                             break;
                         }
                     }
@@ -147,7 +168,9 @@ pub fn run(
                         relay.set_alive(i as u8 + 1, slot.is_some());
                     }
                 }
-                down.send(relay.relay(tick, &slots))?;
+                let state = relay.relay(tick, &slots);
+                down.send(state)?;
+                last_state = Some(state);
                 world.wake(EVENT_DATA)?;
                 last = Some(tick);
             }

@@ -80,6 +80,16 @@ pub struct RunConfig {
     pub speed: f64,
     /// Give up after this long.
     pub limit: Duration,
+    /// Loss policy of every process: `pause` or `stall`.
+    pub policy: String,
+    /// Restart processes that die.
+    pub restart: bool,
+    /// Most restarts per role.
+    pub restart_limit: u32,
+    /// Wait before a restart.
+    pub backoff: Duration,
+    /// Planned kills (fault injection).
+    pub kills: Vec<Kill>,
 }
 
 /// A fresh run id: `r<pid>-<ms since the epoch, base 36>`.
@@ -180,98 +190,262 @@ impl Drop for Children {
     }
 }
 
-/// Start the six processes of a run.
-pub fn spawn(cfg: &RunConfig) -> Result<Children, LaunchError> {
-    let common = |cmd: &mut Command| {
-        cmd.args(["--run-id", &cfg.run_id, "--wait", &cfg.wait])
-            .stdin(Stdio::null());
-    };
-    let mut plan: Vec<(String, Command)> = Vec::new();
-    let mut world = Command::new(binary("pegsim-world")?);
-    common(&mut world);
-    world.args([
-        "--scenario",
-        &cfg.scenario,
-        "--seed",
-        &cfg.seed.to_string(),
-        "--deadline-ms",
-        &cfg.deadline_ms.to_string(),
+/// A planned fault: SIGKILL the process of `role` once the game reaches `tick`.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+pub struct Kill {
+    /// `world`, `coordinator`, `pursuer1`..`pursuer3` or `evader`.
+    pub role: String,
+    /// The tick at (or just after) which to kill it.
+    pub tick: u64,
+}
+
+/// What happened to one process that died during a run.
+#[derive(Debug, Clone, Serialize)]
+pub struct Fault {
+    /// Its role.
+    pub role: String,
+    /// The pid that died.
+    pub pid: u32,
+    /// The signal that ended it (9 for SIGKILL), if a signal did.
+    pub signal: Option<i32>,
+    /// Its exit code, if it exited.
+    pub code: Option<i32>,
+    /// The game tick when the supervisor noticed (from ground truth).
+    pub tick: Option<u64>,
+    /// From the kill (when the supervisor sent it) to the supervisor noticing, ms.
+    pub detection_ms: Option<f64>,
+    /// The pid of its replacement.
+    pub restarted_pid: Option<u32>,
+    /// From noticing to the game's clock moving again, ms.
+    pub recovery_ms: Option<f64>,
+}
+
+/// How a child is (re)started.
+struct Recipe {
+    role: String,
+    program: PathBuf,
+    args: Vec<String>,
+}
+
+fn recipes(cfg: &RunConfig, record: Option<&Path>) -> Result<Vec<Recipe>, LaunchError> {
+    let common = vec![
+        "--run-id".to_string(),
+        cfg.run_id.clone(),
+        "--wait".to_string(),
+        cfg.wait.clone(),
+        "--policy".to_string(),
+        cfg.policy.clone(),
+    ];
+    let deadline = cfg.deadline_ms.to_string();
+    let mut world = common.clone();
+    world.extend([
+        "--scenario".into(),
+        cfg.scenario.clone(),
+        "--seed".into(),
+        cfg.seed.to_string(),
     ]);
+    world.extend(["--deadline-ms".into(), deadline.clone()]);
     if let Some(s) = &cfg.sweep {
-        world.args(["--sweep", s]);
+        world.extend(["--sweep".into(), s.clone()]);
     }
-    if let Some(r) = &cfg.record {
-        world.arg("--record").arg(r);
+    if let Some(r) = record {
+        world.extend(["--record".into(), r.display().to_string()]);
     }
     if cfg.realtime {
-        world.args(["--realtime", "--speed", &cfg.speed.to_string()]);
+        world.extend(["--realtime".into(), "--speed".into(), cfg.speed.to_string()]);
     }
-    world.stdout(Stdio::piped());
-    plan.push(("world".into(), world));
-    let mut coordinator = Command::new(binary("pegsim-coordinator")?);
-    common(&mut coordinator);
-    coordinator.args(["--deadline-ms", &cfg.deadline_ms.to_string()]);
-    plan.push(("coordinator".into(), coordinator));
+    let mut coordinator = common.clone();
+    coordinator.extend(["--deadline-ms".into(), deadline]);
+    let mut list = vec![
+        Recipe {
+            role: "world".into(),
+            program: binary("pegsim-world")?,
+            args: world,
+        },
+        Recipe {
+            role: "coordinator".into(),
+            program: binary("pegsim-coordinator")?,
+            args: coordinator,
+        },
+    ];
     for id in 1..=3 {
-        let mut p = Command::new(binary("pegsim-pursuer")?);
-        common(&mut p);
-        p.args(["--id", &id.to_string()]);
-        plan.push((format!("pursuer{id}"), p));
+        let mut args = common.clone();
+        args.extend(["--id".into(), id.to_string()]);
+        list.push(Recipe {
+            role: format!("pursuer{id}"),
+            program: binary("pegsim-pursuer")?,
+            args,
+        });
     }
-    let mut evader = Command::new(binary("pegsim-evader")?);
-    common(&mut evader);
-    plan.push(("evader".into(), evader));
+    list.push(Recipe {
+        role: "evader".into(),
+        program: binary("pegsim-evader")?,
+        args: common,
+    });
+    Ok(list)
+}
 
-    let mut children = Children { procs: Vec::new() };
-    for (role, mut cmd) in plan {
-        if role != "world" {
-            cmd.stdout(Stdio::null());
+fn start(recipe: &Recipe, resume: bool) -> Result<Child, LaunchError> {
+    let mut cmd = Command::new(&recipe.program);
+    cmd.args(&recipe.args).stdin(Stdio::null());
+    if recipe.role == "world" {
+        cmd.stdout(Stdio::piped());
+        if resume {
+            cmd.arg("--resume");
         }
-        let child = cmd.spawn().map_err(|e| LaunchError::Spawn {
-            role: role.clone(),
-            reason: e.to_string(),
-        })?;
-        children.procs.push((role, child));
+    } else {
+        cmd.stdout(Stdio::null());
+    }
+    cmd.spawn().map_err(|e| LaunchError::Spawn {
+        role: recipe.role.clone(),
+        reason: e.to_string(),
+    })
+}
+
+/// Read a world's stdout (its one summary line) on a thread, so a full pipe never blocks it.
+fn read_stdout(child: &mut Child) -> std::thread::JoinHandle<String> {
+    let mut out = child.stdout.take();
+    std::thread::spawn(move || {
+        let mut s = String::new();
+        if let Some(o) = out.as_mut() {
+            let _ = std::io::Read::read_to_string(o, &mut s);
+        }
+        s
+    })
+}
+
+/// Start the six processes of a run (no supervision; for tests that drive them directly).
+pub fn spawn(cfg: &RunConfig) -> Result<Children, LaunchError> {
+    let mut children = Children { procs: Vec::new() };
+    for recipe in recipes(cfg, cfg.record.as_deref())? {
+        let child = start(&recipe, false)?;
+        children.procs.push((recipe.role, child));
     }
     Ok(children)
 }
 
-/// Play one supervised game; returns the world's summary (JSON) and the processes.
-pub fn run(cfg: &RunConfig) -> Result<(serde_json::Value, Vec<ProcessInfo>), LaunchError> {
+/// What a supervised run returns.
+pub struct RunReport {
+    /// The world's summary with `processes`, `run_id` and `faults` added.
+    pub summary: serde_json::Value,
+    /// The processes as first started.
+    pub processes: Vec<ProcessInfo>,
+    /// Every process death during the game.
+    pub faults: Vec<Fault>,
+}
+
+/// Play one supervised game: start the six processes, restart what dies (`cfg.restart`, at
+/// most `cfg.restart_limit` times per role, after `cfg.backoff`), carry out `cfg.kills`, and
+/// return the summary of the world that finished the game.
+pub fn supervise(cfg: &RunConfig) -> Result<RunReport, LaunchError> {
     pegsim_transport::cleanup_dead_nodes();
-    let mut children = spawn(cfg)?;
+    // A restarted world resumes from its recording, so a run that may restart always records.
+    let temp_record = (cfg.restart && cfg.record.is_none())
+        .then(|| std::env::temp_dir().join(format!("pegsim-{}.pgsm", cfg.run_id)));
+    if let Some(t) = &temp_record {
+        let _ = std::fs::remove_file(t);
+    }
+    let record = cfg.record.clone().or(temp_record.clone());
+    let plan = recipes(cfg, record.as_deref())?;
+    let mut children = Children { procs: Vec::new() };
+    for r in &plan {
+        children.procs.push((r.role.clone(), start(r, false)?));
+    }
     let infos = children.infos();
-    let started = Instant::now();
-    let mut world_out = children.procs[0].1.stdout.take();
-    // The world's stdout is one line at the end; read it on a thread so a chatty child never
-    // blocks on a full pipe.
-    let reader = std::thread::spawn(move || {
-        let mut s = String::new();
-        if let Some(out) = world_out.as_mut() {
-            let _ = std::io::Read::read_to_string(out, &mut s);
-        }
-        s
-    });
-    // Supervise: the world ends the game; any other child failing first is an error.
+    let mut world_reader = read_stdout(&mut children.procs[0].1);
+    let monitor = pegsim_transport::open_node(&cfg.run_id, "supervisor")
+        .and_then(|node| {
+            pegsim_transport::subscriber::<pegsim_interfaces::GroundTruth>(
+                &node,
+                &pegsim_interfaces::names::truth(&cfg.run_id),
+            )
+            .map(|s| (node, s))
+        })
+        .map_err(|e| LaunchError::Spawn {
+            role: "supervisor".into(),
+            reason: e.to_string(),
+        })?;
+    let mut tick: Option<u64> = None;
+    let mut kills = cfg.kills.clone();
+    kills.sort_by_key(|k| k.tick);
+    let mut kills = std::collections::VecDeque::from(kills);
+    let mut killed_at: std::collections::HashMap<String, Instant> =
+        std::collections::HashMap::new();
+    let mut restarts: std::collections::HashMap<String, u32> = std::collections::HashMap::new();
+    let mut faults: Vec<Fault> = Vec::new();
+    let mut awaiting_recovery: Vec<(usize, Instant, u64)> = Vec::new();
     let mut done = vec![false; children.procs.len()];
+    let started = Instant::now();
     loop {
-        for (i, (role, child)) in children.procs.iter_mut().enumerate() {
+        let _ = monitor.1.drain(|t| tick = Some(t.tick));
+        if let Some(now) = tick {
+            // Planned kills whose moment has come.
+            while kills.front().is_some_and(|k| k.tick <= now) {
+                let Some(k) = kills.pop_front() else { break };
+                if let Some((_, c)) = children.procs.iter_mut().find(|(r, _)| *r == k.role) {
+                    if let Ok(None) = c.try_wait() {
+                        let _ = c.kill();
+                        killed_at.insert(k.role.clone(), Instant::now());
+                    }
+                }
+            }
+            awaiting_recovery.retain(|&(i, since, at)| {
+                if now > at {
+                    faults[i].recovery_ms = Some(since.elapsed().as_secs_f64() * 1e3);
+                    false
+                } else {
+                    true
+                }
+            });
+        }
+        let world_finished = done[0];
+        for i in 0..children.procs.len() {
             if done[i] {
                 continue;
             }
-            if let Ok(Some(status)) = child.try_wait() {
+            let Ok(Some(status)) = children.procs[i].1.try_wait() else {
+                continue;
+            };
+            let role = children.procs[i].0.clone();
+            let pid = children.procs[i].1.id();
+            if status.success() {
                 done[i] = true;
-                if !status.success() {
-                    let pid = child.id();
-                    let role = role.clone();
-                    children.stop_all(Duration::from_secs(2));
-                    return Err(LaunchError::Child {
-                        role,
-                        pid,
-                        status: describe(status),
-                    });
-                }
+                continue;
             }
+            use std::os::unix::process::ExitStatusExt;
+            let mut fault = Fault {
+                role: role.clone(),
+                pid,
+                signal: status.signal(),
+                code: status.code(),
+                tick,
+                detection_ms: killed_at
+                    .remove(&role)
+                    .map(|t| t.elapsed().as_secs_f64() * 1e3),
+                restarted_pid: None,
+                recovery_ms: None,
+            };
+            let count = restarts.entry(role.clone()).or_insert(0);
+            if !cfg.restart || *count >= cfg.restart_limit || world_finished {
+                faults.push(fault);
+                children.stop_all(Duration::from_secs(2));
+                return Err(LaunchError::Child {
+                    role,
+                    pid,
+                    status: describe(status),
+                });
+            }
+            *count += 1;
+            std::thread::sleep(cfg.backoff);
+            let mut child = start(&plan[i], role == "world")?;
+            if role == "world" {
+                world_reader = read_stdout(&mut child);
+            }
+            fault.restarted_pid = Some(child.id());
+            tracing::warn!(role = %role, pid, tick = ?tick, "process died; restarted");
+            children.procs[i].1 = child;
+            faults.push(fault);
+            awaiting_recovery.push((faults.len() - 1, Instant::now(), tick.unwrap_or(0)));
         }
         if done.iter().all(|&d| d) {
             break;
@@ -280,17 +454,32 @@ pub fn run(cfg: &RunConfig) -> Result<(serde_json::Value, Vec<ProcessInfo>), Lau
             children.stop_all(Duration::from_secs(2));
             return Err(LaunchError::Timeout(cfg.limit));
         }
-        // Polling the children's exit status (no signal handling in safe Rust): 5 ms is far
-        // below any deadline and costs nothing measurable.
-        std::thread::sleep(Duration::from_millis(5));
+        // Polling exit status and ground truth (safe Rust has no SIGCHLD wait with a
+        // timeout): 1 ms is far below any deadline.
+        std::thread::sleep(Duration::from_millis(1));
     }
-    let text = reader.join().unwrap_or_default();
+    drop(monitor);
+    if let Some(t) = &temp_record {
+        let _ = std::fs::remove_file(t);
+    }
+    let text = world_reader.join().unwrap_or_default();
     let mut json: serde_json::Value = serde_json::from_str(text.trim())
         .map_err(|e| LaunchError::Summary(format!("{e}: {text:?}")))?;
     json["processes"] =
         serde_json::to_value(&infos).map_err(|e| LaunchError::Summary(e.to_string()))?;
     json["run_id"] = serde_json::json!(cfg.run_id);
-    Ok((json, infos))
+    json["faults"] =
+        serde_json::to_value(&faults).map_err(|e| LaunchError::Summary(e.to_string()))?;
+    Ok(RunReport {
+        summary: json,
+        processes: infos,
+        faults,
+    })
+}
+
+/// Play one supervised game; returns the world's summary (JSON) and the processes.
+pub fn run(cfg: &RunConfig) -> Result<(serde_json::Value, Vec<ProcessInfo>), LaunchError> {
+    supervise(cfg).map(|r| (r.summary, r.processes))
 }
 
 fn describe(status: std::process::ExitStatus) -> String {

@@ -7,11 +7,13 @@
 #![forbid(unsafe_code)]
 
 pub mod batch;
+pub mod chaos;
 pub mod export;
 pub mod inproc;
 pub mod launcher;
 pub mod plot;
 pub mod stats;
+pub mod study;
 pub mod watch;
 
 pub use inproc::{play, simulate, GameError};

@@ -46,6 +46,18 @@ enum Command {
     /// Play one game with one process per robot over iceoryx2 (world, coordinator, three
     /// pursuers, evader) and print its summary.
     Run {
+        /// When a process misses its deadline: pause (hold the clock) or stall (run on).
+        #[arg(long, default_value = "pause")]
+        policy: pegsim_transport::LossPolicy,
+        /// Restart processes that die: always or never.
+        #[arg(long, value_enum, default_value = "never")]
+        restart: RestartArg,
+        /// Most restarts per process.
+        #[arg(long, default_value_t = 5)]
+        restart_limit: u32,
+        /// Wait before restarting a process, ms.
+        #[arg(long, default_value_t = 50)]
+        backoff_ms: u64,
         /// `paper` (built in) or a scenario TOML file.
         #[arg(long, default_value = "paper")]
         scenario: String,
@@ -77,6 +89,8 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Fault drills: play supervised games and SIGKILL processes at seeded-random moments.
+    Chaos(pegsim::chaos::ChaosArgs),
     /// Show a live run in the terminal (start it with `pegsim run --realtime`).
     Watch {
         /// The run to watch; default: the only live one.
@@ -101,6 +115,9 @@ enum Command {
         #[arg(long)]
         out: Option<PathBuf>,
     },
+    /// Studies: Table 1 beside the paper's, capture maps, parameter sweeps, random rooms
+    /// (tables, CSV and SVG plots under --out).
+    Study(pegsim::study::StudyArgs),
     /// Draw a recording's trajectories as SVG.
     Plot {
         /// The recording.
@@ -115,6 +132,12 @@ enum Command {
 enum SweepArg {
     Default,
     Paper,
+}
+
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq)]
+enum RestartArg {
+    Always,
+    Never,
 }
 
 #[derive(ValueEnum, Clone, Copy, Debug, PartialEq)]
@@ -221,7 +244,12 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 print!("{}", summary.human());
             }
         }
+        Command::Chaos(args) => pegsim::chaos::run(args)?,
         Command::Run {
+            policy,
+            restart,
+            restart_limit,
+            backoff_ms,
             scenario,
             seed,
             sweep,
@@ -273,6 +301,11 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 realtime,
                 speed,
                 limit: std::time::Duration::from_secs(3600),
+                policy: policy.to_string(),
+                restart: restart == RestartArg::Always,
+                restart_limit,
+                backoff: std::time::Duration::from_millis(backoff_ms),
+                kills: Vec::new(),
             };
             let (value, processes) = pegsim::launcher::run(&cfg)?;
             if json {
@@ -308,6 +341,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             );
         }
         Command::Batch(args) => batch(args)?,
+        Command::Study(args) => pegsim::study::run(args)?,
         Command::Export { file, format, out } => {
             let recording = read_file(&file).map_err(|e| UsageError(e.to_string()))?;
             let format = match format {
