@@ -29,7 +29,12 @@ fn same_state(a: &World, b: &World) {
     assert_eq!(a.bookkeeping(), b.bookkeeping());
     assert_eq!(a.trajectory_hash(), b.trajectory_hash());
     for agent in AgentId::ALL {
-        assert_eq!(a.observe(agent), b.observe(agent), "observation of {agent:?} at tick {}", a.tick());
+        assert_eq!(
+            a.observe(agent),
+            b.observe(agent),
+            "observation of {agent:?} at tick {}",
+            a.tick()
+        );
     }
 }
 
@@ -64,7 +69,8 @@ fn a_torn_recording_resumes_after_its_last_whole_frame() {
     // A crash in the middle of writing frame 300: its first 17 bytes made it to disk.
     let whole = std::fs::metadata(&path).expect("meta").len();
     {
-        let mut rec = Recorder::create(&path.with_extension("tmp"), &header(&Scenario::paper(), 8)).expect("create");
+        let mut rec = Recorder::create(&path.with_extension("tmp"), &header(&Scenario::paper(), 8))
+            .expect("create");
         for f in &frames[..301] {
             rec.write_frame(f).expect("write");
         }

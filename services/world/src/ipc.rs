@@ -10,9 +10,8 @@ use pegsim_interfaces::{
     PROTOCOL_VERSION,
 };
 use pegsim_transport::{
-    LossPolicy,
-    notifier, publisher, subscriber, Receiver, Sender, TransportError, WaitOutcome, Waiter, Waker,
-    EVENT_DATA, EVENT_GAME_OVER,
+    notifier, publisher, subscriber, LossPolicy, Receiver, Sender, TransportError, WaitOutcome,
+    Waiter, Waker, EVENT_DATA, EVENT_GAME_OVER,
 };
 
 use crate::service::WorldLink;
@@ -193,37 +192,39 @@ impl WorldLink for IpcWorldLink<'_, '_> {
             let wakes = &self.wakes;
             let last = &self.last_published;
             let mut resent: Vec<usize> = Vec::new();
-            let outcome = self.waiter.wait_until(Instant::now() + self.deadline, &mut || {
-                // A hello during a tick is a restarted process: hand it (for the coordinator:
-                // the pursuers, who answer again identically) the observation of this tick.
-                let mut republish = [false; N_ROBOTS];
-                for (i, rx) in commands.iter().enumerate() {
-                    rx.drain(|c| {
-                        if c.version != PROTOCOL_VERSION || c.agent as usize != i {
-                            return;
-                        }
-                        if c.tick == tick {
-                            pending[i] = Some(c);
-                        } else if c.tick == HELLO_TICK {
-                            republish[i] = true;
+            let outcome = self
+                .waiter
+                .wait_until(Instant::now() + self.deadline, &mut || {
+                    // A hello during a tick is a restarted process: hand it (for the coordinator:
+                    // the pursuers, who answer again identically) the observation of this tick.
+                    let mut republish = [false; N_ROBOTS];
+                    for (i, rx) in commands.iter().enumerate() {
+                        rx.drain(|c| {
+                            if c.version != PROTOCOL_VERSION || c.agent as usize != i {
+                                return;
+                            }
+                            if c.tick == tick {
+                                pending[i] = Some(c);
+                            } else if c.tick == HELLO_TICK {
+                                republish[i] = true;
+                            }
+                        })?;
+                    }
+                    team.drain(|s| {
+                        team_ok |= s.tick == tick && s.valid == 1;
+                        if s.tick == HELLO_TICK {
+                            republish[1..].iter_mut().for_each(|r| *r = true);
                         }
                     })?;
-                }
-                team.drain(|s| {
-                    team_ok |= s.tick == tick && s.valid == 1;
-                    if s.tick == HELLO_TICK {
-                        republish[1..].iter_mut().for_each(|r| *r = true);
+                    if let Some(obs) = last {
+                        for (i, _) in republish.iter().enumerate().filter(|(_, &r)| r) {
+                            senders[i].send(obs[i])?;
+                            wakes[i].wake(EVENT_DATA)?;
+                            resent.push(i);
+                        }
                     }
+                    Ok(team_ok && pending.iter().all(Option::is_some))
                 })?;
-                if let Some(obs) = last {
-                    for (i, _) in republish.iter().enumerate().filter(|(_, &r)| r) {
-                        senders[i].send(obs[i])?;
-                        wakes[i].wake(EVENT_DATA)?;
-                        resent.push(i);
-                    }
-                }
-                Ok(team_ok && pending.iter().all(Option::is_some))
-            })?;
             for i in resent {
                 tracing::info!(tick, who = %who(i), "a restarted process said hello; observation sent again");
             }

@@ -89,7 +89,9 @@ fn run(args: Args) -> Result<(), (ExitCode, String)> {
     let mut recorder = match &args.record {
         Some(path) if args.resume && path.exists() => {
             let (recording, recorder) = Recorder::resume(path).map_err(|e| fail(e.to_string()))?;
-            if recording.header.scenario_toml != header.scenario_toml || recording.header.seed != args.seed {
+            if recording.header.scenario_toml != header.scenario_toml
+                || recording.header.seed != args.seed
+            {
                 return Err(usage(format!(
                     "{} records another game (scenario or seed differ); refusing to resume it",
                     path.display()
@@ -108,7 +110,8 @@ fn run(args: Args) -> Result<(), (ExitCode, String)> {
     let resuming = resumed_frames.is_some();
     let mut world = match resumed_frames {
         Some(frames) => {
-            let world = World::resume(scenario, args.seed, &frames).map_err(|e| fail(e.to_string()))?;
+            let world =
+                World::resume(scenario, args.seed, &frames).map_err(|e| fail(e.to_string()))?;
             tracing::info!(tick = world.tick(), "resumed from the recording");
             world
         }
@@ -126,8 +129,15 @@ fn run(args: Args) -> Result<(), (ExitCode, String)> {
         &wake,
         args.run.wait,
         |waiter| -> Result<(Vec<u64>, usize), LoopError<LinkError>> {
-            let mut link = IpcWorldLink::open(&node, &args.run.run_id, waiter, deadline, pacing, args.run.policy)
-                .map_err(|e| LoopError::Link(e.into()))?;
+            let mut link = IpcWorldLink::open(
+                &node,
+                &args.run.run_id,
+                waiter,
+                deadline,
+                pacing,
+                args.run.policy,
+            )
+            .map_err(|e| LoopError::Link(e.into()))?;
             // A resumed world's agents are (mostly) still there and waiting; one that is not
             // says hello and is handed its observation again (see IpcWorldLink::collect).
             if !resuming {

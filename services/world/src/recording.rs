@@ -324,12 +324,18 @@ impl Recorder<std::io::BufWriter<std::fs::File>> {
         let recording = read_file(path)?;
         let end = match recording.torn {
             Some(t) => t.offset,
-            None => std::fs::metadata(path).map_err(|e| io_error(&label, &e))?.len(),
+            None => std::fs::metadata(path)
+                .map_err(|e| io_error(&label, &e))?
+                .len(),
         };
-        let file = std::fs::OpenOptions::new().write(true).open(path).map_err(|e| io_error(&label, &e))?;
+        let file = std::fs::OpenOptions::new()
+            .write(true)
+            .open(path)
+            .map_err(|e| io_error(&label, &e))?;
         file.set_len(end).map_err(|e| io_error(&label, &e))?;
         let mut file = file;
-        std::io::Seek::seek(&mut file, std::io::SeekFrom::Start(end)).map_err(|e| io_error(&label, &e))?;
+        std::io::Seek::seek(&mut file, std::io::SeekFrom::Start(end))
+            .map_err(|e| io_error(&label, &e))?;
         let recorder = Recorder {
             writer: std::io::BufWriter::new(file),
             path: label,

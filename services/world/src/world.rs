@@ -484,7 +484,11 @@ impl World {
                     version: PROTOCOL_VERSION,
                     agent: i as u8,
                     phase: frame.phase,
-                    role: if i > 0 { frame.roles[i - 1] } else { Role::None.code() },
+                    role: if i > 0 {
+                        frame.roles[i - 1]
+                    } else {
+                        Role::None.code()
+                    },
                     tick: frame.tick,
                     left: frame.wheels[i][0],
                     right: frame.wheels[i][1],

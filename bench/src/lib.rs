@@ -1,0 +1,727 @@
+//! pegsim-bench: the transport benchmark of issue 6.
+//!
+//! Two processes exchange messages over one transport, and this library measures the latency:
+//!
+//! - **transports** ([`Transport`]): iceoryx2 zero-copy publish-subscribe (the sender loans a
+//!   sample in shared memory, writes it in place and sends it; the receiver reads it in place),
+//!   Unix domain stream sockets and TCP on loopback (`TCP_NODELAY`), both with an 8-byte length
+//!   prefix, the message written and read in full;
+//! - **payloads**: the whole message in bytes, header included (64 B … 4 MiB; any size ≥ 32 for
+//!   sockets, the sizes of [`ICEORYX2_PAYLOADS`] for iceoryx2). The sender writes the whole
+//!   payload of every message, the receiver reads one byte of every cache line of it;
+//! - **wait strategies** ([`Wait`]): `block` (iceoryx2: an event notification per message and a
+//!   WaitSet/listener wait; sockets: a blocking `read`), `spin` (iceoryx2: `receive()` in a
+//!   loop and no notification; sockets: non-blocking `read` in a loop), `spin-then-block`
+//!   (spin for a while, 50 µs by default, then block as above);
+//! - **modes** ([`Mode`]): `one-way` (the ping carries the payload, the peer answers with a
+//!   32-byte acknowledgement) or `round-trip` (the peer echoes a full-size message back).
+//!
+//! Exactly one message is in flight at a time (ping-pong), so queueing never enters the
+//! figures. The sender writes a `CLOCK_MONOTONIC` timestamp into every ping right before
+//! handing it to the transport; the receiver reads the same clock when the transport has
+//! delivered the message (iceoryx2: `receive()` returned it; sockets: the last byte has been
+//! read) and again after it has read the payload, and returns both in its answer. Every
+//! [`TransportResult`] therefore carries three latency distributions, from
+//! `hdrhistogram` histograms (ns, 3 significant digits):
+//!
+//! - [`TransportResult::one_way`]: timestamp written → message delivered to the receiver;
+//! - [`TransportResult::one_way_read`]: timestamp written → receiver has read the payload;
+//! - [`TransportResult::round_trip`]: timestamp written → answer received (and, in round-trip
+//!   mode, read) by the sender.
+//!
+//! # API (what `pegsim bench transport` calls)
+//!
+//! ```no_run
+//! use pegsim_bench::{run, table, svg_latency_vs_payload, TransportBenchConfig, Transport, Wait};
+//! let cfg = TransportBenchConfig {
+//!     transports: vec![Transport::Iceoryx2, Transport::Uds],
+//!     payloads: vec![64, 1 << 20],
+//!     waits: vec![Wait::Block],
+//!     samples: 2_000,
+//!     ..TransportBenchConfig::default()
+//! };
+//! let results = run(&cfg)?;                       // Vec<TransportResult>, serde::Serialize
+//! println!("{}", table(&results));                // fixed-width text table
+//! std::fs::write("latency.svg", svg_latency_vs_payload(&results))?;
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
+//!
+//! - [`run`] / [`run_with`] (with a progress callback) run the whole matrix, one case after the
+//!   other, and stop at the first error;
+//! - [`cli::TransportArgs`] is a ready `clap::Args` with every option (flatten it into the
+//!   `bench transport` subcommand) and [`cli::run_transport`] does what the subcommand should:
+//!   run, print the table (or JSON with `--json`), write `transport.json` and
+//!   `transport-latency.svg` into `--out`;
+//! - the peer process is the binary `pegsim-bench-peer` of this crate. [`run`] looks for it
+//!   next to the current executable (and one directory up, for test binaries in `deps/`),
+//!   unless [`TransportBenchConfig::peer_binary`] or the environment variable
+//!   `PEGSIM_BENCH_PEER` names it. A program that calls [`run`] must therefore be built in the
+//!   same workspace build as this crate's binary (`cargo build` builds both).
+//!
+//! CPU time per message is the CPU time (user + system, from `CLOCK_THREAD_CPUTIME_ID` and
+//! `CLOCK_PROCESS_CPUTIME_ID`) of the runner's thread and of the whole peer process over the
+//! recorded exchanges, divided by the number of samples.
+
+#![warn(missing_docs)]
+
+pub mod cli;
+mod ice;
+pub mod payload;
+pub mod peer;
+mod report;
+mod sock;
+pub mod sys;
+
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::time::Duration;
+
+use hdrhistogram::Histogram;
+use serde::{Serialize, Serializer};
+
+pub use payload::{HEADER_BYTES, ICEORYX2_PAYLOADS};
+pub use report::{svg_latency_vs_payload, table};
+
+use payload::Header;
+use peer::Peer;
+
+/// How long the runner or the peer waits for any one message (or the handshake) before it
+/// gives up.
+pub const TIMEOUT: Duration = Duration::from_secs(20);
+
+/// Default spin time of `spin-then-block` (the same as pegsim's own wait strategy).
+pub const DEFAULT_SPIN: Duration = Duration::from_micros(50);
+
+/// The transport between the two processes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Transport {
+    /// iceoryx2 inter-process zero-copy publish-subscribe (plus an event service for wake-ups).
+    Iceoryx2,
+    /// Unix domain stream socket.
+    Uds,
+    /// TCP on 127.0.0.1 with `TCP_NODELAY`.
+    Tcp,
+}
+
+impl Transport {
+    /// All transports.
+    pub const ALL: [Transport; 3] = [Transport::Iceoryx2, Transport::Uds, Transport::Tcp];
+
+    /// The name used on the command line and in results.
+    pub fn name(self) -> &'static str {
+        match self {
+            Transport::Iceoryx2 => "iceoryx2",
+            Transport::Uds => "uds",
+            Transport::Tcp => "tcp",
+        }
+    }
+}
+
+impl std::fmt::Display for Transport {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl std::str::FromStr for Transport {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Transport, String> {
+        match s {
+            "iceoryx2" | "iox2" => Ok(Transport::Iceoryx2),
+            "uds" | "unix" => Ok(Transport::Uds),
+            "tcp" => Ok(Transport::Tcp),
+            other => Err(format!(
+                "transport must be iceoryx2, uds or tcp, got {other:?}"
+            )),
+        }
+    }
+}
+
+/// How the receiving side of each process waits for the next message.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Wait {
+    /// Block in the kernel until woken: iceoryx2 sends an event notification with every
+    /// message and the receiver waits on its listener (the peer through pegsim's
+    /// [`pegsim_transport::Waiter`], a WaitSet); sockets do a blocking `read`.
+    Block,
+    /// Busy-poll: iceoryx2 calls `receive()` in a loop and sends no notifications; sockets are
+    /// non-blocking and `read` in a loop.
+    Spin,
+    /// Poll for the given time, then block as with [`Wait::Block`] (iceoryx2 notifies every
+    /// message; sockets `poll(2)` after the spin).
+    SpinThenBlock(Duration),
+}
+
+impl Wait {
+    /// The three strategies, `spin-then-block` with [`DEFAULT_SPIN`].
+    pub const ALL: [Wait; 3] = [Wait::Block, Wait::Spin, Wait::SpinThenBlock(DEFAULT_SPIN)];
+}
+
+impl std::fmt::Display for Wait {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Wait::Block => f.write_str("block"),
+            Wait::Spin => f.write_str("spin"),
+            Wait::SpinThenBlock(d) if *d == DEFAULT_SPIN => f.write_str("spin-then-block"),
+            Wait::SpinThenBlock(d) => write!(f, "spin-then-block:{}", d.as_micros()),
+        }
+    }
+}
+
+impl std::str::FromStr for Wait {
+    type Err = String;
+    /// `block`, `spin`, `spin-then-block` or `spin-then-block:<µs>`.
+    fn from_str(s: &str) -> Result<Wait, String> {
+        match s {
+            "block" => Ok(Wait::Block),
+            "spin" => Ok(Wait::Spin),
+            "spin-then-block" => Ok(Wait::SpinThenBlock(DEFAULT_SPIN)),
+            other => match other.strip_prefix("spin-then-block:") {
+                Some(us) => us
+                    .parse::<u64>()
+                    .map(|us| Wait::SpinThenBlock(Duration::from_micros(us)))
+                    .map_err(|_| format!("spin time must be microseconds, got {us:?}")),
+                None => Err(format!(
+                    "wait must be block, spin, spin-then-block or spin-then-block:<µs>, got {other:?}"
+                )),
+            },
+        }
+    }
+}
+
+impl Serialize for Wait {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.collect_str(self)
+    }
+}
+
+/// What the peer sends back.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Mode {
+    /// The ping carries the payload; the answer is a 32-byte acknowledgement.
+    OneWay,
+    /// The answer is a full-size message too (an echo).
+    RoundTrip,
+}
+
+impl Mode {
+    /// The name used on the command line and in results.
+    pub fn name(self) -> &'static str {
+        match self {
+            Mode::OneWay => "one-way",
+            Mode::RoundTrip => "round-trip",
+        }
+    }
+}
+
+impl std::fmt::Display for Mode {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl std::str::FromStr for Mode {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Mode, String> {
+        match s {
+            "one-way" | "oneway" => Ok(Mode::OneWay),
+            "round-trip" | "roundtrip" | "rtt" => Ok(Mode::RoundTrip),
+            other => Err(format!("mode must be one-way or round-trip, got {other:?}")),
+        }
+    }
+}
+
+/// The benchmark matrix: every transport × wait × payload × mode is one case (one peer
+/// process, `warmup` unrecorded exchanges, then `samples` recorded ones).
+#[derive(Debug, Clone, Serialize)]
+pub struct TransportBenchConfig {
+    /// Transports to measure.
+    pub transports: Vec<Transport>,
+    /// Message sizes in bytes, header included (≥ [`HEADER_BYTES`]; for iceoryx2 one of
+    /// [`ICEORYX2_PAYLOADS`]).
+    pub payloads: Vec<usize>,
+    /// Wait strategies.
+    pub waits: Vec<Wait>,
+    /// Modes.
+    pub modes: Vec<Mode>,
+    /// Recorded exchanges per case.
+    pub samples: usize,
+    /// Unrecorded exchanges before them.
+    pub warmup: usize,
+    /// Pin the runner (the calling thread, restored afterwards) to the first CPU and the peer
+    /// to the second.
+    pub pin: Option<(usize, usize)>,
+    /// The `pegsim-bench-peer` executable; `None`: `PEGSIM_BENCH_PEER`, else next to the
+    /// current executable.
+    #[serde(skip)]
+    pub peer_binary: Option<PathBuf>,
+}
+
+impl Default for TransportBenchConfig {
+    /// The full matrix of issue 6: iceoryx2, uds, tcp × 64 B, 4 KiB, 64 KiB, 1 MiB × block,
+    /// spin, spin-then-block, one-way, 10 000 samples after 1 000 warm-up exchanges, unpinned.
+    fn default() -> Self {
+        TransportBenchConfig {
+            transports: Transport::ALL.to_vec(),
+            payloads: vec![64, 4 << 10, 64 << 10, 1 << 20],
+            waits: Wait::ALL.to_vec(),
+            modes: vec![Mode::OneWay],
+            samples: 10_000,
+            warmup: 1_000,
+            pin: None,
+            peer_binary: None,
+        }
+    }
+}
+
+impl TransportBenchConfig {
+    /// Number of cases of the matrix.
+    pub fn cases(&self) -> usize {
+        self.transports.len() * self.waits.len() * self.modes.len() * self.payloads.len()
+    }
+
+    /// Check the matrix before anything runs.
+    pub fn validate(&self) -> Result<(), BenchError> {
+        let bad = |m: String| Err(BenchError::Config(m));
+        if self.cases() == 0 {
+            return bad("empty matrix: give at least one transport, payload, wait and mode".into());
+        }
+        if self.samples == 0 {
+            return bad("samples must be at least 1".into());
+        }
+        for &p in &self.payloads {
+            if p < HEADER_BYTES {
+                return bad(format!(
+                    "payload {p} B is smaller than the {HEADER_BYTES}-byte header"
+                ));
+            }
+            if p > 64 << 20 {
+                return bad(format!("payload {p} B is larger than 64 MiB"));
+            }
+            if self.transports.contains(&Transport::Iceoryx2) && !ICEORYX2_PAYLOADS.contains(&p) {
+                return bad(format!(
+                    "iceoryx2 payload sizes are {}; {p} B is not one of them",
+                    ICEORYX2_PAYLOADS
+                        .iter()
+                        .map(|s| report::bytes_label(*s))
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                ));
+            }
+        }
+        if let Some((a, b)) = self.pin {
+            // CpuSet holds 1024 CPUs; whether the CPU exists, sched_setaffinity says.
+            if a >= 1024 || b >= 1024 {
+                return bad(format!(
+                    "CPU pinning {a},{b}: CPU numbers must be below 1024"
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Latency distribution of one case, in nanoseconds.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct LatencyStats {
+    /// Recorded values (= samples).
+    pub count: u64,
+    /// Smallest.
+    pub min_ns: u64,
+    /// Median.
+    pub p50_ns: u64,
+    /// 90th percentile.
+    pub p90_ns: u64,
+    /// 99th percentile.
+    pub p99_ns: u64,
+    /// 99.9th percentile.
+    pub p999_ns: u64,
+    /// Largest.
+    pub max_ns: u64,
+    /// Mean.
+    pub mean_ns: f64,
+}
+
+impl LatencyStats {
+    /// The figures of a histogram (values in ns).
+    pub fn from_histogram(h: &Histogram<u64>) -> LatencyStats {
+        LatencyStats {
+            count: h.len(),
+            min_ns: h.min(),
+            p50_ns: h.value_at_quantile(0.50),
+            p90_ns: h.value_at_quantile(0.90),
+            p99_ns: h.value_at_quantile(0.99),
+            p999_ns: h.value_at_quantile(0.999),
+            max_ns: h.max(),
+            mean_ns: h.mean(),
+        }
+    }
+}
+
+/// The figures of one case (one row of the table). Serialises to JSON as is.
+#[derive(Debug, Clone, Serialize)]
+pub struct TransportResult {
+    /// Transport.
+    pub transport: Transport,
+    /// Wait strategy of both processes.
+    pub wait: Wait,
+    /// What the peer answers.
+    pub mode: Mode,
+    /// Message size in bytes, header included.
+    pub payload_bytes: usize,
+    /// Recorded exchanges.
+    pub samples: usize,
+    /// Unrecorded exchanges before them.
+    pub warmup: usize,
+    /// (runner CPU, peer CPU), if pinned.
+    pub pin: Option<(usize, usize)>,
+    /// Timestamp written by the sender → message delivered to the receiver.
+    pub one_way: LatencyStats,
+    /// Timestamp written by the sender → receiver has read the payload.
+    pub one_way_read: LatencyStats,
+    /// Timestamp written by the sender → answer back at the sender (and read, in round-trip
+    /// mode).
+    pub round_trip: LatencyStats,
+    /// Wall time of the recorded exchanges, seconds.
+    pub elapsed_s: f64,
+    /// Recorded exchanges per second (one ping and its answer each).
+    pub messages_per_s: f64,
+    /// CPU time of the runner thread over the recorded exchanges, ns.
+    pub cpu_runner_ns: u64,
+    /// CPU time of the peer process over the recorded exchanges, ns.
+    pub cpu_peer_ns: u64,
+    /// (runner + peer CPU time) / samples, ns.
+    pub cpu_ns_per_msg: f64,
+}
+
+impl TransportResult {
+    /// The distribution the mode is about: [`Self::one_way`] in one-way mode,
+    /// [`Self::round_trip`] in round-trip mode.
+    pub fn primary(&self) -> &LatencyStats {
+        match self.mode {
+            Mode::OneWay => &self.one_way,
+            Mode::RoundTrip => &self.round_trip,
+        }
+    }
+}
+
+/// Why the benchmark failed.
+#[derive(Debug, thiserror::Error)]
+pub enum BenchError {
+    /// The configuration is not runnable.
+    #[error("invalid benchmark configuration: {0}")]
+    Config(String),
+    /// The peer executable was not found.
+    #[error("the peer executable {name} is not in {dir} (build it with `cargo build -p pegsim-bench`, or set PEGSIM_BENCH_PEER)")]
+    PeerMissing {
+        /// File name looked for.
+        name: String,
+        /// Where.
+        dir: String,
+    },
+    /// The peer process failed or could not be started.
+    #[error("benchmark peer: {what}{}", if .stderr.is_empty() { String::new() } else { format!("; its stderr: {}", .stderr.trim_end()) })]
+    Peer {
+        /// What went wrong.
+        what: String,
+        /// What the peer wrote to stderr.
+        stderr: String,
+    },
+    /// pegsim's iceoryx2 wiring failed.
+    #[error(transparent)]
+    Transport(#[from] pegsim_transport::TransportError),
+    /// An iceoryx2 call failed.
+    #[error("iceoryx2 {what}: {reason}")]
+    Iceoryx2 {
+        /// What was attempted.
+        what: String,
+        /// Why.
+        reason: String,
+    },
+    /// A socket or file operation failed.
+    #[error("{what}: {source}")]
+    Io {
+        /// What was attempted.
+        what: String,
+        /// Why.
+        #[source]
+        source: std::io::Error,
+    },
+    /// Nothing arrived within [`TIMEOUT`].
+    #[error("timed out after {timeout:?} waiting for {0}", timeout = TIMEOUT)]
+    Timeout(String),
+    /// A message was not what the protocol says.
+    #[error("protocol: {0}")]
+    Protocol(String),
+    /// The process received SIGINT or SIGTERM.
+    #[error("interrupted by a signal")]
+    Interrupted,
+    /// CPU pinning failed.
+    #[error("CPU pinning: {0}")]
+    Pin(String),
+}
+
+impl BenchError {
+    pub(crate) fn io(what: impl Into<String>, source: std::io::Error) -> BenchError {
+        BenchError::Io {
+            what: what.into(),
+            source,
+        }
+    }
+
+    pub(crate) fn ice(what: impl Into<String>, reason: impl std::fmt::Debug) -> BenchError {
+        BenchError::Iceoryx2 {
+            what: what.into(),
+            reason: format!("{reason:?}"),
+        }
+    }
+}
+
+/// One case of the matrix, as the runner and the peer both see it.
+#[derive(Debug, Clone)]
+pub(crate) struct Case {
+    pub transport: Transport,
+    pub wait: Wait,
+    pub mode: Mode,
+    pub payload: usize,
+    pub samples: usize,
+    pub warmup: usize,
+}
+
+impl Case {
+    pub(crate) fn exchanges(&self) -> usize {
+        self.warmup + self.samples
+    }
+
+    /// Bytes of the answer.
+    pub(crate) fn answer_bytes(&self) -> usize {
+        match self.mode {
+            Mode::OneWay => HEADER_BYTES,
+            Mode::RoundTrip => self.payload,
+        }
+    }
+}
+
+/// The runner's side of one transport: send ping `seq` and wait for its answer.
+pub(crate) trait Link {
+    /// Returns the answer's header (the ping's `t_send`, the peer's `t_recv` and `t_read`) and
+    /// the clock when the runner had the answer (and had read it, in round-trip mode).
+    fn exchange(&mut self, seq: u64, peer: &mut Peer) -> Result<(Header, u64), BenchError>;
+}
+
+/// Measurements of one case before they become a [`TransportResult`].
+pub(crate) struct Measured {
+    one_way: Histogram<u64>,
+    one_way_read: Histogram<u64>,
+    round_trip: Histogram<u64>,
+    elapsed_ns: u64,
+    cpu_runner_ns: u64,
+    cpu_peer_ns: u64,
+}
+
+fn histogram() -> Histogram<u64> {
+    // 1 ns .. 100 s at 3 significant digits (larger values saturate).
+    Histogram::new_with_bounds(1, 100_000_000_000, 3).expect("constant, valid bounds")
+}
+
+/// Run the warm-up and the recorded exchanges of a case over `link`, then collect the peer.
+pub(crate) fn drive(
+    link: &mut dyn Link,
+    mut peer: Peer,
+    case: &Case,
+) -> Result<Measured, BenchError> {
+    let result = (|| {
+        for seq in 0..case.warmup as u64 {
+            link.exchange(seq, &mut peer)?;
+        }
+        let mut m = Measured {
+            one_way: histogram(),
+            one_way_read: histogram(),
+            round_trip: histogram(),
+            elapsed_ns: 0,
+            cpu_runner_ns: 0,
+            cpu_peer_ns: 0,
+        };
+        let cpu0 = sys::thread_cpu_ns();
+        let t0 = sys::now_ns();
+        for seq in case.warmup as u64..case.exchanges() as u64 {
+            let (h, t_done) = link.exchange(seq, &mut peer)?;
+            if h.t_recv < h.t_send || h.t_read < h.t_recv || t_done < h.t_read {
+                return Err(BenchError::Protocol(format!(
+                    "timestamps out of order in exchange {seq}: sent {}, delivered {}, read {}, answered {}",
+                    h.t_send, h.t_recv, h.t_read, t_done
+                )));
+            }
+            m.one_way.saturating_record((h.t_recv - h.t_send).max(1));
+            m.one_way_read
+                .saturating_record((h.t_read - h.t_send).max(1));
+            m.round_trip.saturating_record((t_done - h.t_send).max(1));
+        }
+        m.elapsed_ns = sys::now_ns() - t0;
+        m.cpu_runner_ns = sys::thread_cpu_ns().saturating_sub(cpu0);
+        Ok(m)
+    })();
+    match result {
+        Ok(mut m) => {
+            m.cpu_peer_ns = peer.finish()?;
+            Ok(m)
+        }
+        Err(e) => Err(peer.fail(e)),
+    }
+}
+
+static RUNS: AtomicU64 = AtomicU64::new(0);
+
+/// A name unique to this process and case: iceoryx2 node and service names, socket paths.
+pub(crate) fn run_id() -> String {
+    format!(
+        "bench{}x{}",
+        std::process::id(),
+        RUNS.fetch_add(1, Ordering::Relaxed)
+    )
+}
+
+/// Run the matrix; see [`run_with`].
+pub fn run(cfg: &TransportBenchConfig) -> Result<Vec<TransportResult>, BenchError> {
+    run_with(cfg, |_, _, _| {})
+}
+
+/// Run the matrix (transports × waits × modes × payloads, in that nesting order), calling
+/// `progress(done, total, &row)` after each case. Stops at the first error. The calling thread
+/// is pinned to `cfg.pin.0` for the duration of the call, if asked.
+pub fn run_with(
+    cfg: &TransportBenchConfig,
+    mut progress: impl FnMut(usize, usize, &TransportResult),
+) -> Result<Vec<TransportResult>, BenchError> {
+    cfg.validate()?;
+    let peer_binary = match &cfg.peer_binary {
+        Some(p) => p.clone(),
+        None => peer::peer_binary()?,
+    };
+    let _affinity = match cfg.pin {
+        Some((runner, _)) => sys::AffinityGuard::pin(runner).map_err(BenchError::Pin)?,
+        None => sys::AffinityGuard::none(),
+    };
+    if cfg.transports.contains(&Transport::Iceoryx2) {
+        pegsim_transport::cleanup_dead_nodes();
+    }
+    let total = cfg.cases();
+    let mut rows = Vec::with_capacity(total);
+    for &transport in &cfg.transports {
+        for &wait in &cfg.waits {
+            for &mode in &cfg.modes {
+                for &payload in &cfg.payloads {
+                    let case = Case {
+                        transport,
+                        wait,
+                        mode,
+                        payload,
+                        samples: cfg.samples,
+                        warmup: cfg.warmup,
+                    };
+                    let peer_cpu = cfg.pin.map(|(_, p)| p);
+                    let m = match transport {
+                        Transport::Iceoryx2 => ice::run_case(&case, &peer_binary, peer_cpu)?,
+                        Transport::Uds | Transport::Tcp => {
+                            sock::run_case(&case, &peer_binary, peer_cpu)?
+                        }
+                    };
+                    let row = result_row(&case, cfg.pin, &m);
+                    progress(rows.len() + 1, total, &row);
+                    rows.push(row);
+                }
+            }
+        }
+    }
+    Ok(rows)
+}
+
+fn result_row(case: &Case, pin: Option<(usize, usize)>, m: &Measured) -> TransportResult {
+    let secs = m.elapsed_ns as f64 / 1e9;
+    TransportResult {
+        transport: case.transport,
+        wait: case.wait,
+        mode: case.mode,
+        payload_bytes: case.payload,
+        samples: case.samples,
+        warmup: case.warmup,
+        pin,
+        one_way: LatencyStats::from_histogram(&m.one_way),
+        one_way_read: LatencyStats::from_histogram(&m.one_way_read),
+        round_trip: LatencyStats::from_histogram(&m.round_trip),
+        elapsed_s: secs,
+        messages_per_s: if secs > 0.0 {
+            case.samples as f64 / secs
+        } else {
+            0.0
+        },
+        cpu_runner_ns: m.cpu_runner_ns,
+        cpu_peer_ns: m.cpu_peer_ns,
+        cpu_ns_per_msg: (m.cpu_runner_ns + m.cpu_peer_ns) as f64 / case.samples as f64,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn names_parse_and_print_back() {
+        for w in ["block", "spin", "spin-then-block", "spin-then-block:200"] {
+            assert_eq!(w.parse::<Wait>().map(|w| w.to_string()), Ok(w.to_string()));
+        }
+        assert_eq!(
+            "spin-then-block:50".parse::<Wait>(),
+            Ok(Wait::SpinThenBlock(DEFAULT_SPIN))
+        );
+        assert!("nap".parse::<Wait>().is_err());
+        for t in Transport::ALL {
+            assert_eq!(t.name().parse::<Transport>(), Ok(t));
+        }
+        for m in [Mode::OneWay, Mode::RoundTrip] {
+            assert_eq!(m.name().parse::<Mode>(), Ok(m));
+        }
+    }
+
+    #[test]
+    fn validation_rejects_unrunnable_matrices() {
+        let ok = TransportBenchConfig::default();
+        assert!(ok.validate().is_ok());
+        assert_eq!(ok.cases(), 36);
+        let small = TransportBenchConfig {
+            payloads: vec![16],
+            ..ok.clone()
+        };
+        assert!(small.validate().is_err());
+        let odd = TransportBenchConfig {
+            payloads: vec![1000],
+            ..ok.clone()
+        };
+        assert!(odd.validate().is_err());
+        let sockets_only = TransportBenchConfig {
+            transports: vec![Transport::Uds],
+            ..odd
+        };
+        assert!(sockets_only.validate().is_ok());
+        let none = TransportBenchConfig { samples: 0, ..ok };
+        assert!(none.validate().is_err());
+    }
+
+    #[test]
+    fn result_rows_serialise_with_names() {
+        let mut h = histogram();
+        for v in 1..=1000u64 {
+            h.saturating_record(v * 1000);
+        }
+        let s = LatencyStats::from_histogram(&h);
+        assert!(s.p50_ns <= s.p99_ns && s.p99_ns <= s.max_ns && s.count == 1000);
+        let json = serde_json::to_value(Wait::SpinThenBlock(DEFAULT_SPIN)).ok();
+        assert_eq!(json, Some(serde_json::json!("spin-then-block")));
+        assert_eq!(
+            serde_json::to_value(Mode::RoundTrip).ok(),
+            Some(serde_json::json!("round-trip"))
+        );
+    }
+}

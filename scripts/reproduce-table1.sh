@@ -1,0 +1,59 @@
+#!/usr/bin/env bash
+# Regenerate every study table and plot of docs/results.md into an ignored folder.
+#
+#   scripts/reproduce-table1.sh [OUT_DIR]      (default: results/)
+#
+# Environment: SEED (default 1), JOBS (default: all cores), and the sizes TABLE1_RUNS (1000 games
+# per sweep), MAP_CELLS (13x11), MAP_HEADINGS (4), MAP_RUNS (1), PARAMS_RUNS (100), ROOMS (20),
+# ROOMS_RUNS (25). With the defaults it plays about 10,000 games: a few minutes on two cores.
+set -euo pipefail
+
+cd "$(dirname "$0")/.."
+OUT="${1:-results}"
+SEED="${SEED:-1}"
+JOBS_FLAG=()
+if [[ -n "${JOBS:-}" ]]; then JOBS_FLAG=(--jobs "$JOBS"); fi
+
+cargo build --release -p pegsim
+PEGSIM=target/release/pegsim
+mkdir -p "$OUT"
+
+run() {
+    echo "+ $*" >&2
+    local start=$SECONDS
+    "$@" > /dev/null
+    echo "  ($((SECONDS - start)) s)" >&2
+}
+
+run "$PEGSIM" study table1 --runs "${TABLE1_RUNS:-1000}" --seed "$SEED" --out "$OUT" "${JOBS_FLAG[@]}"
+run "$PEGSIM" study map --cells "${MAP_CELLS:-13x11}" --headings "${MAP_HEADINGS:-4}" \
+    --runs "${MAP_RUNS:-1}" --seed "$SEED" --out "$OUT" "${JOBS_FLAG[@]}"
+run "$PEGSIM" study params --which all --runs "${PARAMS_RUNS:-100}" --seed "$SEED" --out "$OUT" "${JOBS_FLAG[@]}"
+run "$PEGSIM" study rooms --rooms "${ROOMS:-20}" --runs "${ROOMS_RUNS:-25}" --seed "$SEED" --out "$OUT" "${JOBS_FLAG[@]}"
+
+# Illustrations: every counterexample found, and two games of the table1 batch (seed 1) that show
+# where the strategy loses: game 827 of the default sweep (the evader slips past the lanes unseen
+# and escapes) and game 348 of the paper sweep (a cornered evader the pursuers never enclose:
+# timeout).
+ILL="$OUT/illustrations"
+mkdir -p "$ILL"
+plot_game() { # NAME SIM-ARGS...
+    local name=$1
+    shift
+    rm -f "$ILL/$name.pgsm"
+    "$PEGSIM" sim "$@" --record "$ILL/$name.pgsm" > /dev/null
+    "$PEGSIM" plot "$ILL/$name.pgsm" --out "$ILL/$name.svg"
+}
+for f in "$OUT"/counterexamples/*.toml; do
+    [[ -e "$f" ]] || continue
+    seed=$(head -n 1 "$f" | sed -E 's/^# seed = ([0-9]+).*/\1/')
+    plot_game "$(basename "$f" .toml)" --scenario "$f" --seed "$seed"
+done
+if [[ "$SEED" == 1 ]]; then
+    plot_game default-unseen-escape --sweep default --seed 15667910195802753779
+    plot_game paper-timeout --sweep paper --seed 13175171516544324150
+fi
+
+echo "tables: $OUT/table1.md $OUT/map.md $OUT/params.md $OUT/rooms.md" >&2
+n=$(find "$OUT/counterexamples" -name '*.toml' 2>/dev/null | wc -l)
+echo "counterexamples to the sufficient condition: $n (under $OUT/counterexamples/)" >&2

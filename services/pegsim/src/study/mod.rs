@@ -1,0 +1,546 @@
+//! `pegsim study`: the paper's Table 1 reproduced, and the conditions under which the strategy
+//! works mapped out. Each study plays in-process games, and writes into `--out` (default
+//! `results/`) a Markdown table (`<study>.md`), its figures as CSV, and hand-written SVG plots;
+//! every game where the paper's sufficient condition held and the evader still escaped is saved
+//! as a replayable scenario under `counterexamples/`.
+//!
+//! - [`table1`]: both sweeps over N paper games beside the paper's eight published rows;
+//! - [`map`]: capture probability over the evader's start position (fixed starts on a grid);
+//! - [`params`]: capture rate and interception time against D, gate width and room size;
+//! - [`rooms`]: random convex rooms from a seeded generator;
+//! - [`counter`]: counterexamples to the sufficient condition.
+//!
+//! Games are seeded from `--seed` through [`crate::batch::game_seed`], so every figure is
+//! reproducible; where a study is "N seeds of one scenario" it runs [`crate::batch::run`], and
+//! `pegsim batch` with the same scenario, seed and runs plays exactly the same games.
+
+pub mod counter;
+pub mod map;
+pub mod params;
+pub mod rooms;
+pub mod svg;
+pub mod table1;
+
+use std::io::IsTerminal;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::Mutex;
+
+use anyhow::Context;
+use clap::{Args, Subcommand, ValueEnum};
+use pegsim_interfaces::scenario::{Scenario, SweepKind};
+use pegsim_world::GameSummary;
+
+use crate::inproc::simulate;
+use crate::stats::{quantile, wilson95, Spread};
+
+/// `pegsim study <what>`: the flags after the study's name apply to every study.
+#[derive(Args, Debug, Clone)]
+pub struct StudyArgs {
+    /// Which study to run.
+    #[command(subcommand)]
+    pub what: StudyWhat,
+    /// Games per configuration (default: the study's own — table1 1000 per sweep, map 1 per
+    /// cell and heading, params 100 per value, rooms 25 per room).
+    #[arg(long, global = true, value_parser = clap::value_parser!(u64).range(1..))]
+    pub runs: Option<u64>,
+    /// Base seed; game i of a configuration plays `batch::game_seed(seed, i)`.
+    #[arg(long, global = true, default_value_t = 1)]
+    pub seed: u64,
+    /// Worker threads (default: the number of cores).
+    #[arg(long, global = true)]
+    pub jobs: Option<usize>,
+    /// Directory for the tables, CSV, SVG and counterexamples (created if missing).
+    #[arg(long, global = true, default_value = "results")]
+    pub out: PathBuf,
+    /// Print the study's figures as one JSON object instead of the Markdown table.
+    #[arg(long, global = true)]
+    pub json: bool,
+    /// Sweep(s) played by map, params and rooms (table1 always plays both).
+    #[arg(long, global = true, value_enum, default_value_t = SweepChoice::Both)]
+    pub sweep: SweepChoice,
+}
+
+/// The studies.
+#[derive(Subcommand, Debug, Clone)]
+pub enum StudyWhat {
+    /// Both sweeps over N paper games beside the paper's Table 1 (histogram, median and
+    /// slowest trajectories).
+    Table1,
+    /// Capture probability over the evader's start position (a grid of fixed starts, K
+    /// headings per cell).
+    Map {
+        /// Grid size, columns x rows, over the room's bounding box.
+        #[arg(long, default_value = "13x11", value_parser = parse_cells)]
+        cells: (u32, u32),
+        /// Fixed headings per cell, evenly spaced (the first at π/K).
+        #[arg(long, default_value_t = 4, value_parser = clap::value_parser!(u32).range(1..=64))]
+        headings: u32,
+    },
+    /// Capture rate and median interception time against sensing range, gate width and room
+    /// size.
+    Params {
+        /// Which parameter(s) to vary.
+        #[arg(long, value_enum, default_value_t = params::Which::All)]
+        which: params::Which,
+    },
+    /// Random convex rooms (seeded generator), capture rate against room area.
+    Rooms {
+        /// Number of rooms.
+        #[arg(long, default_value_t = 20, value_parser = clap::value_parser!(u32).range(1..=10_000))]
+        rooms: u32,
+    },
+}
+
+/// Sweeps to play.
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SweepChoice {
+    /// The default (lanes) sweep.
+    Default,
+    /// The paper-literal zig-zag.
+    Paper,
+    /// Both, over the same seeds.
+    Both,
+}
+
+impl SweepChoice {
+    /// The sweeps, in table order.
+    pub fn sweeps(self) -> Vec<SweepKind> {
+        match self {
+            SweepChoice::Default => vec![SweepKind::Default],
+            SweepChoice::Paper => vec![SweepKind::Paper],
+            SweepChoice::Both => vec![SweepKind::Default, SweepKind::Paper],
+        }
+    }
+}
+
+fn parse_cells(s: &str) -> Result<(u32, u32), String> {
+    let (a, b) = s
+        .split_once(['x', 'X', '×'])
+        .ok_or_else(|| format!("cells must be COLSxROWS, e.g. 13x11, got {s:?}"))?;
+    let parse = |t: &str| -> Result<u32, String> {
+        let v: u32 = t
+            .trim()
+            .parse()
+            .map_err(|_| format!("cells: {t:?} is not a number"))?;
+        if (1..=200).contains(&v) {
+            Ok(v)
+        } else {
+            Err(format!("cells: {v} must be 1..=200"))
+        }
+    };
+    Ok((parse(a)?, parse(b)?))
+}
+
+/// What every study needs besides its own sizes.
+#[derive(Debug, Clone)]
+pub struct Common {
+    /// Base seed.
+    pub seed: u64,
+    /// Worker threads.
+    pub jobs: usize,
+    /// Sweeps to play (map, params, rooms).
+    pub sweeps: Vec<SweepKind>,
+    /// Show progress on standard error.
+    pub progress: bool,
+}
+
+impl Common {
+    /// Quiet, one thread per core, both sweeps.
+    pub fn new(seed: u64) -> Common {
+        Common {
+            seed,
+            jobs: cores(),
+            sweeps: vec![SweepKind::Default, SweepKind::Paper],
+            progress: false,
+        }
+    }
+
+    /// A progress callback for `done` of `total` games of `what`.
+    pub(crate) fn progress<'a>(&self, what: &'a str) -> impl Fn(usize, usize) + Sync + 'a {
+        let show = self.progress;
+        move |done: usize, total: usize| {
+            if show && (done.is_multiple_of(20) || done == total) {
+                eprint!("\r  {what}: {done}/{total} games");
+                if done == total {
+                    eprintln!();
+                }
+            }
+        }
+    }
+}
+
+fn cores() -> usize {
+    std::thread::available_parallelism().map_or(1, |n| n.get())
+}
+
+/// What a study produced: files relative to the output directory, and its figures as JSON.
+#[derive(Debug, Clone)]
+pub struct Report {
+    /// The study's name (`table1`, `map`, `params`, `rooms`): files start with it.
+    pub name: String,
+    /// The Markdown page (also in `files` as `<name>.md`).
+    pub markdown: String,
+    /// `(relative path, content)` of every file, the Markdown page included.
+    pub files: Vec<(String, String)>,
+    /// Counterexamples found (their files are in `files` too).
+    pub counterexamples: Vec<counter::Counterexample>,
+    /// The figures as one JSON object.
+    pub json: serde_json::Value,
+    /// Per-game rows of a batch-shaped study, written with [`crate::batch::write_outputs`].
+    pub batch: Option<(crate::batch::BatchSpec, Vec<crate::batch::GameRow>)>,
+}
+
+impl Report {
+    /// The content of file `path`, if the study wrote one.
+    pub fn file(&self, path: &str) -> Option<&str> {
+        self.files
+            .iter()
+            .find(|(p, _)| p == path)
+            .map(|(_, c)| c.as_str())
+    }
+}
+
+/// Write a report into `dir`: stale counterexamples of the same study are removed first, so
+/// that a re-run never mixes old and new files. Returns the paths written.
+pub fn write_report(dir: &Path, report: &Report) -> anyhow::Result<Vec<PathBuf>> {
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    let cx_dir = dir.join(counter::DIR);
+    if let Ok(entries) = std::fs::read_dir(&cx_dir) {
+        let prefix = format!("{}-", report.name);
+        for entry in entries.flatten() {
+            let name = entry.file_name().to_string_lossy().to_string();
+            if name.starts_with(&prefix) && name.ends_with(".toml") {
+                let _ = std::fs::remove_file(entry.path());
+            }
+        }
+    }
+    let mut written = Vec::new();
+    for (rel, content) in &report.files {
+        let path = dir.join(rel);
+        if let Some(parent) = path.parent() {
+            std::fs::create_dir_all(parent)
+                .with_context(|| format!("creating {}", parent.display()))?;
+        }
+        std::fs::write(&path, content).with_context(|| format!("writing {}", path.display()))?;
+        written.push(path);
+    }
+    if let Some((spec, rows)) = &report.batch {
+        let games = dir.join(format!("{}-games", report.name));
+        let summary = crate::batch::BatchSummary::of(spec, rows);
+        crate::batch::write_outputs(&games, spec, rows, &summary)?;
+        written.push(games);
+    }
+    Ok(written)
+}
+
+/// `pegsim study ...`: run the study, write its files, print its table (or JSON).
+pub fn run(args: StudyArgs) -> anyhow::Result<()> {
+    let common = Common {
+        seed: args.seed,
+        jobs: args.jobs.unwrap_or_else(cores).max(1),
+        sweeps: args.sweep.sweeps(),
+        progress: std::io::stderr().is_terminal(),
+    };
+    let report = match args.what {
+        StudyWhat::Table1 => table1::study(args.runs.unwrap_or(table1::DEFAULT_RUNS), &common)?,
+        StudyWhat::Map { cells, headings } => map::study(
+            &map::MapConfig {
+                cells,
+                headings,
+                runs: args.runs.unwrap_or(1),
+            },
+            &common,
+        )?,
+        StudyWhat::Params { which } => params::study(
+            &params::ParamsConfig::defaults(which, args.runs.unwrap_or(params::DEFAULT_RUNS)),
+            &common,
+        )?,
+        StudyWhat::Rooms { rooms } => rooms::study(
+            &rooms::RoomsConfig {
+                rooms,
+                runs: args.runs.unwrap_or(rooms::DEFAULT_RUNS),
+            },
+            &common,
+        )?,
+    };
+    let written = write_report(&args.out, &report)?;
+    if args.json {
+        println!("{}", serde_json::to_string(&report.json)?);
+    } else {
+        print!("{}", report.markdown);
+        println!();
+        for p in written {
+            println!("wrote {}", p.display());
+        }
+    }
+    Ok(())
+}
+
+/// One game to play: an index into a list of scenarios, and its seed.
+#[derive(Debug, Clone, Copy)]
+pub struct Job {
+    /// Index of the scenario (with its sweep set) in the list handed to [`run_games`].
+    pub scenario: usize,
+    /// The game seed.
+    pub seed: u64,
+}
+
+/// Play `jobs` on `threads` threads; the summaries come back in job order.
+pub fn run_games(
+    scenarios: &[Scenario],
+    jobs: &[Job],
+    threads: usize,
+    progress: &(dyn Fn(usize, usize) + Sync),
+) -> anyhow::Result<Vec<GameSummary>> {
+    let next = AtomicUsize::new(0);
+    let done = AtomicUsize::new(0);
+    let results: Mutex<Vec<Option<Result<GameSummary, String>>>> =
+        Mutex::new(vec![None; jobs.len()]);
+    std::thread::scope(|scope| {
+        for _ in 0..threads.max(1) {
+            scope.spawn(|| loop {
+                let k = next.fetch_add(1, Ordering::Relaxed);
+                let Some(job) = jobs.get(k) else {
+                    break;
+                };
+                let result = match scenarios.get(job.scenario) {
+                    Some(s) => simulate(s.clone(), job.seed, &mut ()).map_err(|e| {
+                        format!("game {k} (scenario {}, seed {}): {e}", s.name, job.seed)
+                    }),
+                    None => Err(format!("game {k}: no scenario {}", job.scenario)),
+                };
+                if let Ok(mut all) = results.lock() {
+                    all[k] = Some(result);
+                }
+                progress(done.fetch_add(1, Ordering::Relaxed) + 1, jobs.len());
+            });
+        }
+    });
+    let results = results
+        .into_inner()
+        .map_err(|_| anyhow::anyhow!("a worker panicked"))?;
+    results
+        .into_iter()
+        .enumerate()
+        .map(|(k, r)| match r {
+            Some(Ok(g)) => Ok(g),
+            Some(Err(e)) => Err(anyhow::anyhow!(e)),
+            None => Err(anyhow::anyhow!("game {k} was not played")),
+        })
+        .collect()
+}
+
+/// A scenario with its sweep set (both the validated field and the raw source).
+pub fn with_sweep(scenario: &Scenario, sweep: SweepKind) -> Scenario {
+    let mut s = scenario.clone();
+    s.sweep = sweep;
+    s.source.pursuers.sweep = sweep;
+    s
+}
+
+/// Parse a summary's sweep name.
+pub fn sweep_of(name: &str) -> SweepKind {
+    if name == SweepKind::Paper.as_str() {
+        SweepKind::Paper
+    } else {
+        SweepKind::Default
+    }
+}
+
+/// Figures over a group of games, beyond [`crate::stats::Stats`]: what every study's table
+/// shows.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct Figures {
+    /// Games.
+    pub runs: usize,
+    /// Captured.
+    pub captured: usize,
+    /// Escaped.
+    pub escaped: usize,
+    /// Timed out.
+    pub timeout: usize,
+    /// Never detected (the sweep never saw the evader).
+    pub never_detected: usize,
+    /// Escaped without ever being detected (slipped past the sweep).
+    pub escaped_unseen: usize,
+    /// captured / runs.
+    pub capture_rate: Option<f64>,
+    /// Wilson 95 % interval of the capture rate.
+    pub capture_rate_ci95: Option<[f64; 2]>,
+    /// From first detection to capture, over captured games.
+    pub interception_time_s: Spread,
+    /// Whole game time, over captured games.
+    pub game_time_s: Spread,
+    /// First detection time, over detected games.
+    pub detection_time_s: Spread,
+    /// Mean distance in the pursuit and capture phases over captured games: evader, P1..P3.
+    pub mean_distance_m: [Option<f64>; 4],
+    /// Evader distance / interception time, over captured games with positive time.
+    pub evader_speed_m_per_s: Spread,
+    /// Games where the sufficient condition held at detection.
+    pub held: usize,
+    /// ... of which captured.
+    pub held_captured: usize,
+    /// ... of which escaped (the counterexamples).
+    pub held_escaped: usize,
+    /// ... of which timed out.
+    pub held_timeout: usize,
+    /// Games where it did not hold, and of them captured.
+    pub not_held: usize,
+    /// ... of which captured.
+    pub not_held_captured: usize,
+}
+
+impl Figures {
+    /// Figures over `games`.
+    pub fn of<'a>(games: impl IntoIterator<Item = &'a GameSummary>) -> Figures {
+        let games: Vec<&GameSummary> = games.into_iter().collect();
+        let count = |f: &dyn Fn(&GameSummary) -> bool| games.iter().filter(|g| f(g)).count();
+        let captured: Vec<&&GameSummary> =
+            games.iter().filter(|g| g.outcome == "captured").collect();
+        let runs = games.len();
+        let mean = |f: &dyn Fn(&GameSummary) -> f64| {
+            (!captured.is_empty())
+                .then(|| captured.iter().map(|g| f(g)).sum::<f64>() / captured.len() as f64)
+        };
+        let held = |g: &GameSummary| g.sufficient_condition == Some(true);
+        let not_held = |g: &GameSummary| g.sufficient_condition == Some(false);
+        Figures {
+            runs,
+            captured: captured.len(),
+            escaped: count(&|g| g.outcome == "escaped"),
+            timeout: count(&|g| g.outcome == "timeout"),
+            never_detected: count(&|g| g.detection_time_s.is_none()),
+            escaped_unseen: count(&|g| g.outcome == "escaped" && g.detection_time_s.is_none()),
+            capture_rate: (runs > 0).then(|| captured.len() as f64 / runs as f64),
+            capture_rate_ci95: wilson95(captured.len(), runs),
+            interception_time_s: Spread::of(
+                &captured
+                    .iter()
+                    .filter_map(|g| g.interception_time_s)
+                    .collect::<Vec<_>>(),
+            ),
+            game_time_s: Spread::of(&captured.iter().map(|g| g.game_time_s).collect::<Vec<_>>()),
+            detection_time_s: Spread::of(
+                &games
+                    .iter()
+                    .filter_map(|g| g.detection_time_s)
+                    .collect::<Vec<_>>(),
+            ),
+            mean_distance_m: [
+                mean(&|g| g.distances_m.evader),
+                mean(&|g| g.distances_m.pursuers[0]),
+                mean(&|g| g.distances_m.pursuers[1]),
+                mean(&|g| g.distances_m.pursuers[2]),
+            ],
+            evader_speed_m_per_s: Spread::of(
+                &captured
+                    .iter()
+                    .filter_map(|g| match g.interception_time_s {
+                        Some(t) if t > 0.0 => Some(g.distances_m.evader / t),
+                        _ => None,
+                    })
+                    .collect::<Vec<_>>(),
+            ),
+            held: count(&held),
+            held_captured: count(&|g| held(g) && g.outcome == "captured"),
+            held_escaped: count(&|g| held(g) && g.outcome == "escaped"),
+            held_timeout: count(&|g| held(g) && g.outcome == "timeout"),
+            not_held: count(&not_held),
+            not_held_captured: count(&|g| not_held(g) && g.outcome == "captured"),
+        }
+    }
+
+    /// "97.0 % [95.8, 97.9]".
+    pub fn rate_cell(&self) -> String {
+        match (self.capture_rate, self.capture_rate_ci95) {
+            (Some(r), Some([lo, hi])) => {
+                format!("{:.1} % [{:.1}, {:.1}]", 100.0 * r, 100.0 * lo, 100.0 * hi)
+            }
+            _ => "–".into(),
+        }
+    }
+}
+
+/// A number with `digits` decimals, or "–".
+pub fn fmt_opt(v: Option<f64>, digits: usize) -> String {
+    match v {
+        Some(x) if x.is_finite() => format!("{x:.digits$}"),
+        _ => "–".into(),
+    }
+}
+
+/// "12.3 (8.1–17.0)": a median with its p10–p90.
+pub fn median_cell(s: &Spread) -> String {
+    match (s.median, s.p10, s.p90) {
+        (Some(m), Some(lo), Some(hi)) => format!("{m:.1} ({lo:.1}–{hi:.1})"),
+        _ => "–".into(),
+    }
+}
+
+/// A Markdown table from a header and rows (cells have `|` escaped).
+pub fn md_table(header: &[&str], rows: &[Vec<String>]) -> String {
+    let cell = |c: &str| c.replace('|', "\\|").replace('\n', " ");
+    let mut out = format!(
+        "| {} |\n|{}\n",
+        header
+            .iter()
+            .map(|h| cell(h))
+            .collect::<Vec<_>>()
+            .join(" | "),
+        header.iter().map(|_| "---|").collect::<Vec<_>>().join("")
+    );
+    for r in rows {
+        out += &format!(
+            "| {} |\n",
+            r.iter().map(|c| cell(c)).collect::<Vec<_>>().join(" | ")
+        );
+    }
+    out
+}
+
+/// CSV text from a header and rows (cells quoted when needed).
+pub fn csv(header: &[&str], rows: &[Vec<String>]) -> String {
+    let cell = |c: &str| {
+        if c.contains([',', '"', '\n']) {
+            format!("\"{}\"", c.replace('"', "\"\""))
+        } else {
+            c.to_string()
+        }
+    };
+    let mut out = header.join(",") + "\n";
+    for r in rows {
+        out += &r.iter().map(|c| cell(c)).collect::<Vec<_>>().join(",");
+        out.push('\n');
+    }
+    out
+}
+
+/// A CSV number: empty for none.
+pub fn csv_opt(v: Option<f64>) -> String {
+    v.filter(|x| x.is_finite())
+        .map_or(String::new(), |x| format!("{x}"))
+}
+
+/// The lower median of sorted values' indices: the game shown as "the median game".
+pub fn median_index(n: usize) -> Option<usize> {
+    (n > 0).then(|| (n - 1) / 2)
+}
+
+/// Quantile of unsorted values.
+pub fn quantile_of(values: &[f64], q: f64) -> Option<f64> {
+    let mut v = values.to_vec();
+    v.sort_by(f64::total_cmp);
+    quantile(&v, q)
+}
+
+/// The page footer: how the page was made.
+pub fn provenance(command: &str, common: &Common) -> String {
+    format!(
+        "Made by `{command}` (pegsim {}, seed {}, {} thread(s)); games are deterministic for the seed, whatever the thread count.\n",
+        env!("CARGO_PKG_VERSION"),
+        common.seed,
+        common.jobs
+    )
+}
