@@ -84,6 +84,20 @@ pub fn clip_segment_to_disc(a: Vec2, b: Vec2, c: Vec2, r: f64) -> Option<(Vec2, 
     (t0 <= t1).then(|| (a + d * t0, a + d * t1))
 }
 
+/// Unit vectors of the range-beam ring of a robot at `heading`: beam i at heading + 2πi/N.
+/// One sin/cos for the heading, a rotation per beam (the hot path of sensing).
+pub fn beam_directions(heading: f64) -> [Vec2; pegsim_interfaces::N_BEAMS] {
+    static RING: std::sync::OnceLock<[Vec2; pegsim_interfaces::N_BEAMS]> =
+        std::sync::OnceLock::new();
+    let ring = RING.get_or_init(|| {
+        std::array::from_fn(|i| {
+            unit(std::f64::consts::TAU * i as f64 / pegsim_interfaces::N_BEAMS as f64)
+        })
+    });
+    let (s, c) = heading.sin_cos();
+    ring.map(|u| Vec2::new(c * u.x - s * u.y, s * u.x + c * u.y))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -106,15 +120,4 @@ mod tests {
             clip_segment_to_disc(v2([-2.0, 2.0]), v2([2.0, 2.0]), v2([0.0, 0.0]), 1.0).is_none()
         );
     }
-}
-
-/// Unit vectors of the range-beam ring of a robot at `heading`: beam i at heading + 2πi/N.
-/// One sin/cos for the heading, a rotation per beam (the hot path of sensing).
-pub fn beam_directions(heading: f64) -> [Vec2; pegsim_interfaces::N_BEAMS] {
-    static RING: std::sync::OnceLock<[Vec2; pegsim_interfaces::N_BEAMS]> = std::sync::OnceLock::new();
-    let ring = RING.get_or_init(|| {
-        std::array::from_fn(|i| unit(std::f64::consts::TAU * i as f64 / pegsim_interfaces::N_BEAMS as f64))
-    });
-    let (s, c) = heading.sin_cos();
-    ring.map(|u| Vec2::new(c * u.x - s * u.y, s * u.x + c * u.y))
 }

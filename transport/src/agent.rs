@@ -17,6 +17,9 @@ use crate::{
     TransportError, WaitOutcome, WaitStrategy, Waker, EVENT_DATA, POLL,
 };
 
+/// How often an agent repeats its hello until the world answers.
+const HELLO_EVERY: Duration = Duration::from_millis(50);
+
 /// The decision of one tick: the command, and for pursuers the team message.
 pub type Decide<'a> =
     dyn FnMut(&Observation, &TeamState) -> (WheelCommand, Option<TeamMessage>) + 'a;
@@ -79,10 +82,12 @@ pub fn run(
             let mut team_tick: Option<u64> = None;
             let mut last_tick: Option<u64> = None;
             let mut greeted = false;
+            let mut last_hello: Option<Instant> = None;
             loop {
                 let until = Instant::now() + idle;
                 let outcome = loop {
-                    if !greeted {
+                    if !greeted && last_hello.is_none_or(|t: Instant| t.elapsed() >= HELLO_EVERY) {
+                        last_hello = Some(Instant::now());
                         cmd_out.send(hello)?;
                         world.wake(EVENT_DATA)?;
                         // A (re)started pursuer also asks the coordinator for the last team

@@ -11,6 +11,7 @@ use crate::WaitStrategy;
 /// Log to stderr, filtered by `RUST_LOG` (default: warnings); iceoryx2 logs through `tracing`
 /// too, at the level `IOX2_LOG_LEVEL` names (default: warnings).
 pub fn init_tracing() {
+    let _ = crate::launcher_pid();
     iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Warn);
     let filter = tracing_subscriber::EnvFilter::try_from_default_env()
         .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn"));

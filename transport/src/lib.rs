@@ -37,8 +37,11 @@ pub const EVENT_DATA: EventId = EventId::new(1);
 /// Event id: "the game is over" (to the coordinator, which reads no observations).
 pub const EVENT_GAME_OVER: EventId = EventId::new(2);
 
-/// How often a wait wakes up at the latest, to check the parent process and signals.
-pub const POLL: Duration = Duration::from_millis(100);
+/// How often a wait wakes up at the latest, to check its condition, the parent process and
+/// signals. Short because of a known, not yet understood fault: in about one run in thirty
+/// (debug build, loaded machine) some wake-up events of a run reach nobody, and the run then
+/// advances on this poll alone; 2 ms keeps such a run within a few times its normal length.
+pub const POLL: Duration = Duration::from_millis(2);
 
 /// Why a transport operation failed; every variant names the service or node.
 #[derive(Debug, thiserror::Error)]
@@ -124,6 +127,11 @@ pub fn config() -> &'static Config {
 /// Remove the stale resources of every dead node (processes killed with SIGKILL leave their
 /// shared memory until someone does this). Returns how many dead nodes were cleaned.
 pub fn cleanup_dead_nodes() -> usize {
+    cleanup_dead_nodes_where(|_| true)
+}
+
+/// Remove the stale resources of the dead nodes whose name `keep` accepts.
+pub fn cleanup_dead_nodes_where(keep: impl Fn(&str) -> bool) -> usize {
     let mut cleaned = 0;
     let result = Node::<Svc>::list(config(), |state| {
         if let NodeState::Dead(dead) = state {
@@ -132,6 +140,9 @@ pub fn cleanup_dead_nodes() -> usize {
                 .as_ref()
                 .map(|d| d.name().to_string())
                 .unwrap_or_default();
+            if !keep(&name) {
+                return CallbackProgression::Continue;
+            }
             match dead.try_remove_stale_resources() {
                 Ok(()) => {
                     cleaned += 1;
@@ -188,10 +199,12 @@ pub fn node_names() -> Vec<String> {
     names
 }
 
-/// A node for `role` in run `run_id` (named `pegsim-<run>-<role>`), after dead-node cleanup.
+/// A node for `role` in run `run_id` (named `pegsim-<run>-<role>`). A dead predecessor of
+/// the same name (this role, killed) has its stale resources removed first; no other node is
+/// touched, since the run's other processes may be starting at this very moment.
 pub fn open_node(run_id: &str, role: &str) -> Result<Node<Svc>, TransportError> {
-    cleanup_dead_nodes();
     let name = format!("pegsim-{run_id}-{role}");
+    cleanup_dead_nodes_where(|dead| dead == name);
     let node_name = NodeName::new(&name).map_err(|e| TransportError::Node {
         name: name.clone(),
         reason: format!("{e:?}"),
@@ -222,29 +235,60 @@ fn pubsub<T: ZeroCopySend + std::fmt::Debug + 'static>(
     iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, T, ()>,
     TransportError,
 > {
-    node.service_builder(&service_name(name)?)
-        .publish_subscribe::<T>()
-        .max_publishers(4)
-        .max_subscribers(8)
-        .max_nodes(16)
-        .history_size(0)
-        .subscriber_max_buffer_size(8)
-        .enable_safe_overflow(true)
-        .open_or_create()
-        .map_err(|e| service_err(name, e))
+    let service = service_name(name)?;
+    let builder = || {
+        node.service_builder(&service)
+            .publish_subscribe::<T>()
+            .max_publishers(4)
+            .max_subscribers(8)
+            .max_nodes(16)
+            .history_size(0)
+            .subscriber_max_buffer_size(8)
+            .enable_safe_overflow(true)
+    };
+    with_retry(name, || builder().open_or_create())
 }
 
 fn event(
     node: &Node<Svc>,
     name: &str,
 ) -> Result<iceoryx2::service::port_factory::event::PortFactory<Svc>, TransportError> {
-    node.service_builder(&service_name(name)?)
-        .event()
-        .max_notifiers(8)
-        .max_listeners(4)
-        .max_nodes(16)
-        .open_or_create()
-        .map_err(|e| service_err(name, e))
+    let service = service_name(name)?;
+    let builder = || {
+        node.service_builder(&service)
+            .event()
+            .max_notifiers(8)
+            .max_listeners(4)
+            .max_nodes(16)
+    };
+    with_retry(name, || builder().open_or_create())
+}
+
+/// Open or create a service, retrying a few times when another process is creating it at the
+/// same moment (seen under load: `HangsInCreation`); any other error is returned at once.
+fn with_retry<T, E: std::fmt::Debug>(
+    name: &str,
+    mut attempt: impl FnMut() -> Result<T, E>,
+) -> Result<T, TransportError> {
+    let mut tries = 0;
+    loop {
+        match attempt() {
+            Ok(v) => return Ok(v),
+            Err(e) => {
+                let text = format!("{e:?}");
+                tries += 1;
+                if tries >= 5
+                    || !(text.contains("Hangs")
+                        || text.contains("BeingCreated")
+                        || text.contains("InCreation"))
+                {
+                    return Err(service_err(name, e));
+                }
+                tracing::debug!(service = name, error = %text, "service in creation elsewhere; retrying");
+                std::thread::sleep(Duration::from_millis(20 * tries));
+            }
+        }
+    }
 }
 
 /// A publisher of `T` on `name`.
@@ -279,12 +323,14 @@ pub fn subscriber<T: ZeroCopySend + std::fmt::Debug + 'static>(
 
 /// A notifier on the event service `name`.
 pub fn notifier(node: &Node<Svc>, name: &str) -> Result<Waker, TransportError> {
-    let port = event(node, name)?
+    let factory = event(node, name)?;
+    let port = factory
         .notifier_builder()
         .create()
         .map_err(|e| service_err(name, e))?;
     Ok(Waker {
-        port,
+        factory,
+        port: std::cell::RefCell::new(port),
         service: name.to_string(),
     })
 }
@@ -348,23 +394,50 @@ impl<T: ZeroCopySend + std::fmt::Debug + Copy + 'static> Receiver<T> {
 
 /// A notifier that knows its service's name, for errors.
 pub struct Waker {
-    port: Notifier<Svc>,
+    factory: iceoryx2::service::port_factory::event::PortFactory<Svc>,
+    port: std::cell::RefCell<Notifier<Svc>>,
     service: String,
 }
 
 impl Waker {
     /// Wake the listeners with `id`.
+    ///
+    /// A notifier created before its listener existed sometimes never connects to it (seen
+    /// under load: the world woken only by its poll, ten ticks a second). When a notification
+    /// reaches nobody while the service has a listener, the notifier is made anew and the
+    /// notification sent again.
     pub fn wake(&self, id: EventId) -> Result<(), TransportError> {
-        self.port
+        let io = |e: &dyn std::fmt::Debug| TransportError::Io {
+            what: "notify",
+            service: self.service.clone(),
+            reason: format!("{e:?}"),
+        };
+        let reached = self
+            .port
+            .borrow()
             .notify_with_custom_event_id(id)
-            .map(|_| ())
-            .map_err(|e| TransportError::Io {
-                what: "notify",
-                service: self.service.clone(),
-                reason: format!("{e:?}"),
-            })
+            .map_err(|e| io(&e))?;
+        if reached == 0 && self.factory.dynamic_config().number_of_listeners() > 0 {
+            let fresh = self
+                .factory
+                .notifier_builder()
+                .create()
+                .map_err(|e| io(&e))?;
+            fresh.notify_with_custom_event_id(id).map_err(|e| io(&e))?;
+            *self.port.borrow_mut() = fresh;
+        }
+        Ok(())
     }
 }
+
+/// The parent process as it was when this process started (recorded by
+/// [`cli::init_tracing`], the first call of every binary's `main`): a launcher that dies during
+/// our start-up is noticed too.
+pub fn launcher_pid() -> u32 {
+    *START_PARENT.get_or_init(std::os::unix::process::parent_id)
+}
+
+static START_PARENT: std::sync::OnceLock<u32> = std::sync::OnceLock::new();
 
 /// How a wait ended.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -408,7 +481,7 @@ pub fn with_waiter<R>(
         guard,
         listener,
         strategy,
-        parent: std::os::unix::process::parent_id(),
+        parent: launcher_pid(),
         game_over: false,
     };
     Ok(f(&mut waiter))
@@ -484,8 +557,10 @@ impl Waiter<'_> {
             );
             self.game_over |= over;
             match result {
-                Ok(iceoryx2::waitset::WaitSetRunResult::TerminationRequest)
-                | Ok(iceoryx2::waitset::WaitSetRunResult::Interrupt) => {
+                // An interrupted wait (EINTR: a debugger attaching, any signal) is not an end by
+                // itself; SIGINT/SIGTERM are reported as a termination request on the next wait.
+                Ok(iceoryx2::waitset::WaitSetRunResult::Interrupt) => {}
+                Ok(iceoryx2::waitset::WaitSetRunResult::TerminationRequest) => {
                     return Ok(WaitOutcome::Terminated)
                 }
                 Ok(_) => {}

@@ -53,6 +53,7 @@ pub fn run(
             let mut last: Option<u64> = None;
             let mut last_state: Option<TeamState> = None;
             let mut asked = false;
+            let mut last_hello: Option<Instant> = None;
             let mut greeted = false;
             let mut pending: Vec<TeamMessage> = Vec::new();
             loop {
@@ -60,7 +61,11 @@ pub fn run(
                 let until = Instant::now() + idle;
                 let mut current: Option<u64> = None;
                 let outcome = loop {
-                    if !greeted {
+                    if !greeted
+                        && last_hello
+                            .is_none_or(|t: Instant| t.elapsed() >= Duration::from_millis(50))
+                    {
+                        last_hello = Some(Instant::now());
                         down.send(hello)?;
                         world.wake(EVENT_DATA)?;
                     }
@@ -108,7 +113,11 @@ pub fn run(
                                 .any(|m| m.tick == tick && m.from as usize == i + 1)
                     })
                 };
-                loop {
+                // A tick relayed before (its messages re-sent to a restarted world or
+                // coordinator) is never waited for: relayed again if whole, else dropped.
+                let resent = last == Some(tick);
+                let mut waiting = !resent;
+                while waiting {
                     let outcome = waiter.wait_until(Instant::now() + deadline, &mut || {
                         up.drain(|m| {
                             if m.version != PROTOCOL_VERSION {
@@ -128,7 +137,7 @@ pub fn run(
                     match outcome {
                         WaitOutcome::Terminated => return Ok(CoordinatorExit::Terminated),
                         WaitOutcome::Orphaned => return Ok(CoordinatorExit::Orphaned),
-                        WaitOutcome::Ready => break,
+                        WaitOutcome::Ready => waiting = false,
                         WaitOutcome::TimedOut if waiter.game_over() => {
                             return Ok(CoordinatorExit::GameOver)
                         }
@@ -140,13 +149,11 @@ pub fn run(
                                 tick,
                                 "team messages missing; relaying what came (stall)"
                             );
-                            break;
+                            waiting = false;
                         }
                     }
                 }
-                // A tick relayed before (its messages re-sent to a restarted world or
-                // coordinator) is relayed again only whole, so it is the same team state.
-                if last == Some(tick) && !complete(&pending) {
+                if resent && !complete(&pending) {
                     pending.retain(|m| m.tick > tick);
                     continue;
                 }

@@ -94,14 +94,31 @@ pub fn wanted_velocity(obs: &Observation, memory: &mut EvaderMemory) -> (Vec2, C
     if obs.gate_visible == 1 {
         let a = v2(obs.gate_seen[0]);
         let b = v2(obs.gate_seen[1]);
-        // Aim at the visible part shrunk by r at both ends, so the body fits, then outwards.
+        // Aim at the part of the gate the body fits through: a true end of the gate (nearer
+        // than D) is moved r inwards; an end that is only the edge of the sensing disc (at
+        // distance D) is not, since the gate goes on beyond it. When what is seen is too
+        // short to pass, head along the gate past the disc's edge, where more of it lies.
         let along = b - a;
         let len = along.norm();
-        let target = if len > 2.0 * params.radius {
+        let d_edge = params.sensing_range * (1.0 - 1e-9);
+        let true_end = |p: Vec2| (p - here).norm() < d_edge;
+        let target = if len > 1e-12 {
             let u = along / len;
-            closest_on_segment(here, a + u * params.radius, b - u * params.radius)
+            let lo = if true_end(a) { params.radius } else { 0.0 };
+            let hi = if true_end(b) {
+                len - params.radius
+            } else {
+                len
+            };
+            if lo <= hi {
+                closest_on_segment(here, a + u * lo, a + u * hi)
+            } else if !true_end(a) {
+                a
+            } else {
+                b
+            }
         } else {
-            (a + b) / 2.0
+            a
         };
         let mut outward = Vec2::new(along.y, -along.x);
         if outward.norm() > 0.0 && outward.dot(&(target - here)) < 0.0 {

@@ -437,6 +437,7 @@ pub fn supervise(cfg: &RunConfig) -> Result<RunReport, LaunchError> {
             }
             *count += 1;
             std::thread::sleep(cfg.backoff);
+            pegsim_transport::cleanup_dead_nodes();
             let mut child = start(&plan[i], role == "world")?;
             if role == "world" {
                 world_reader = read_stdout(&mut child);

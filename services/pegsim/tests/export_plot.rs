@@ -341,7 +341,11 @@ fn svg_of_a_full_game_is_small_well_formed_and_complete() {
         );
     }
     assert!(svg.contains("captured"), "the title names the outcome");
-    assert!(svg.contains("25.16 s"), "the title gives the game time");
+    let end_time = format!("{:.2} s", recording.frames.len() as f64 * 0.01);
+    assert!(
+        svg.contains(&end_time),
+        "the title gives the game time {end_time}"
+    );
     // Both phases this game went through are drawn, for every robot.
     assert_eq!(svg.matches("<polyline class=\"sweep\"").count(), 4);
     assert_eq!(svg.matches("<polyline class=\"pursuit\"").count(), 4);

@@ -41,7 +41,8 @@ fn same_state(a: &World, b: &World) {
 #[test]
 fn replaying_frames_rebuilds_the_world_at_every_cut() {
     let (snapshots, frames) = played(6, 1500);
-    for cut in [0, 1, 2, 137, 800, 1499, frames.len()] {
+    let n = frames.len();
+    for cut in [0, 1, 2, 137, n / 2, n - 1, n] {
         let resumed = World::resume(Scenario::paper(), 6, &frames[..cut]).expect("resumes");
         same_state(&resumed, &snapshots[cut]);
     }

@@ -44,6 +44,11 @@ use crate::team::{
 /// wanted velocity into the wall is dropped.
 pub const WALL_MARGIN: f64 = 0.05;
 
+/// An evader slower than this fraction of Vmax counts as pinned (rule 3).
+pub const PINNED_SPEED: f64 = 0.2;
+/// A pinned evader must have been seen within this many ticks for the rule to apply.
+pub const PINNED_MAX_AGE: u64 = 20;
+
 /// A pursuer's memory, carried in its command's memory block.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct PursuerMemory {
@@ -223,6 +228,12 @@ fn pursuit_velocity(ctx: &Ctx, mem: &mut PursuerMemory, role: Role, e: &EvaderEs
         .view
         .holder(Role::Follower)
         .and_then(|f| positions[f as usize - 1]);
+    // Rule 3 already in the pursuit phase: an evader pinned against a wall or in a corner
+    // (seen lately, barely moving) is closed in on by all but the guard, whose triangle may
+    // never close there (a measured failure: teams stalled next to a cornered evader).
+    if role != Role::Guard && e.age <= PINNED_MAX_AGE && e.velocity.norm() < PINNED_SPEED * speed {
+        return towards(ctx.here, e.position, speed);
+    }
     match role {
         Role::Follower | Role::None => follow(ctx.here, e, d, speed),
         Role::Guard => {
@@ -317,7 +328,7 @@ fn capture_velocity(ctx: &Ctx, mem: &PursuerMemory, e: &EvaderEstimate) -> Vec2 
     let speed = ctx.speed();
     let r = ctx.obs.params.radius;
     let rush = towards(ctx.here, e.position, speed);
-    if e.velocity.norm() < 0.2 * speed {
+    if e.velocity.norm() < PINNED_SPEED * speed {
         return rush;
     }
     let positions = ctx.positions();

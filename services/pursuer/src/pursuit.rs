@@ -201,10 +201,10 @@ mod tests {
 
     #[test]
     fn enclosure_with_a_wall_vertex() {
-        let e = Vec2::new(1.0, 0.5);
-        let follower = Vec2::new(1.0, 1.5); // φ = 90°
+        let e = Vec2::new(1.0, 0.3);
+        let follower = Vec2::new(1.0, 1.3); // φ = 90°
         let v = triangle_vertices(e, follower, 1.0);
-        // Vertices at 210° and 330°: both below y = 0.5 − 0.5 = 0 → outside a floor at y = 0.
+        // Vertices at 210° and 330°: y = 0.3 − 0.5 = −0.2, outside a floor at y = 0 by more than r.
         let floor = WallLine {
             normal: [0.0, 1.0],
             offset: 0.0,
