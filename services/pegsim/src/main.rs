@@ -89,6 +89,11 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Benchmarks (speed lives here, never in tests).
+    Bench {
+        #[command(subcommand)]
+        what: BenchWhat,
+    },
     /// Fault drills: play supervised games and SIGKILL processes at seeded-random moments.
     Chaos(pegsim::chaos::ChaosArgs),
     /// Show a live run in the terminal (start it with `pegsim run --realtime`).
@@ -132,6 +137,12 @@ enum Command {
 enum SweepArg {
     Default,
     Paper,
+}
+
+#[derive(Subcommand, Debug)]
+enum BenchWhat {
+    /// Transport latency between two processes: iceoryx2 against Unix sockets and TCP.
+    Transport(pegsim_bench::cli::TransportArgs),
 }
 
 #[derive(ValueEnum, Clone, Copy, Debug, PartialEq)]
@@ -245,6 +256,9 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             }
         }
         Command::Chaos(args) => pegsim::chaos::run(args)?,
+        Command::Bench { what: BenchWhat::Transport(args) } => {
+            pegsim_bench::cli::run_transport(&args)?;
+        }
         Command::Run {
             policy,
             restart,
