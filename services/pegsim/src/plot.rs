@@ -149,7 +149,7 @@ impl Svg {
 }
 
 /// Escape text for XML content and attribute values.
-fn escape(text: &str) -> String {
+pub fn escape(text: &str) -> String {
     let mut out = String::with_capacity(text.len());
     for c in text.chars() {
         match c {

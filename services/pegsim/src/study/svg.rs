@@ -20,22 +20,8 @@ pub struct Svg {
     body: String,
 }
 
-/// Escape text for XML content and attribute values.
-pub fn escape(text: &str) -> String {
-    let mut out = String::with_capacity(text.len());
-    for c in text.chars() {
-        match c {
-            '&' => out.push_str("&amp;"),
-            '<' => out.push_str("&lt;"),
-            '>' => out.push_str("&gt;"),
-            '"' => out.push_str("&quot;"),
-            '\'' => out.push_str("&apos;"),
-            c if c.is_control() => out.push(' '),
-            c => out.push(c),
-        }
-    }
-    out
-}
+/// Escape text for XML content and attribute values (the trajectory plot's, shared).
+pub use crate::plot::escape;
 
 /// A number for an attribute: one decimal, and 0 for anything not finite.
 fn n(v: f64) -> String {
