@@ -256,7 +256,9 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             }
         }
         Command::Chaos(args) => pegsim::chaos::run(args)?,
-        Command::Bench { what: BenchWhat::Transport(args) } => {
+        Command::Bench {
+            what: BenchWhat::Transport(args),
+        } => {
             pegsim_bench::cli::run_transport(&args)?;
         }
         Command::Run {
