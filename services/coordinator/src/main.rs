@@ -36,7 +36,12 @@ fn main() -> ExitCode {
     ) {
         Ok(exit) => {
             tracing::info!(?exit, "coordinator done");
-            ExitCode::SUCCESS
+            // Like the agents: giving up for want of input is not a clean end.
+            if exit == pegsim_coordinator::ipc::CoordinatorExit::Idle {
+                ExitCode::from(3)
+            } else {
+                ExitCode::SUCCESS
+            }
         }
         Err(e) => {
             eprintln!("pegsim-coordinator: {e}");

@@ -375,9 +375,14 @@ pub fn supervise(cfg: &RunConfig) -> Result<RunReport, LaunchError> {
     let mut faults: Vec<Fault> = Vec::new();
     let mut awaiting_recovery: Vec<(usize, Instant, u64)> = Vec::new();
     let mut done = vec![false; children.procs.len()];
+    let mut game_over = false;
+    let mut world_done_at: Option<Instant> = None;
     let started = Instant::now();
     loop {
-        let _ = monitor.1.drain(|t| tick = Some(t.tick));
+        let _ = monitor.1.drain(|t| {
+            tick = Some(t.tick);
+            game_over |= t.outcome != pegsim_interfaces::Outcome::Running.code();
+        });
         if let Some(now) = tick {
             // Planned kills whose moment has come.
             while kills.front().is_some_and(|k| k.tick <= now) {
@@ -408,7 +413,9 @@ pub fn supervise(cfg: &RunConfig) -> Result<RunReport, LaunchError> {
             };
             let role = children.procs[i].0.clone();
             let pid = children.procs[i].1.id();
-            if status.success() {
+            // A clean exit ends a process's part once the game is over (the world's exit is
+            // the end of the game); before that it is a fault like any other.
+            if status.success() && (i == 0 || game_over) {
                 done[i] = true;
                 continue;
             }
@@ -450,6 +457,14 @@ pub fn supervise(cfg: &RunConfig) -> Result<RunReport, LaunchError> {
         }
         if done.iter().all(|&d| d) {
             break;
+        }
+        // The world has ended the game: the others follow within a moment, or are stopped.
+        if done[0] {
+            let since = *world_done_at.get_or_insert_with(Instant::now);
+            if since.elapsed() > Duration::from_secs(3) {
+                children.stop_all(Duration::from_secs(1));
+                break;
+            }
         }
         if started.elapsed() > cfg.limit {
             children.stop_all(Duration::from_secs(2));
