@@ -43,6 +43,9 @@ pub enum LaunchError {
     /// The world printed no summary.
     #[error("the world's summary could not be read: {0}")]
     Summary(String),
+    /// SIGINT or SIGTERM to the launcher.
+    #[error("terminated by a signal; every process of the run was stopped")]
+    Terminated,
     /// The run took longer than its limit.
     #[error("the run did not finish within {0:?}")]
     Timeout(Duration),
@@ -471,8 +474,12 @@ pub fn supervise(cfg: &RunConfig) -> Result<RunReport, LaunchError> {
             return Err(LaunchError::Timeout(cfg.limit));
         }
         // Polling exit status and ground truth (safe Rust has no SIGCHLD wait with a
-        // timeout): 1 ms is far below any deadline.
-        std::thread::sleep(Duration::from_millis(1));
+        // timeout): 1 ms is far below any deadline. The wait is the monitor node's, because
+        // iceoryx2 owns SIGINT/SIGTERM in a process with a node: a signal ends the run.
+        if monitor.0.wait(Duration::from_millis(1)).is_err() {
+            children.stop_all(Duration::from_secs(2));
+            return Err(LaunchError::Terminated);
+        }
     }
     drop(monitor);
     if let Some(t) = &temp_record {
