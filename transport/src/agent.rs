@@ -5,6 +5,7 @@
 //! k (pursuers also their team message k), then wakes the world (and the coordinator). Until
 //! its first observation it repeats a hello command so the world knows it is up.
 
+use std::collections::VecDeque;
 use std::time::{Duration, Instant};
 
 use pegsim_interfaces::names;
@@ -19,6 +20,8 @@ use crate::{
 
 /// How often an agent repeats its hello until the world answers.
 const HELLO_EVERY: Duration = Duration::from_millis(50);
+/// Team states a pursuer keeps (the world never goes back more than the tick in flight).
+const TEAM_STATES_KEPT: usize = 4;
 
 /// The decision of one tick: the command, and for pursuers the team message.
 pub type Decide<'a> =
@@ -78,7 +81,10 @@ pub fn run(
         strategy,
         |waiter| -> Result<AgentExit, TransportError> {
             let mut latest: Option<Observation> = None;
-            let mut team_state = TeamState::default();
+            // The latest team states by tick: a restarted world publishes the tick in flight
+            // again, and a pursuer must answer it as before, on the team state of k−1 — not
+            // on the state of k that the coordinator relayed before the world died.
+            let mut team_states: VecDeque<TeamState> = VecDeque::with_capacity(TEAM_STATES_KEPT);
             let mut team_tick: Option<u64> = None;
             let mut last_tick: Option<u64> = None;
             let mut greeted = false;
@@ -121,8 +127,12 @@ pub fn run(
                                     && s.tick != HELLO_TICK
                                     && s.valid == 1
                                 {
-                                    team_state = s;
-                                    team_tick = Some(s.tick);
+                                    team_states.retain(|kept| kept.tick != s.tick);
+                                    if team_states.len() == TEAM_STATES_KEPT {
+                                        team_states.pop_front();
+                                    }
+                                    team_states.push_back(s);
+                                    team_tick = team_tick.max(Some(s.tick));
                                 }
                             })?;
                         }
@@ -149,11 +159,11 @@ pub fn run(
                 if obs.game_over == 1 {
                     return Ok(AgentExit::GameOver);
                 }
-                let team_in = if team_tick.is_some_and(|t| t + 1 == obs.tick) {
-                    team_state
-                } else {
-                    TeamState::default()
-                };
+                let team_in = team_states
+                    .iter()
+                    .find(|s| s.tick + 1 == obs.tick)
+                    .copied()
+                    .unwrap_or_default();
                 let (cmd, msg) = decide(&obs, &team_in);
                 cmd_out.send(cmd)?;
                 world.wake(EVENT_DATA)?;

@@ -113,12 +113,23 @@ pub fn run(
                                 .any(|m| m.tick == tick && m.from as usize == i + 1)
                     })
                 };
-                // A tick relayed before (its messages re-sent to a restarted world or
-                // coordinator) is never waited for: relayed again if whole, else dropped.
+                // A tick relayed before comes again when a restarted world publishes it anew
+                // (every pursuer answers again, identically) or when the world hands a
+                // restarted pursuer its observation again (only that one answers). It is
+                // waited for one deadline at most, never held: relayed again if it is whole
+                // by then, or once a later tick begins, else dropped (the world already has
+                // its team state).
                 let resent = last == Some(tick);
-                let mut waiting = !resent;
+                let mut waiting = true;
+                // Under stall the world waits `deadline` for this tick's team state too: give
+                // up on a missing pursuer in half of it, so the relay of the others still lands
+                // in time (else every tick without that pursuer would miss the team state too).
+                let patience = match policy {
+                    LossPolicy::Stall => deadline / 2,
+                    LossPolicy::Pause => deadline,
+                };
                 while waiting {
-                    let outcome = waiter.wait_until(Instant::now() + deadline, &mut || {
+                    let outcome = waiter.wait_until(Instant::now() + patience, &mut || {
                         up.drain(|m| {
                             if m.version != PROTOCOL_VERSION {
                             } else if m.tick == HELLO_TICK {
@@ -132,7 +143,8 @@ pub fn run(
                                 down.send(*state)?;
                             }
                         }
-                        Ok(complete(&pending))
+                        let moved_on = resent && pending.iter().any(|m| m.tick > tick);
+                        Ok(complete(&pending) || moved_on)
                     })?;
                     match outcome {
                         WaitOutcome::Terminated => return Ok(CoordinatorExit::Terminated),
@@ -141,6 +153,7 @@ pub fn run(
                         WaitOutcome::TimedOut if waiter.game_over() => {
                             return Ok(CoordinatorExit::GameOver)
                         }
+                        WaitOutcome::TimedOut if resent => waiting = false,
                         WaitOutcome::TimedOut if policy == LossPolicy::Pause => {
                             tracing::warn!(tick, "team messages missing; holding the tick (pause)")
                         }
