@@ -605,7 +605,7 @@ pub fn run_with(
         None => sys::AffinityGuard::none(),
     };
     if cfg.transports.contains(&Transport::Iceoryx2) {
-        pegsim_transport::cleanup_dead_nodes();
+        pegsim_transport::cleanup_abandoned_runs();
     }
     let total = cfg.cases();
     let mut rows = Vec::with_capacity(total);

@@ -417,8 +417,10 @@ fn file_label(label: &str) -> String {
 /// Dropping the guard SIGKILLs whatever is still running in its process group (the process
 /// and everything it started, even what was re-parented after its parent died), reaps the
 /// process, and, if it had to kill anything, removes the stale iceoryx2 resources that the
-/// killed processes left ([`pegsim_transport::cleanup_dead_nodes`]), so that a failed test
-/// leaves neither processes nor shared memory behind.
+/// killed processes left if their run is now wholly dead
+/// ([`pegsim_transport::cleanup_abandoned_runs`]; a [`Run`] cleans its own run's on drop), so
+/// that a failed test leaves neither processes nor shared memory behind, and never cleans up
+/// a dead process of another test's live run.
 pub struct ChildGuard {
     label: String,
     pid: u32,
@@ -604,7 +606,7 @@ impl ChildGuard {
 impl Drop for ChildGuard {
     fn drop(&mut self) {
         if self.kill() {
-            pegsim_transport::cleanup_dead_nodes();
+            pegsim_transport::cleanup_abandoned_runs();
         }
     }
 }
@@ -788,7 +790,7 @@ impl Drop for Run {
             // cleaning the same dead nodes at the same moment, so check, and retry.
             let run_id = self.run_id.clone();
             let _ = try_poll_until(EXIT, || {
-                pegsim_transport::cleanup_dead_nodes();
+                pegsim_transport::cleanup_run_dead_nodes(&run_id);
                 if run_nodes(&run_id).is_empty() && run_services(&run_id).is_empty() {
                     Ok(())
                 } else {
@@ -1149,18 +1151,13 @@ pub fn assert_run_gone(run_id: &str, when: &str) {
 }
 
 /// The config of the test process's own nodes: pegsim's domain
-/// ([`pegsim_transport::config`]), with iceoryx2's automatic dead-node cleanup (on node
+/// ([`pegsim_transport::config`]), which has iceoryx2's automatic dead-node cleanup (on node
 /// creation, node destruction and service open) turned off, so that the tests observe what
 /// pegsim's processes clean up, rather than clean up for them.
 pub fn observer_config() -> &'static iceoryx2::config::Config {
-    static CONFIG: OnceLock<iceoryx2::config::Config> = OnceLock::new();
-    CONFIG.get_or_init(|| {
-        let mut c = pegsim_transport::config().clone();
-        c.global.node.cleanup_dead_nodes_on_creation = false;
-        c.global.node.cleanup_dead_nodes_on_destruction = false;
-        c.global.service.cleanup_dead_nodes_on_open = false;
-        c
-    })
+    let c = pegsim_transport::config();
+    debug_assert!(!c.global.node.cleanup_dead_nodes_on_creation);
+    c
 }
 
 /// An iceoryx2 node of the test process itself, in pegsim's domain, named `name` (choose a

@@ -118,16 +118,60 @@ impl std::fmt::Display for WaitStrategy {
 }
 
 /// The iceoryx2 configuration every pegsim process uses: iceoryx2's defaults (the domain the
-/// `iox2` command-line tool inspects), built once without looking for config files.
+/// `iox2` command-line tool inspects), built once without looking for config files, except
+/// that iceoryx2's automatic removal of *every* dead node of the domain (on node creation,
+/// node destruction and service open) is off. Dead nodes are removed on purpose instead, and
+/// only where that is known to be right: a process removes its own dead predecessor
+/// ([`open_node`]), a supervisor its own run's ([`cleanup_run_dead_nodes`]), and anyone the
+/// nodes of runs that are wholly dead ([`cleanup_abandoned_runs`]). Otherwise any process
+/// starting anywhere would clean up a live run's dead process behind its back, before the
+/// run's own supervisor or replacement process could notice it and report it.
 pub fn config() -> &'static Config {
     static CONFIG: std::sync::OnceLock<Config> = std::sync::OnceLock::new();
-    CONFIG.get_or_init(Config::default)
+    CONFIG.get_or_init(|| {
+        let mut c = Config::default();
+        c.global.node.cleanup_dead_nodes_on_creation = false;
+        c.global.node.cleanup_dead_nodes_on_destruction = false;
+        c.global.service.cleanup_dead_nodes_on_open = false;
+        c
+    })
 }
 
-/// Remove the stale resources of every dead node (processes killed with SIGKILL leave their
-/// shared memory until someone does this). Returns how many dead nodes were cleaned.
-pub fn cleanup_dead_nodes() -> usize {
-    cleanup_dead_nodes_where(|_| true)
+/// The run id of a pegsim node name `pegsim-<run-id>-<role>` (roles hold no `-`).
+pub fn run_of_node(name: &str) -> Option<&str> {
+    let rest = name.strip_prefix("pegsim-")?;
+    let (run, role) = rest.rsplit_once('-')?;
+    (!run.is_empty() && !role.is_empty()).then_some(run)
+}
+
+/// Remove the stale resources of the dead nodes of run `run_id` (processes killed with
+/// SIGKILL leave their shared memory until someone does this). Returns how many were cleaned.
+pub fn cleanup_run_dead_nodes(run_id: &str) -> usize {
+    cleanup_dead_nodes_where(|name| run_of_node(name) == Some(run_id))
+}
+
+/// Remove the stale resources of every run of which no node is alive any more (a run that
+/// crashed as a whole, e.g. everything SIGKILLed). A run with a live node is left to its own
+/// processes. Returns how many dead nodes were cleaned.
+pub fn cleanup_abandoned_runs() -> usize {
+    let mut live_runs = std::collections::HashSet::new();
+    let listed = Node::<Svc>::list(config(), |state| {
+        if let NodeState::Alive(alive) = state {
+            if let Some(run) = alive
+                .details()
+                .as_ref()
+                .and_then(|d| run_of_node(d.name().as_str()).map(str::to_string))
+            {
+                live_runs.insert(run);
+            }
+        }
+        CallbackProgression::Continue
+    });
+    if let Err(e) = listed {
+        tracing::warn!(error = ?e, "could not list nodes; no abandoned run cleaned");
+        return 0;
+    }
+    cleanup_dead_nodes_where(|name| run_of_node(name).is_some_and(|run| !live_runs.contains(run)))
 }
 
 /// Remove the stale resources of the dead nodes whose name `keep` accepts.

@@ -8,8 +8,11 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 
+use pegsim_interfaces::N_ROBOTS;
+use pegsim_world::Frame;
+
 use crate::inproc::simulate;
-use crate::launcher::{self, Fault, Kill, RunConfig};
+use crate::launcher::{self, Fault, Kill, ProcessInfo, RunConfig};
 
 /// The processes a drill can kill.
 pub const TARGETS: [&str; 4] = ["world", "coordinator", "pursuer", "evader"];
@@ -42,6 +45,14 @@ pub struct ChaosArgs {
     /// Per-tick deadline, ms.
     #[arg(long, default_value_t = 500)]
     pub deadline_ms: u64,
+    /// Wait before restarting a killed process, ms. Under `stall`, a backoff longer than the
+    /// deadline leaves the dead robot stopped for some ticks.
+    #[arg(long, default_value_t = 20)]
+    pub backoff_ms: u64,
+    /// Keep each game's recording as DIR/game-<i>.pgsm and check it (frames, gaps, stopped
+    /// robots); without it the drill records to a temporary file.
+    #[arg(long)]
+    pub record_dir: Option<std::path::PathBuf>,
     /// Print one JSON object.
     #[arg(long)]
     pub json: bool,
@@ -56,6 +67,8 @@ pub struct ChaosGame {
     pub seed: u64,
     /// The kills planned.
     pub planned: Vec<Kill>,
+    /// The processes as first started (restarted ones are in `faults`).
+    pub processes: Vec<ProcessInfo>,
     /// What the supervisor saw.
     pub faults: Vec<Fault>,
     /// Outcome, or the error that stopped the game.
@@ -68,6 +81,62 @@ pub struct ChaosGame {
     pub equal_to_fault_free: bool,
     /// Services or nodes of the run still there afterwards.
     pub leftovers: Vec<String>,
+    /// The recording's check, with `--record-dir`.
+    pub recording: Option<RecordingVerdict>,
+}
+
+/// A drilled game's recording read back and held against the fault-free game.
+#[derive(Debug, Clone, Serialize)]
+pub struct RecordingVerdict {
+    /// The file.
+    pub path: String,
+    /// Why it could not be read (a damaged frame names its tick: a gap or a duplicate is one).
+    pub error: Option<String>,
+    /// Whole frames.
+    pub frames: u64,
+    /// Bytes of a partial last frame (none once the game ended cleanly).
+    pub torn_bytes: u64,
+    /// Every frame equals the fault-free game's frame of the same tick (expected under
+    /// `pause`), and there are as many.
+    pub equal_to_fault_free: bool,
+    /// Per robot (evader, pursuer 1..3): frames whose command did not arrive in time.
+    pub uncommanded: Vec<u64>,
+    /// Frames where a robot without a command still had non-zero wheel speeds (must be 0).
+    pub uncommanded_moving: u64,
+}
+
+impl RecordingVerdict {
+    /// Read `path` and compare it with the fault-free `reference` frames.
+    pub fn check(path: &std::path::Path, reference: &[Frame]) -> RecordingVerdict {
+        let mut v = RecordingVerdict {
+            path: path.display().to_string(),
+            error: None,
+            frames: 0,
+            torn_bytes: 0,
+            equal_to_fault_free: false,
+            uncommanded: vec![0; N_ROBOTS],
+            uncommanded_moving: 0,
+        };
+        match pegsim_world::recording::read_file(path) {
+            Err(e) => v.error = Some(e.to_string()),
+            Ok(r) => {
+                v.frames = r.frames.len() as u64;
+                v.torn_bytes = r.torn.map_or(0, |t| t.dropped_bytes);
+                v.equal_to_fault_free = r.frames == reference;
+                for f in &r.frames {
+                    for i in 0..N_ROBOTS {
+                        if !f.commanded[i] {
+                            v.uncommanded[i] += 1;
+                            if f.wheels[i] != [0.0, 0.0] {
+                                v.uncommanded_moving += 1;
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        v
+    }
 }
 
 /// The drill's report.
@@ -81,17 +150,31 @@ pub struct ChaosReport {
     pub equal_hashes: u32,
     /// Games that left something behind.
     pub with_leftovers: u32,
-    /// Supervisor detection latency over all kills, ms: median and max.
-    pub detection_ms: [Option<f64>; 2],
-    /// Recovery time over all kills, ms: median and max.
-    pub recovery_ms: [Option<f64>; 2],
+    /// Games whose recording (with `--record-dir`) read back whole, with no robot moving
+    /// without a command.
+    pub recordings_ok: u32,
+    /// The deadline the drill ran with, ms.
+    pub deadline_ms: u64,
+    /// Supervisor detection latency (kill to child exit seen) over all kills, ms: median,
+    /// p99 and max.
+    pub detection_ms: [Option<f64>; 3],
+    /// The world's detection (how long it waited in a tick before declaring a command or
+    /// the team state missing, i.e. the deadline it holds), ms: median, p99 and max.
+    pub world_detection_ms: [Option<f64>; 3],
+    /// Recovery time (detection to the clock moving again) over all kills, ms: median, p99
+    /// and max.
+    pub recovery_ms: [Option<f64>; 3],
     /// Every game.
     pub games: Vec<ChaosGame>,
 }
 
-fn median_max(mut v: Vec<f64>) -> [Option<f64>; 2] {
+fn median_p99_max(mut v: Vec<f64>) -> [Option<f64>; 3] {
     v.sort_by(f64::total_cmp);
-    [crate::stats::quantile(&v, 0.5), v.last().copied()]
+    [
+        crate::stats::quantile(&v, 0.5),
+        crate::stats::quantile(&v, 0.99),
+        v.last().copied(),
+    ]
 }
 
 /// Plan `n` kills for a game of `ticks` ticks from `rng`.
@@ -122,10 +205,29 @@ pub fn run(args: ChaosArgs) -> anyhow::Result<()> {
         }
     }
     let scenario = Scenario::resolve(&args.scenario)?;
+    if let Some(dir) = &args.record_dir {
+        std::fs::create_dir_all(dir)
+            .map_err(|e| anyhow::anyhow!("cannot create {}: {e}", dir.display()))?;
+    }
     let mut games = Vec::new();
+    let mut world_waits = Vec::new();
     for index in 0..args.runs {
         let seed = crate::batch::game_seed(args.seed, index as u64);
-        let reference = simulate(scenario.clone(), seed, &mut ())?;
+        let mut reference_frames: Vec<Frame> = Vec::new();
+        let reference = simulate(scenario.clone(), seed, &mut reference_frames)?;
+        let record = args
+            .record_dir
+            .as_ref()
+            .map(|d| d.join(format!("game-{index}.pgsm")));
+        if let Some(path) = &record {
+            // A recorder never overwrites; a drill re-run into the same folder starts afresh.
+            match std::fs::remove_file(path) {
+                Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+                    anyhow::bail!("cannot replace {}: {e}", path.display())
+                }
+                _ => {}
+            }
+        }
         let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0xc4a0_5000);
         let planned = plan_kills(&mut rng, &args.targets, args.kills, reference.ticks);
         let run_id = format!("chaos{}-{index}", std::process::id());
@@ -134,7 +236,7 @@ pub fn run(args: ChaosArgs) -> anyhow::Result<()> {
             scenario: args.scenario.clone(),
             seed,
             sweep: None,
-            record: None,
+            record: record.clone(),
             deadline_ms: args.deadline_ms,
             wait: "block".into(),
             realtime: false,
@@ -143,7 +245,7 @@ pub fn run(args: ChaosArgs) -> anyhow::Result<()> {
             policy: args.policy.to_string(),
             restart: true,
             restart_limit: args.kills + 1,
-            backoff: std::time::Duration::from_millis(20),
+            backoff: std::time::Duration::from_millis(args.backoff_ms),
             kills: planned.clone(),
         };
         let report = launcher::supervise(&cfg);
@@ -158,13 +260,20 @@ pub fn run(args: ChaosArgs) -> anyhow::Result<()> {
                 .into_iter()
                 .filter(|n| n.starts_with(&node_prefix)),
         );
+        let recording = record
+            .as_deref()
+            .map(|p| RecordingVerdict::check(p, &reference_frames));
         let game = match report {
             Ok(r) => {
+                if let Some(list) = r.summary["missed_deadlines"].as_array() {
+                    world_waits.extend(list.iter().filter_map(|m| m["waited_ms"].as_f64()));
+                }
                 let hash = r.summary["trajectory_hash"].as_str().map(str::to_string);
                 ChaosGame {
                     index,
                     seed,
                     planned,
+                    processes: r.processes,
                     faults: r.faults,
                     outcome: r.summary["outcome"].as_str().unwrap_or("?").to_string(),
                     equal_to_fault_free: hash.as_deref()
@@ -172,18 +281,21 @@ pub fn run(args: ChaosArgs) -> anyhow::Result<()> {
                     trajectory_hash: hash,
                     fault_free_hash: reference.trajectory_hash.clone(),
                     leftovers,
+                    recording,
                 }
             }
             Err(e) => ChaosGame {
                 index,
                 seed,
                 planned,
+                processes: Vec::new(),
                 faults: Vec::new(),
                 outcome: format!("error: {e}"),
                 trajectory_hash: None,
                 fault_free_hash: reference.trajectory_hash.clone(),
                 equal_to_fault_free: false,
                 leftovers,
+                recording,
             },
         };
         if !args.json {
@@ -220,17 +332,43 @@ pub fn run(args: ChaosArgs) -> anyhow::Result<()> {
             .count() as u32,
         equal_hashes: games.iter().filter(|g| g.equal_to_fault_free).count() as u32,
         with_leftovers: games.iter().filter(|g| !g.leftovers.is_empty()).count() as u32,
-        detection_ms: median_max(faults.iter().filter_map(|f| f.detection_ms).collect()),
-        recovery_ms: median_max(faults.iter().filter_map(|f| f.recovery_ms).collect()),
+        recordings_ok: games
+            .iter()
+            .filter(|g| {
+                g.recording.as_ref().is_some_and(|r| {
+                    r.error.is_none() && r.torn_bytes == 0 && r.uncommanded_moving == 0
+                })
+            })
+            .count() as u32,
+        deadline_ms: args.deadline_ms,
+        detection_ms: median_p99_max(faults.iter().filter_map(|f| f.detection_ms).collect()),
+        world_detection_ms: median_p99_max(world_waits),
+        recovery_ms: median_p99_max(faults.iter().filter_map(|f| f.recovery_ms).collect()),
         games,
     };
     if args.json {
         println!("{}", serde_json::to_string(&report)?);
     } else {
         println!(
-            "{} of {} games finished, {} equal to the fault-free game, {} left something behind; detection median {:?} ms, recovery median {:?} ms",
-            report.finished, report.runs, report.equal_hashes, report.with_leftovers, report.detection_ms[0], report.recovery_ms[0]
+            "{} of {} games finished, {} equal to the fault-free game, {} left something behind; \
+             detection median {:?} ms (p99 {:?}); world's detection median {:?} ms at a {} ms \
+             deadline; recovery median {:?} ms",
+            report.finished,
+            report.runs,
+            report.equal_hashes,
+            report.with_leftovers,
+            report.detection_ms[0],
+            report.detection_ms[1],
+            report.world_detection_ms[0],
+            report.deadline_ms,
+            report.recovery_ms[0]
         );
+        if args.record_dir.is_some() {
+            println!(
+                "{} of {} recordings read back whole",
+                report.recordings_ok, report.runs
+            );
+        }
     }
     Ok(())
 }

@@ -219,8 +219,45 @@ pub struct Fault {
     pub detection_ms: Option<f64>,
     /// The pid of its replacement.
     pub restarted_pid: Option<u32>,
+    /// The game tick when its replacement was started.
+    pub restart_tick: Option<u64>,
     /// From noticing to the game's clock moving again, ms.
     pub recovery_ms: Option<f64>,
+    /// For a world: the recording as the dead world left it, read before the restart.
+    pub recording: Option<RecordingCheck>,
+}
+
+/// A recording read back after its world died: it must read up to its last whole frame.
+#[derive(Debug, Clone, Serialize)]
+pub struct RecordingCheck {
+    /// Whole frames in it.
+    pub frames: u64,
+    /// The tick of the last whole frame.
+    pub last_tick: Option<u64>,
+    /// Bytes of a partial frame at the end (a kill mid-write), dropped on resume.
+    pub torn_bytes: u64,
+    /// Why it could not be read, if it could not: a damaged frame, a bad header.
+    pub error: Option<String>,
+}
+
+impl RecordingCheck {
+    /// Read the recording at `path`.
+    pub fn of(path: &Path) -> RecordingCheck {
+        match pegsim_world::recording::read_file(path) {
+            Ok(r) => RecordingCheck {
+                frames: r.frames.len() as u64,
+                last_tick: r.frames.last().map(|f| f.tick),
+                torn_bytes: r.torn.map_or(0, |t| t.dropped_bytes),
+                error: None,
+            },
+            Err(e) => RecordingCheck {
+                frames: 0,
+                last_tick: None,
+                torn_bytes: 0,
+                error: Some(e.to_string()),
+            },
+        }
+    }
 }
 
 /// How a child is (re)started.
@@ -341,7 +378,8 @@ pub struct RunReport {
 /// most `cfg.restart_limit` times per role, after `cfg.backoff`), carry out `cfg.kills`, and
 /// return the summary of the world that finished the game.
 pub fn supervise(cfg: &RunConfig) -> Result<RunReport, LaunchError> {
-    pegsim_transport::cleanup_dead_nodes();
+    pegsim_transport::cleanup_abandoned_runs();
+    pegsim_transport::cleanup_run_dead_nodes(&cfg.run_id);
     // A restarted world resumes from its recording, so a run that may restart always records.
     let temp_record = (cfg.restart && cfg.record.is_none())
         .then(|| std::env::temp_dir().join(format!("pegsim-{}.pgsm", cfg.run_id)));
@@ -382,13 +420,14 @@ pub fn supervise(cfg: &RunConfig) -> Result<RunReport, LaunchError> {
     let mut world_done_at: Option<Instant> = None;
     let started = Instant::now();
     loop {
-        let _ = monitor.1.drain(|t| {
-            tick = Some(t.tick);
-            game_over |= t.outcome != pegsim_interfaces::Outcome::Running.code();
-        });
+        follow_truth(&monitor.1, &mut tick, &mut game_over);
         if let Some(now) = tick {
             // Planned kills whose moment has come.
-            while kills.front().is_some_and(|k| k.tick <= now) {
+            // A second kill of a role waits until the first one's replacement is running.
+            while kills
+                .front()
+                .is_some_and(|k| k.tick <= now && !killed_at.contains_key(&k.role))
+            {
                 let Some(k) = kills.pop_front() else { break };
                 if let Some((_, c)) = children.procs.iter_mut().find(|(r, _)| *r == k.role) {
                     if let Ok(None) = c.try_wait() {
@@ -433,7 +472,9 @@ pub fn supervise(cfg: &RunConfig) -> Result<RunReport, LaunchError> {
                     .remove(&role)
                     .map(|t| t.elapsed().as_secs_f64() * 1e3),
                 restarted_pid: None,
+                restart_tick: None,
                 recovery_ms: None,
+                recording: None,
             };
             let count = restarts.entry(role.clone()).or_insert(0);
             if !cfg.restart || *count >= cfg.restart_limit || world_finished {
@@ -446,13 +487,23 @@ pub fn supervise(cfg: &RunConfig) -> Result<RunReport, LaunchError> {
                 });
             }
             *count += 1;
+            if role == "world" {
+                // What a reader (and the restarted world) finds: every whole frame, no gap.
+                fault.recording = record.as_deref().map(RecordingCheck::of);
+                if let Some(RecordingCheck { error: Some(e), .. }) = &fault.recording {
+                    tracing::error!(error = %e, "the dead world's recording is damaged");
+                }
+            }
             std::thread::sleep(cfg.backoff);
-            pegsim_transport::cleanup_dead_nodes();
+            // Under `stall` the clock ran on during the backoff.
+            follow_truth(&monitor.1, &mut tick, &mut game_over);
+            pegsim_transport::cleanup_run_dead_nodes(&cfg.run_id);
             let mut child = start(&plan[i], role == "world")?;
             if role == "world" {
                 world_reader = read_stdout(&mut child);
             }
             fault.restarted_pid = Some(child.id());
+            fault.restart_tick = tick;
             tracing::warn!(role = %role, pid, tick = ?tick, "process died; restarted");
             children.procs[i].1 = child;
             faults.push(fault);
@@ -498,6 +549,18 @@ pub fn supervise(cfg: &RunConfig) -> Result<RunReport, LaunchError> {
         processes: infos,
         faults,
     })
+}
+
+/// Follow the run's ground truth: the latest tick, and whether the game is over.
+fn follow_truth(
+    truth: &pegsim_transport::Receiver<pegsim_interfaces::GroundTruth>,
+    tick: &mut Option<u64>,
+    game_over: &mut bool,
+) {
+    let _ = truth.drain(|t| {
+        *tick = Some(t.tick);
+        *game_over |= t.outcome != pegsim_interfaces::Outcome::Running.code();
+    });
 }
 
 /// Play one supervised game; returns the world's summary (JSON) and the processes.

@@ -47,6 +47,18 @@ pub struct Pacing {
     pub speed: f64,
 }
 
+/// A tick at which the world noticed that someone had not answered: its detection of a dead
+/// (or stuck) process.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct MissedDeadline {
+    /// The tick.
+    pub tick: u64,
+    /// Who had not answered: agents by name, `coordinator` for the team state.
+    pub missing: Vec<String>,
+    /// From publishing the tick's observations to declaring them missing, ms.
+    pub waited_ms: f64,
+}
+
 /// The world's ports.
 pub struct IpcWorldLink<'w, 'a> {
     observations: Vec<Sender<Observation>>,
@@ -62,8 +74,8 @@ pub struct IpcWorldLink<'w, 'a> {
     last_published: Option<[Observation; N_ROBOTS]>,
     /// Wall time of each tick, publish to the last command (µs).
     pub tick_micros: Vec<u64>,
-    /// Ticks at which some command or the team state missed the deadline.
-    pub missed_ticks: Vec<u64>,
+    /// Every tick at which some command or the team state missed the deadline.
+    pub missed: Vec<MissedDeadline>,
     tick_started: Option<Instant>,
 }
 
@@ -102,7 +114,7 @@ impl<'w, 'a> IpcWorldLink<'w, 'a> {
             policy,
             last_published: None,
             tick_micros: Vec::new(),
-            missed_ticks: Vec::new(),
+            missed: Vec::new(),
             tick_started: None,
         })
     }
@@ -240,7 +252,11 @@ impl WorldLink for IpcWorldLink<'_, '_> {
                         .collect();
                     if !reported {
                         reported = true;
-                        self.missed_ticks.push(tick);
+                        self.missed.push(MissedDeadline {
+                            tick,
+                            missing: missing.clone(),
+                            waited_ms: started.elapsed().as_secs_f64() * 1e3,
+                        });
                         tracing::warn!(
                             tick,
                             missing = %missing.join(", "),

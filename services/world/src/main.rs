@@ -10,7 +10,7 @@ use clap::Parser;
 use pegsim_interfaces::scenario::{Scenario, SweepKind};
 use pegsim_transport::cli::{init_tracing, RunArgs};
 use pegsim_transport::{listener, open_node, with_waiter};
-use pegsim_world::ipc::{IpcWorldLink, LinkError, Pacing};
+use pegsim_world::ipc::{IpcWorldLink, LinkError, MissedDeadline, Pacing};
 use pegsim_world::recording::{Header, Recorder, FORMAT_VERSION};
 use pegsim_world::service::{self, FrameSink, LoopError};
 use pegsim_world::{GameSummary, World};
@@ -128,7 +128,7 @@ fn run(args: Args) -> Result<(), (ExitCode, String)> {
     let outcome = with_waiter(
         &wake,
         args.run.wait,
-        |waiter| -> Result<(Vec<u64>, usize), LoopError<LinkError>> {
+        |waiter| -> Result<(Vec<u64>, Vec<MissedDeadline>), LoopError<LinkError>> {
             let mut link = IpcWorldLink::open(
                 &node,
                 &args.run.run_id,
@@ -163,7 +163,7 @@ fn run(args: Args) -> Result<(), (ExitCode, String)> {
             played?;
             Ok((
                 std::mem::take(&mut link.tick_micros),
-                link.missed_ticks.len(),
+                std::mem::take(&mut link.missed),
             ))
         },
     )
@@ -181,7 +181,8 @@ fn run(args: Args) -> Result<(), (ExitCode, String)> {
         "p99": percentile(&micros, 0.99),
         "max": micros.last(),
     });
-    json["missed_deadline_ticks"] = serde_json::json!(missed);
+    json["missed_deadline_ticks"] = serde_json::json!(missed.len());
+    json["missed_deadlines"] = serde_json::to_value(&missed).map_err(|e| fail(e.to_string()))?;
     println!("{json}");
     Ok(())
 }
