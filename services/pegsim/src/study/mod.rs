@@ -8,13 +8,15 @@
 //! - [`map`]: capture probability over the evader's start position (fixed starts on a grid);
 //! - [`params`]: capture rate and interception time against D, gate width and room size;
 //! - [`rooms`]: random convex rooms from a seeded generator;
-//! - [`counter`]: counterexamples to the sufficient condition.
+//! - [`counter`]: counterexamples to the sufficient condition;
+//! - [`degraded`]: capture with one or two pursuers lost at detection (under `stall`).
 //!
 //! Games are seeded from `--seed` through [`crate::batch::game_seed`], so every figure is
 //! reproducible; where a study is "N seeds of one scenario" it runs [`crate::batch::run`], and
 //! `pegsim batch` with the same scenario, seed and runs plays exactly the same games.
 
 pub mod counter;
+pub mod degraded;
 pub mod map;
 pub mod params;
 pub mod rooms;
@@ -89,6 +91,12 @@ pub enum StudyWhat {
         /// Number of rooms.
         #[arg(long, default_value_t = 20, value_parser = clap::value_parser!(u32).range(1..=10_000))]
         rooms: u32,
+    },
+    /// Capture rate with one and with two pursuers lost at detection, under `stall`.
+    Degraded {
+        /// `paper` (built in) or a scenario TOML file.
+        #[arg(long, default_value = "paper")]
+        scenario: String,
     },
 }
 
@@ -263,6 +271,11 @@ pub fn run(args: StudyArgs) -> anyhow::Result<()> {
             },
             &common,
         )?,
+        StudyWhat::Degraded { scenario } => degraded::study(
+            &Scenario::resolve(&scenario)?,
+            args.runs.unwrap_or(degraded::DEFAULT_RUNS),
+            &common,
+        )?,
     };
     let written = write_report(&args.out, &report)?;
     if args.json {
@@ -293,6 +306,23 @@ pub fn run_games(
     threads: usize,
     progress: &(dyn Fn(usize, usize) + Sync),
 ) -> anyhow::Result<Vec<GameSummary>> {
+    run_games_with(scenarios, jobs, threads, progress, &|s, job| {
+        simulate(s.clone(), job.seed, &mut ())
+    })
+}
+
+/// How [`run_games_with`] plays one job.
+pub type Play<'a> =
+    dyn Fn(&Scenario, &Job) -> Result<GameSummary, crate::inproc::GameError> + Sync + 'a;
+
+/// [`run_games`], each game played by `play` (e.g. with faults injected).
+pub fn run_games_with(
+    scenarios: &[Scenario],
+    jobs: &[Job],
+    threads: usize,
+    progress: &(dyn Fn(usize, usize) + Sync),
+    play: &Play<'_>,
+) -> anyhow::Result<Vec<GameSummary>> {
     let next = AtomicUsize::new(0);
     let done = AtomicUsize::new(0);
     let results: Mutex<Vec<Option<Result<GameSummary, String>>>> =
@@ -305,7 +335,7 @@ pub fn run_games(
                     break;
                 };
                 let result = match scenarios.get(job.scenario) {
-                    Some(s) => simulate(s.clone(), job.seed, &mut ()).map_err(|e| {
+                    Some(s) => play(s, job).map_err(|e| {
                         format!("game {k} (scenario {}, seed {}): {e}", s.name, job.seed)
                     }),
                     None => Err(format!("game {k}: no scenario {}", job.scenario)),
