@@ -223,6 +223,54 @@ fn stall_stops_a_dead_pursuer_until_its_replacement_commands_it() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// `stall` without the coordinator: the world notices the missing team state and runs on, and
+/// the pursuers act on their own observations (no robot misses a command) until it is back.
+#[test]
+fn stall_without_the_coordinator_pursuers_act_on_their_own() {
+    let dir = scratch("chaos-stall-coordinator");
+    let report = chaos(
+        "chaos-stall-coordinator",
+        &[
+            "--runs",
+            "1",
+            "--kills",
+            "1",
+            "--seed",
+            "6",
+            "--targets",
+            "coordinator",
+            "--policy",
+            "stall",
+            "--deadline-ms",
+            "50",
+            "--backoff-ms",
+            "400",
+            "--record-dir",
+            dir.to_str().expect("utf-8 path"),
+        ],
+    );
+    assert_finished_and_clean(&report);
+    let faults = restarted_faults(&report);
+    assert_eq!(faults.len(), 1, "{report}");
+    assert!(
+        u64_of(&faults[0]["restart_tick"], "restart_tick") > u64_of(&faults[0]["tick"], "tick"),
+        "the clock stood still without the coordinator: {report}"
+    );
+    // The world saw the team state missing (it waited its deadline for it) ...
+    let waited = report["world_detection_ms"][0]
+        .as_f64()
+        .unwrap_or_else(|| panic!("the world never missed the coordinator: {report}"));
+    assert!(waited >= 50.0, "{report}");
+    // ... while every robot's command came every tick.
+    let verdict = &report["games"][0]["recording"];
+    assert_eq!(
+        verdict["uncommanded"],
+        serde_json::json!([0, 0, 0, 0]),
+        "{verdict}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 /// The world killed at 20 seeded-random moments: each time, the recording it leaves reads up
 /// to its last whole frame (what the restarted world resumes from), and the finished recording
 /// is the fault-free game's, frame for frame: no gap, no duplicate, nothing wrong.

@@ -47,12 +47,15 @@ struct TeamPorts {
 }
 
 /// Run agent `agent` of run `run_id` until the game ends. `idle` bounds the wait for the next
-/// observation (a world that never comes).
+/// observation (a world that never comes); `team_patience`, if set (the `stall` policy), the
+/// wait of a pursuer for the team state once its observation has come: after it, the pursuer
+/// decides on its own observations alone.
 pub fn run(
     run_id: &str,
     agent: AgentId,
     strategy: WaitStrategy,
     idle: Duration,
+    team_patience: Option<Duration>,
     decide: &mut Decide,
 ) -> Result<AgentExit, TransportError> {
     let node = open_node(run_id, &agent.name())?;
@@ -87,6 +90,7 @@ pub fn run(
             let mut team_states: VecDeque<TeamState> = VecDeque::with_capacity(TEAM_STATES_KEPT);
             let mut team_tick: Option<u64> = None;
             let mut last_tick: Option<u64> = None;
+            let mut observed_at = Instant::now();
             let mut greeted = false;
             let mut last_hello: Option<Instant> = None;
             loop {
@@ -118,6 +122,9 @@ pub fn run(
                                     game_over = o.game_over,
                                     "observation"
                                 );
+                                if latest.is_none() {
+                                    observed_at = Instant::now();
+                                }
                                 latest = Some(o);
                             }
                         })?;
@@ -142,7 +149,8 @@ pub fn run(
                             || o.tick == 0
                             || o.game_over == 1
                             || team_tick.is_some_and(|t| t + 1 >= o.tick);
-                        Ok(team_ready)
+                        let given_up = team_patience.is_some_and(|p| observed_at.elapsed() >= p);
+                        Ok(team_ready || given_up)
                     })?;
                     if outcome != WaitOutcome::TimedOut || Instant::now() >= until {
                         break outcome;

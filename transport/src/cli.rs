@@ -84,6 +84,11 @@ pub struct AgentArgs {
     /// The run.
     #[command(flatten)]
     pub run: RunArgs,
+    /// The world's per-tick deadline, ms. Under `stall` a pursuer waits at most half of it
+    /// for the team state of the previous tick, then acts on its own observations (the
+    /// coordinator is dead or late), so that its command still comes in time.
+    #[arg(long, default_value_t = 5000)]
+    pub deadline_ms: u64,
     /// Fault drill: corrupt every command sent.
     #[arg(long, value_enum, hide = true)]
     pub corrupt: Option<Corruption>,
@@ -111,7 +116,16 @@ pub fn agent_main(
         };
     let run = &args.run;
     let idle = Duration::from_millis(run.idle_ms);
-    match agent::run(&run.run_id, agent, run.wait, idle, &mut decide_and_corrupt) {
+    let team_patience = (run.policy == crate::LossPolicy::Stall)
+        .then(|| Duration::from_millis(args.deadline_ms) / 2);
+    match agent::run(
+        &run.run_id,
+        agent,
+        run.wait,
+        idle,
+        team_patience,
+        &mut decide_and_corrupt,
+    ) {
         Ok(exit) => {
             tracing::info!(?exit, "{program} done");
             match exit {

@@ -351,8 +351,8 @@ pub fn run(args: ChaosArgs) -> anyhow::Result<()> {
     } else {
         println!(
             "{} of {} games finished, {} equal to the fault-free game, {} left something behind; \
-             detection median {:?} ms (p99 {:?}); world's detection median {:?} ms at a {} ms \
-             deadline; recovery median {:?} ms",
+             detection median {:?} ms (p99 {:?}); world's detection median {:?} ms (p99 {:?}) \
+             at a {} ms deadline; recovery median {:?} ms",
             report.finished,
             report.runs,
             report.equal_hashes,
@@ -360,6 +360,7 @@ pub fn run(args: ChaosArgs) -> anyhow::Result<()> {
             report.detection_ms[0],
             report.detection_ms[1],
             report.world_detection_ms[0],
+            report.world_detection_ms[1],
             report.deadline_ms,
             report.recovery_ms[0]
         );

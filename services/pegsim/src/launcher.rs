@@ -308,8 +308,10 @@ fn recipes(cfg: &RunConfig, record: Option<&Path>) -> Result<Vec<Recipe>, Launch
             args: coordinator,
         },
     ];
+    let mut agent = common.clone();
+    agent.extend(["--deadline-ms".into(), cfg.deadline_ms.to_string()]);
     for id in 1..=3 {
-        let mut args = common.clone();
+        let mut args = agent.clone();
         args.extend(["--id".into(), id.to_string()]);
         list.push(Recipe {
             role: format!("pursuer{id}"),
@@ -320,7 +322,7 @@ fn recipes(cfg: &RunConfig, record: Option<&Path>) -> Result<Vec<Recipe>, Launch
     list.push(Recipe {
         role: "evader".into(),
         program: binary("pegsim-evader")?,
-        args: common,
+        args: agent,
     });
     Ok(list)
 }
