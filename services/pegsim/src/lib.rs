@@ -7,6 +7,7 @@
 #![forbid(unsafe_code)]
 
 pub mod batch;
+pub mod bench_throughput;
 pub mod chaos;
 pub mod export;
 pub mod inproc;

@@ -143,6 +143,9 @@ enum SweepArg {
 enum BenchWhat {
     /// Transport latency between two processes: iceoryx2 against Unix sockets and TCP.
     Transport(pegsim_bench::cli::TransportArgs),
+    /// Batch throughput (games/s at 1 and 2 jobs) and ns per part of a tick (World::step,
+    /// observations, decisions).
+    Throughput(pegsim::bench_throughput::ThroughputArgs),
 }
 
 #[derive(ValueEnum, Clone, Copy, Debug, PartialEq)]
@@ -260,6 +263,21 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             what: BenchWhat::Transport(args),
         } => {
             pegsim_bench::cli::run_transport(&args)?;
+        }
+        Command::Bench {
+            what: BenchWhat::Throughput(args),
+        } => {
+            use pegsim::bench_throughput::{measure, ThroughputError};
+            let report =
+                measure(&args, &mut |line| eprintln!("  {line}")).map_err(|e| match e {
+                    ThroughputError::Usage(m) => anyhow::Error::new(UsageError(m)),
+                    other => other.into(),
+                })?;
+            if args.json {
+                println!("{}", serde_json::to_string(&report)?);
+            } else {
+                print!("{}", report.human());
+            }
         }
         Command::Run {
             policy,
