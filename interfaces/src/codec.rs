@@ -50,18 +50,34 @@ pub fn decode<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, CodecError> {
 }
 
 /// Encode a value into a fixed-size block (length prefix, bytes, zero fill).
+///
+/// The value is encoded straight into the block (no intermediate buffer: agents write two
+/// blocks every tick); only a value that does not fit is encoded again, to say how big it is.
 pub fn encode_block<T: Serialize>(value: &T, block: &mut [u8]) -> Result<(), CodecError> {
-    let bytes = encode(value)?;
-    let size = bytes.len() + 2;
-    if size > block.len() || bytes.len() > u16::MAX as usize {
+    let capacity = block.len();
+    let too_large = |value: &T| match encode(value) {
+        Ok(bytes) => CodecError::TooLarge {
+            size: bytes.len() + 2,
+            capacity,
+        },
+        Err(e) => e,
+    };
+    let Some(body) = block.get_mut(2..) else {
+        return Err(too_large(value));
+    };
+    let len = match bincode::serde::encode_into_slice(value, &mut *body, config()) {
+        Ok(len) => len,
+        Err(bincode::error::EncodeError::UnexpectedEnd) => return Err(too_large(value)),
+        Err(e) => return Err(CodecError::Encode(e.to_string())),
+    };
+    if len > u16::MAX as usize {
         return Err(CodecError::TooLarge {
-            size,
-            capacity: block.len(),
+            size: len + 2,
+            capacity,
         });
     }
-    block[..2].copy_from_slice(&(bytes.len() as u16).to_le_bytes());
-    block[2..size].copy_from_slice(&bytes);
-    block[size..].fill(0);
+    body[len..].fill(0);
+    block[..2].copy_from_slice(&(len as u16).to_le_bytes());
     Ok(())
 }
 
@@ -122,6 +138,21 @@ mod tests {
     }
 
     #[test]
+    fn block_holds_the_same_bytes_as_encode() {
+        let value = Sample {
+            a: 70_000,
+            b: vec![0.25, -3.0, 1e300],
+            c: "xyz".into(),
+        };
+        let bytes = encode(&value).expect("encode");
+        let mut block = [0xaau8; 64];
+        encode_block(&value, &mut block).expect("fits");
+        assert_eq!(block[..2], (bytes.len() as u16).to_le_bytes());
+        assert_eq!(block[2..2 + bytes.len()], bytes[..]);
+        assert!(block[2 + bytes.len()..].iter().all(|&b| b == 0));
+    }
+
+    #[test]
     fn block_too_small_is_refused() {
         let value = Sample {
             a: 7,
@@ -129,9 +160,14 @@ mod tests {
             c: String::new(),
         };
         let mut block = [0u8; 16];
+        let size = encode(&value).expect("encode").len() + 2;
         assert!(matches!(
             encode_block(&value, &mut block),
-            Err(CodecError::TooLarge { .. })
+            Err(CodecError::TooLarge { size: s, capacity: 16 }) if s == size
+        ));
+        assert!(matches!(
+            encode_block(&value, &mut [0u8; 1]),
+            Err(CodecError::TooLarge { capacity: 1, .. })
         ));
     }
 
