@@ -38,9 +38,11 @@ pub fn sense(
         slot += 1;
     }
 
-    for (beam, dir) in obs.beams.iter_mut().zip(beam_directions(pose.heading)) {
-        let hit = arena.room.ray_cast(here, dir);
-        *beam = if hit <= range { hit } else { NO_HIT };
+    let hits = arena
+        .room
+        .ray_casts_within(here, &beam_directions(pose.heading), range);
+    for (beam, hit) in obs.beams.iter_mut().zip(hits) {
+        *beam = hit.unwrap_or(NO_HIT);
     }
 
     match clip_segment_to_disc(arena.o1, arena.o2, here, range) {
