@@ -30,10 +30,11 @@ impl WallLine {
     /// The line through `a` and `b`, with the normal on `inside`'s side.
     pub fn through(a: Vec2, b: Vec2, inside: Vec2) -> Option<WallLine> {
         let e = b - a;
-        if e.norm() < 1e-9 {
+        let length = e.norm();
+        if length < 1e-9 {
             return None;
         }
-        let mut n = Vec2::new(-e.y, e.x) / e.norm();
+        let mut n = Vec2::new(-e.y, e.x) / length;
         if n.dot(&(inside - a)) < 0.0 {
             n = -n;
         }
@@ -44,8 +45,14 @@ impl WallLine {
     }
 
     fn same_as(&self, other: &WallLine) -> bool {
-        (v2(self.normal) - v2(other.normal)).norm() < 1e-3
-            && (self.offset - other.offset).abs() < 1e-3
+        // Cheap tests first (every tick compares every shared line with every known one): the
+        // computed norm of a difference is never below its largest component, so a component
+        // of at least 1e-3 already decides `norm < 1e-3` the way the norm itself would.
+        let d = v2(self.normal) - v2(other.normal);
+        (self.offset - other.offset).abs() < 1e-3
+            && d.x.abs() < 1e-3
+            && d.y.abs() < 1e-3
+            && d.norm() < 1e-3
     }
 }
 
