@@ -97,7 +97,7 @@ struct Ctx<'a> {
     me: u8,
     here: Vec2,
     frame: GateFrame,
-    team: Team,
+    team: &'a Team,
 }
 
 impl Ctx<'_> {
@@ -364,6 +364,12 @@ fn capture_velocity(ctx: &Ctx, mem: &PursuerMemory, e: &EvaderEstimate) -> Vec2 
 
 /// One control step of pursuer `obs.agent` (1..=3): its command and its team message.
 pub fn decide(obs: &Observation, team_state: &TeamState) -> (WheelCommand, TeamMessage) {
+    decide_with_team(obs, &Team::decode(team_state))
+}
+
+/// [`decide`] on a team state already decoded: every pursuer reads the same team state, so
+/// whoever decides for all three (the in-process mode) decodes it once.
+pub fn decide_with_team(obs: &Observation, team: &Team) -> (WheelCommand, TeamMessage) {
     let me = obs.agent.clamp(1, N_PURSUERS as u8);
     let d = obs.params.sensing_range;
     let mut mem = match decode_block::<PursuerMemory>(&obs.memory) {
@@ -379,7 +385,7 @@ pub fn decide(obs: &Observation, team_state: &TeamState) -> (WheelCommand, TeamM
         me,
         here: v2(obs.pose.position()),
         frame: GateFrame::new(&obs.gate),
-        team: Team::decode(team_state),
+        team,
     };
 
     merge_walls(&mut mem.walls, &lines_from_beams(obs));
@@ -414,7 +420,7 @@ pub fn decide(obs: &Observation, team_state: &TeamState) -> (WheelCommand, TeamM
     let wanted = match (mem.view.phase, estimate) {
         (Phase::Sweep, _) | (_, None) => match SweepKind::from_code(obs.variant) {
             SweepKind::Default => lanes_step(&mut mem.lanes, obs, &mem.walls, &ctx.frame, margin),
-            SweepKind::Paper => zigzag_step(&mut mem.zigzag, me, obs, &ctx.team, &ctx.frame),
+            SweepKind::Paper => zigzag_step(&mut mem.zigzag, me, obs, ctx.team, &ctx.frame),
         },
         (Phase::Pursuit, Some(e)) => pursuit_velocity(&ctx, &mut mem, role, &e),
         (Phase::Capture, Some(e)) => capture_velocity(&ctx, &mem, &e),
