@@ -6,15 +6,21 @@
 //!   the counts are compared side by side on the same (shared, noisy) machine: games/s.
 //! - **breakdown**: the in-process tick taken apart: ns per `World::step`, per observation
 //!   built, per ground-truth snapshot, per evader and pursuer decision, per coordinator relay,
-//!   and per whole tick. The games are the batch's first `--breakdown-games` games, played on
+//!   and per whole tick (the step is timed as `World::advance`, the step without the recording
+//!   frame that a batch does not keep). The games are the batch's first `--breakdown-games` games, played on
 //!   one thread with a clock read around each part; their trajectory hashes are checked against
-//!   the batch's rows, so the taken-apart loop is known to play the very same games.
+//!   the batch's rows, so the taken-apart loop is known to play the very same games. On a
+//!   shared machine the thread is preempted inside the parts; the per-call figures are
+//!   therefore the parts' shares of the wall time applied to the thread's CPU time per tick
+//!   (preemption removed pro rata), and the raw wall time per tick is reported beside them.
 
 use std::time::Instant;
 
 use pegsim_coordinator::Coordinator;
 use pegsim_interfaces::scenario::Scenario;
-use pegsim_interfaces::{AgentId, Outcome, TeamState, WheelCommand, N_PURSUERS, N_ROBOTS};
+use pegsim_interfaces::{Outcome, TeamState, WheelCommand, N_PURSUERS, N_ROBOTS};
+use pegsim_pursuer::decide_with_team;
+use pegsim_pursuer::team::Team;
 use pegsim_world::World;
 use serde::Serialize;
 
@@ -78,14 +84,21 @@ pub struct BatchThroughput {
     pub games_per_s: f64,
     /// Wall time of each repeat (s).
     pub wall_s: Vec<f64>,
+    /// Median games per CPU second (all threads): steadier than wall time on a shared
+    /// machine, and what an optimisation of the game loop changes.
+    pub games_per_cpu_s: f64,
+    /// CPU time of each repeat (s, all threads).
+    pub cpu_s: Vec<f64>,
 }
 
 /// Median ns per call of each part of the in-process tick.
 #[derive(Debug, Clone, Default, Serialize)]
 pub struct Breakdown {
-    /// One whole tick: observations, truth, decisions, relay, step.
+    /// One whole tick: observations, truth, decisions, relay, step (thread CPU time).
     pub tick_ns: f64,
-    /// `World::step`.
+    /// One whole tick, wall time (includes time the thread was preempted).
+    pub tick_wall_ns: f64,
+    /// `World::advance`: the step as a batch plays it (the same step, no frame built).
     pub step_ns: f64,
     /// `World::observe`, per observation (four a tick).
     pub observe_ns: f64,
@@ -93,7 +106,8 @@ pub struct Breakdown {
     pub truth_ns: f64,
     /// `pegsim_evader::decide`.
     pub evader_decide_ns: f64,
-    /// `pegsim_pursuer::decide`, per pursuer (three a tick).
+    /// `pegsim_pursuer::decide`, per pursuer (three a tick; the team state decoded once a tick
+    /// for all three, counted here).
     pub pursuer_decide_ns: f64,
     /// `Coordinator::relay`.
     pub relay_ns: f64,
@@ -181,22 +195,24 @@ fn play_taken_apart(
     let mut commands: [Option<WheelCommand>; N_ROBOTS] = [None; N_ROBOTS];
     while world.outcome() == Outcome::Running {
         let t0 = Instant::now();
-        let observations = AgentId::ALL.map(|a| world.observe(a));
+        let observations = pegsim_world::service::observations(&world);
         let t1 = Instant::now();
         let truth = world.truth();
         std::hint::black_box(&truth);
         let t2 = Instant::now();
         commands[0] = Some(pegsim_evader::decide(&observations[0]));
         let t3 = Instant::now();
+        // As the in-process transport does: the team state decoded once for all three.
+        let team = Team::decode(&team_down);
         for p in 0..N_PURSUERS {
-            let (cmd, msg) = pegsim_pursuer::decide(&observations[p + 1], &team_down);
+            let (cmd, msg) = decide_with_team(&observations[p + 1], &team);
             commands[p + 1] = Some(cmd);
             team_up[p] = Some(msg);
         }
         let t4 = Instant::now();
         team_down = coordinator.relay(world.tick(), &team_up);
         let t5 = Instant::now();
-        std::hint::black_box(world.step(&commands));
+        std::hint::black_box(world.advance(&commands));
         let t6 = Instant::now();
         parts.observe.add(t0, t1, N_ROBOTS as u64);
         parts.truth.add(t1, t2, 1);
@@ -207,6 +223,16 @@ fn play_taken_apart(
         parts.tick.add(t0, t6, 1);
     }
     Ok(world)
+}
+
+/// CPU time of the whole process so far (s); 0 where the clock is unavailable.
+fn process_cpu_s() -> f64 {
+    cpu_s(nix::time::ClockId::CLOCK_PROCESS_CPUTIME_ID)
+}
+
+/// CPU time of `clock` (s); 0 where it is unavailable.
+fn cpu_s(clock: nix::time::ClockId) -> f64 {
+    nix::time::clock_gettime(clock).map_or(0.0, |t| t.tv_sec() as f64 + t.tv_nsec() as f64 * 1e-9)
 }
 
 /// The spec of the benchmark's batch.
@@ -242,14 +268,16 @@ pub fn measure(
         Scenario::resolve(&args.scenario).map_err(|e| ThroughputError::Usage(e.to_string()))?;
     let spec = spec(&scenario, args.seed, args.games);
     let mut walls: Vec<Vec<f64>> = vec![Vec::new(); args.jobs.len()];
+    let mut cpus: Vec<Vec<f64>> = vec![Vec::new(); args.jobs.len()];
     let mut rows: Vec<GameRow> = Vec::new();
     let mut per_repeat: Vec<Breakdown> = Vec::new();
     for repeat in 0..args.repeats {
         for (slot, &jobs) in args.jobs.iter().enumerate() {
-            let start = Instant::now();
+            let (start, cpu_start) = (Instant::now(), process_cpu_s());
             rows = batch::run(&spec, &scenario, jobs, &|_, _| {}, None)?;
             let secs = start.elapsed().as_secs_f64();
             walls[slot].push(secs);
+            cpus[slot].push(process_cpu_s() - cpu_start);
             progress(&format!(
                 "repeat {}: {} games, {jobs} jobs: {secs:.2} s ({:.1} games/s)",
                 repeat + 1,
@@ -259,6 +287,8 @@ pub fn measure(
         }
         let mut parts = Parts::default();
         let mut ticks = 0u64;
+        let thread_cpu = || cpu_s(nix::time::ClockId::CLOCK_THREAD_CPUTIME_ID);
+        let cpu_start = thread_cpu();
         for row in rows.iter().take(args.breakdown_games as usize) {
             let seed = game_seed(args.seed, row.index);
             let world = play_taken_apart(scenario.clone(), seed, &mut parts)?;
@@ -273,14 +303,23 @@ pub fn measure(
                 });
             }
         }
+        let cpu_ns = (thread_cpu() - cpu_start) * 1e9;
+        let wall_ns = parts.tick.ns as f64;
+        // The games' CPU time over their wall time (1 on an idle machine).
+        let on_cpu = if cpu_ns > 0.0 && wall_ns > 0.0 {
+            (cpu_ns / wall_ns).min(1.0)
+        } else {
+            1.0
+        };
         let b = Breakdown {
-            tick_ns: parts.tick.per_call(),
-            step_ns: parts.step.per_call(),
-            observe_ns: parts.observe.per_call(),
-            truth_ns: parts.truth.per_call(),
-            evader_decide_ns: parts.evader.per_call(),
-            pursuer_decide_ns: parts.pursuer.per_call(),
-            relay_ns: parts.relay.per_call(),
+            tick_ns: parts.tick.per_call() * on_cpu,
+            tick_wall_ns: parts.tick.per_call(),
+            step_ns: parts.step.per_call() * on_cpu,
+            observe_ns: parts.observe.per_call() * on_cpu,
+            truth_ns: parts.truth.per_call() * on_cpu,
+            evader_decide_ns: parts.evader.per_call() * on_cpu,
+            pursuer_decide_ns: parts.pursuer.per_call() * on_cpu,
+            relay_ns: parts.relay.per_call() * on_cpu,
             ticks_per_game: ticks as f64 / args.breakdown_games.max(1) as f64,
         };
         progress(&format!(
@@ -295,6 +334,7 @@ pub fn measure(
     let med = |f: fn(&Breakdown) -> f64| median(&mut per_repeat.iter().map(f).collect::<Vec<_>>());
     let breakdown = Breakdown {
         tick_ns: med(|b| b.tick_ns),
+        tick_wall_ns: med(|b| b.tick_wall_ns),
         step_ns: med(|b| b.step_ns),
         observe_ns: med(|b| b.observe_ns),
         truth_ns: med(|b| b.truth_ns),
@@ -306,13 +346,22 @@ pub fn measure(
     let batch = args
         .jobs
         .iter()
-        .zip(walls)
-        .map(|(&jobs, wall_s)| {
-            let mut rates: Vec<f64> = wall_s.iter().map(|s| args.games as f64 / s).collect();
+        .zip(walls.into_iter().zip(cpus))
+        .map(|(&jobs, (wall_s, cpu_s))| {
+            let rate = |times: &[f64]| {
+                median(
+                    &mut times
+                        .iter()
+                        .map(|s| args.games as f64 / s)
+                        .collect::<Vec<_>>(),
+                )
+            };
             BatchThroughput {
                 jobs,
-                games_per_s: median(&mut rates),
+                games_per_s: rate(&wall_s),
                 wall_s,
+                games_per_cpu_s: rate(&cpu_s),
+                cpu_s,
             }
         })
         .collect();
@@ -336,20 +385,21 @@ impl ThroughputReport {
         );
         for b in &self.batch {
             out += &format!(
-                "  {} jobs: {:8.1} games/s  ({:.0} s for 10,000 games)\n",
+                "  {} jobs: {:8.1} games/s  ({:.0} s for 10,000 games), {:.1} games per CPU second\n",
                 b.jobs,
                 b.games_per_s,
-                10_000.0 / b.games_per_s
+                10_000.0 / b.games_per_s,
+                b.games_per_cpu_s
             );
         }
         let b = &self.breakdown;
         out += &format!(
-            "per call, one thread ({} games, {:.0} ticks a game):\n",
-            self.breakdown_games, b.ticks_per_game
+            "per call, one thread, CPU time ({} games, {:.0} ticks a game; wall time per tick {:.0} ns):\n",
+            self.breakdown_games, b.ticks_per_game, b.tick_wall_ns
         );
         let rows = [
             ("whole tick", b.tick_ns, 1.0),
-            ("World::step", b.step_ns, 1.0),
+            ("World::advance", b.step_ns, 1.0),
             ("World::observe", b.observe_ns, N_ROBOTS as f64),
             ("World::truth", b.truth_ns, 1.0),
             ("evader decide", b.evader_decide_ns, 1.0),

@@ -11,6 +11,8 @@ use pegsim_interfaces::scenario::Scenario;
 use pegsim_interfaces::{
     GroundTruth, Observation, TeamMessage, TeamState, WheelCommand, N_PURSUERS, N_ROBOTS,
 };
+use pegsim_pursuer::decide_with_team;
+use pegsim_pursuer::team::Team;
 use pegsim_world::recording::{Header, RecordingError};
 use pegsim_world::service::{self, FrameSink, LoopError, WorldLink};
 use pegsim_world::{Frame, GameSummary, World, WorldError};
@@ -40,7 +42,7 @@ impl From<LoopError<Infallible>> for GameError {
 #[derive(Debug, Clone, Default)]
 pub struct InMemoryTransport {
     /// `obs/<agent>`: what the world published this tick.
-    pub observations: Vec<Observation>,
+    pub observations: [Observation; N_ROBOTS],
     /// `cmd/<agent>`.
     pub commands: [Option<WheelCommand>; N_ROBOTS],
     /// `team/up`, one slot per pursuer.
@@ -61,7 +63,7 @@ impl WorldLink for InMemoryTransport {
         observations: &[Observation; N_ROBOTS],
         truth: &GroundTruth,
     ) -> Result<(), Infallible> {
-        self.observations = observations.to_vec();
+        self.observations = *observations;
         self.truth = *truth;
         Ok(())
     }
@@ -69,8 +71,9 @@ impl WorldLink for InMemoryTransport {
     fn collect(&mut self, tick: u64) -> Result<[Option<WheelCommand>; N_ROBOTS], Infallible> {
         // Agents read observation k (pursuers also team state k−1) and answer.
         self.commands[0] = Some(pegsim_evader::decide(&self.observations[0]));
+        let team = Team::decode(&self.team_down);
         for p in 0..N_PURSUERS {
-            let (cmd, msg) = pegsim_pursuer::decide(&self.observations[p + 1], &self.team_down);
+            let (cmd, msg) = decide_with_team(&self.observations[p + 1], &team);
             self.commands[p + 1] = Some(cmd);
             self.team_up[p] = Some(msg);
         }

@@ -4,8 +4,6 @@
 
 use pegsim_interfaces::{Pose, N_ROBOTS};
 
-use crate::world::Frame;
-
 const OFFSET: u64 = 0xcbf2_9ce4_8422_2325;
 const PRIME: u64 = 0x0000_0100_0000_01b3;
 
@@ -36,14 +34,16 @@ impl TrajectoryHash {
         self.bytes(&v.to_bits().to_le_bytes());
     }
 
-    /// Fold in one tick.
-    pub fn add_frame(&mut self, frame: &Frame) {
-        self.bytes(&frame.tick.to_le_bytes());
-        for pose in &frame.poses {
-            pose.iter().for_each(|&v| self.f64(v));
+    /// Fold in tick `tick`: its poses (x, y, heading by robot) and the wheel speeds applied
+    /// from it — what its recorded frame holds, taken straight from the world so that a tick
+    /// nobody records needs no frame.
+    pub fn add_tick(&mut self, tick: u64, poses: &[Pose; N_ROBOTS], wheels: &[[f64; 2]; N_ROBOTS]) {
+        self.bytes(&tick.to_le_bytes());
+        for p in poses {
+            [p.x, p.y, p.heading].iter().for_each(|&v| self.f64(v));
         }
-        for wheels in &frame.wheels {
-            wheels.iter().for_each(|&v| self.f64(v));
+        for w in wheels {
+            w.iter().for_each(|&v| self.f64(v));
         }
     }
 

@@ -33,11 +33,21 @@ pub trait WorldLink {
 pub trait FrameSink {
     /// Called once per tick, in order.
     fn frame(&mut self, frame: &Frame) -> Result<(), RecordingError>;
+
+    /// Whether this sink looks at frames at all; one that does not (a batch's games) is
+    /// spared building them: [`run`] then steps with [`World::advance`].
+    fn wants_frames(&self) -> bool {
+        true
+    }
 }
 
 impl FrameSink for () {
     fn frame(&mut self, _: &Frame) -> Result<(), RecordingError> {
         Ok(())
+    }
+
+    fn wants_frames(&self) -> bool {
+        false
     }
 }
 
@@ -71,7 +81,22 @@ pub enum LoopError<E: std::error::Error + 'static> {
 
 /// Every agent's observation of the current tick.
 pub fn observations(world: &World) -> [Observation; N_ROBOTS] {
-    AgentId::ALL.map(|a| world.observe(a))
+    // Filled in place: mapping over the agents would move each 1.4 kB observation again.
+    let mut out = [Observation::default(); N_ROBOTS];
+    for (agent, obs) in AgentId::ALL.into_iter().zip(&mut out) {
+        world.observe_into(agent, obs);
+    }
+    out
+}
+
+/// Publish the current tick and collect its commands.
+fn exchange<L: WorldLink>(
+    world: &World,
+    link: &mut L,
+) -> Result<[Option<WheelCommand>; N_ROBOTS], LoopError<L::Error>> {
+    link.publish(&observations(world), &world.truth())
+        .map_err(LoopError::Link)?;
+    link.collect(world.tick()).map_err(LoopError::Link)
 }
 
 /// Play one tick; `Ok(None)` once the game is over.
@@ -83,9 +108,7 @@ pub fn tick<L: WorldLink>(
     if world.outcome() != Outcome::Running {
         return Ok(None);
     }
-    link.publish(&observations(world), &world.truth())
-        .map_err(LoopError::Link)?;
-    let commands = link.collect(world.tick()).map_err(LoopError::Link)?;
+    let commands = exchange(world, link)?;
     let frame = world.step(&commands);
     if let Some(f) = &frame {
         sink.frame(f)?;
@@ -100,7 +123,14 @@ pub fn run<L: WorldLink>(
     link: &mut L,
     sink: &mut dyn FrameSink,
 ) -> Result<(), LoopError<L::Error>> {
-    while tick(world, link, sink)?.is_some() {}
+    if sink.wants_frames() {
+        while tick(world, link, sink)?.is_some() {}
+    } else {
+        while world.outcome() == Outcome::Running {
+            let commands = exchange(world, link)?;
+            world.advance(&commands);
+        }
+    }
     link.publish(&observations(world), &world.truth())
         .map_err(LoopError::Link)?;
     Ok(())

@@ -8,8 +8,8 @@
 use pegsim_geometry::{v2, wrap_angle, Vec2};
 use pegsim_interfaces::scenario::{EvaderStart, Scenario};
 use pegsim_interfaces::{
-    AgentId, GroundTruth, Observation, Outcome, Phase, Pose, Role, WheelCommand, MEMORY_BYTES,
-    N_PURSUERS, N_ROBOTS, PROTOCOL_VERSION,
+    AgentId, GateKnowledge, GroundTruth, Observation, Outcome, Phase, Pose, Role, WheelCommand,
+    MEMORY_BYTES, N_PURSUERS, N_ROBOTS, PROTOCOL_VERSION,
 };
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -256,26 +256,40 @@ impl World {
 
     /// Observation of the current tick for `agent`.
     pub fn observe(&self, agent: AgentId) -> Observation {
+        let mut obs = Observation::default();
+        self.observe_into(agent, &mut obs);
+        obs
+    }
+
+    /// [`World::observe`] written over `obs`, every field of it, whatever it held before: the
+    /// loop fills each tick's observations in place instead of moving 1.4 kB structs around.
+    pub fn observe_into(&self, agent: AgentId, obs: &mut Observation) {
         let me = agent.index();
         let params = self.scenario.params;
-        let mut obs = Observation {
-            version: PROTOCOL_VERSION,
-            agent: me as u8,
-            game_over: u8::from(self.outcome != Outcome::Running),
-            tick: self.tick,
-            time: self.time(),
-            seed: agent_seed(self.seed, me),
-            params,
-            wheels: self.wheels[me],
-            memory: self.memories[me],
-            ..Observation::default()
+        let pursuer = matches!(agent, AgentId::Pursuer(_));
+        obs.version = PROTOCOL_VERSION;
+        obs.agent = me as u8;
+        obs.game_over = u8::from(self.outcome != Outcome::Running);
+        obs.variant = if pursuer {
+            self.scenario.sweep.code()
+        } else {
+            0
         };
-        sense(&self.arena, &self.poses, me, params.sensing_range, &mut obs);
-        if let AgentId::Pursuer(_) = agent {
-            obs.gate = gate_knowledge(&self.arena, self.scenario.theta1, self.scenario.theta2);
-            obs.variant = self.scenario.sweep.code();
-        }
-        obs
+        obs.reserved = 0;
+        obs.tick = self.tick;
+        obs.time = self.time();
+        obs.seed = agent_seed(self.seed, me);
+        obs.params = params;
+        obs.wheels = self.wheels[me];
+        obs.reserved2 = [0; 7];
+        obs.gate = if pursuer {
+            gate_knowledge(&self.arena, self.scenario.theta1, self.scenario.theta2)
+        } else {
+            GateKnowledge::default()
+        };
+        obs.memory = self.memories[me];
+        // Pose, robots in view, beams and the gate in view.
+        sense(&self.arena, &self.poses, me, params.sensing_range, obs);
     }
 
     /// Ground truth of the current tick (wheels: those applied over the last step).
@@ -309,13 +323,17 @@ impl World {
     }
 
     /// Check that a command is for this tick and robot; `None` means it is refused.
-    fn accept(&mut self, index: usize, cmd: Option<&WheelCommand>) -> Option<WheelCommand> {
+    fn accept<'c>(
+        &mut self,
+        index: usize,
+        cmd: Option<&'c WheelCommand>,
+    ) -> Option<&'c WheelCommand> {
         let cmd = cmd?;
         if cmd.version != PROTOCOL_VERSION || cmd.agent as usize != index || cmd.tick != self.tick {
             self.book.refused_commands += 1;
             return None;
         }
-        Some(*cmd)
+        Some(cmd)
     }
 
     /// Integrate robot `index` one step with the wheels, stopping at walls; also the fraction of
@@ -353,6 +371,22 @@ impl World {
     /// referee, and return the frame of tick k. After the game has ended this does nothing and
     /// returns `None`.
     pub fn step(&mut self, commands: &[Option<WheelCommand>; N_ROBOTS]) -> Option<Frame> {
+        // A traced tick always has its frame.
+        self.play(commands, true).flatten()
+    }
+
+    /// [`World::step`] without building the frame (nobody records it, as in a batch); the
+    /// same game and trajectory hash. Returns whether a tick was played.
+    pub fn advance(&mut self, commands: &[Option<WheelCommand>; N_ROBOTS]) -> bool {
+        self.play(commands, false).is_some()
+    }
+
+    /// Play tick k; the frame is built only when `traced`. `None` once the game is over.
+    fn play(
+        &mut self,
+        commands: &[Option<WheelCommand>; N_ROBOTS],
+        traced: bool,
+    ) -> Option<Option<Frame>> {
         if self.outcome != Outcome::Running {
             return None;
         }
@@ -371,7 +405,7 @@ impl World {
 
         let mut wheels = [[0.0; 2]; N_ROBOTS];
         let mut commanded = [false; N_ROBOTS];
-        let mut memories = Vec::with_capacity(N_ROBOTS);
+        let mut memories = Vec::with_capacity(if traced { N_ROBOTS } else { 0 });
         let mut reported_capture = false;
         for index in 0..N_ROBOTS {
             let accepted = self.accept(index, commands[index].as_ref());
@@ -389,11 +423,13 @@ impl World {
                     reported_capture |= Phase::from_code(cmd.phase) == Some(Phase::Capture);
                 }
             }
-            let used = self.memories[index]
-                .iter()
-                .rposition(|&b| b != 0)
-                .map_or(0, |p| p + 1);
-            memories.push(self.memories[index][..used].to_vec());
+            if traced {
+                let used = self.memories[index]
+                    .iter()
+                    .rposition(|&b| b != 0)
+                    .map_or(0, |p| p + 1);
+                memories.push(self.memories[index][..used].to_vec());
+            }
         }
 
         self.phase = match self.book.detection_tick {
@@ -410,7 +446,7 @@ impl World {
             }
         };
 
-        let mut frame = Frame {
+        let mut frame = traced.then(|| Frame {
             tick: self.tick,
             time: self.time(),
             poses: self.poses.map(|p| [p.x, p.y, p.heading]),
@@ -420,7 +456,7 @@ impl World {
             commanded,
             memories,
             outcome: Outcome::Running.code(),
-        };
+        });
 
         let mut next = self.poses;
         for (index, pose) in next.iter_mut().enumerate() {
@@ -432,7 +468,7 @@ impl World {
                 self.book.distances[index] += travelled;
             }
         }
-        self.hash.add_frame(&frame);
+        self.hash.add_tick(self.tick, &self.poses, &wheels);
         self.poses = next;
         self.wheels = wheels;
         self.tick += 1;
@@ -456,7 +492,9 @@ impl World {
             self.hash
                 .add_end(self.tick, self.outcome.code(), &self.poses);
         }
-        frame.outcome = self.outcome.code();
+        if let Some(frame) = &mut frame {
+            frame.outcome = self.outcome.code();
+        }
         Some(frame)
     }
 

@@ -1,11 +1,14 @@
 //! Physics of the world: wheel commands are sanitised and counted, refused commands leave the
 //! robot where it was, no robot ends a tick inside a wall (the evader only through the gate),
 //! a robot driven into a wall stops there while its heading still turns, and the distance
-//! bookkeeping adds up.
+//! bookkeeping adds up. A twin world stepped without frames (`World::advance`, as batches
+//! play) and observing into a reused buffer (`World::observe_into`) plays the same game.
 
 use pegsim_geometry::{v2, wrap_angle, Vec2};
 use pegsim_interfaces::scenario::{Scenario, ScenarioError, PAPER_TOML};
-use pegsim_interfaces::{AgentId, Outcome, Pose, WheelCommand, N_ROBOTS, PROTOCOL_VERSION};
+use pegsim_interfaces::{
+    AgentId, Observation, Outcome, Pose, WheelCommand, MEMORY_BYTES, N_ROBOTS, PROTOCOL_VERSION,
+};
 use pegsim_world::{Frame, World};
 use proptest::prelude::*;
 
@@ -220,6 +223,16 @@ fn play_and_check(
     let max = params.max_speed;
     let mut clamped = 0u64;
     let mut refused = 0u64;
+    // Stepped without frames; observes into one buffer that starts as garbage and then holds
+    // the previous agent's observation.
+    let mut twin = world.clone();
+    let mut reused = Observation {
+        agent: 9,
+        variant: 7,
+        gate_visible: 3,
+        memory: [0xab; MEMORY_BYTES],
+        ..Observation::default()
+    };
     assert_clear_of_walls(&world);
     'play: for (orders, duration) in segments {
         for _ in 0..*duration {
@@ -242,6 +255,11 @@ fn play_and_check(
                     clamped += 1;
                 }
             }
+            for agent in AgentId::ALL {
+                twin.observe_into(agent, &mut reused);
+                prop_assert_eq!(reused, world.observe(agent));
+            }
+            prop_assert!(twin.advance(&cmds));
             let tick = world.tick();
             let frame: Frame = world.step(&cmds).expect("a running game returns a frame");
             prop_assert_eq!(frame.tick, tick);
@@ -311,7 +329,12 @@ fn play_and_check(
             }
         }
     }
+    prop_assert_eq!(twin.trajectory_hash(), world.trajectory_hash());
+    prop_assert_eq!(twin.poses(), world.poses());
+    prop_assert_eq!(twin.bookkeeping(), world.bookkeeping());
+    prop_assert_eq!(twin.outcome(), world.outcome());
     if world.outcome() != Outcome::Running {
+        prop_assert!(!twin.advance(&commands(&twin, [Some((0.5, 0.5)); N_ROBOTS])));
         let frozen = (*world.poses(), world.bookkeeping().clone(), world.tick());
         let cmds = commands(&world, [Some((0.5, 0.5)); N_ROBOTS]);
         prop_assert!(world.step(&cmds).is_none());
