@@ -29,6 +29,18 @@ pub struct WheelCommand {
     pub right: f64,
     /// The agent's memory, echoed back in observation k+1.
     pub memory: [u8; MEMORY_BYTES],
+    /// Checksum of the sensor frame of tick k as the agent read it (0 without a frame); the
+    /// world checks it, which proves the frame was read whole.
+    pub sensor_sum: u64,
+    /// Benchmark stamps, `CLOCK_MONOTONIC` ns, set by the transport and never read by the game:
+    /// when the agent took observation k in,
+    pub obs_received_ns: u64,
+    /// when it had read the sensor frame (= `obs_received_ns` without one),
+    pub sensor_done_ns: u64,
+    /// and right before it sent this command.
+    pub sent_ns: u64,
+    /// The agent process's CPU time (ns, `CLOCK_PROCESS_CPUTIME_ID`) when it sent this.
+    pub cpu_ns: u64,
 }
 
 impl Default for WheelCommand {
@@ -43,6 +55,11 @@ impl Default for WheelCommand {
             left: 0.0,
             right: 0.0,
             memory: [0; MEMORY_BYTES],
+            sensor_sum: 0,
+            obs_received_ns: 0,
+            sensor_done_ns: 0,
+            sent_ns: 0,
+            cpu_ns: 0,
         }
     }
 }

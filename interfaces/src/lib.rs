@@ -26,7 +26,8 @@ pub use truth::GroundTruth;
 pub use world_to_agent::{GateKnowledge, Observation, RobotParams, SeenRobot};
 
 /// Version of the wire protocol; every message carries it and a receiver refuses a mismatch.
-pub const PROTOCOL_VERSION: u32 = 1;
+/// (2: benchmark stamps and the sensor frame size in the messages.)
+pub const PROTOCOL_VERSION: u32 = 2;
 /// Number of pursuers in the game (the paper's three).
 pub const N_PURSUERS: usize = 3;
 /// Number of robots: the evader and the pursuers.

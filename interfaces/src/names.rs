@@ -23,6 +23,11 @@ pub fn command(run_id: &str, agent: AgentId) -> String {
     format!("{}/cmd/{}", run_prefix(run_id), agent.name())
 }
 
+/// Synthetic sensor frames for one agent (`--sensor-bytes`).
+pub fn sensor(run_id: &str, agent: AgentId) -> String {
+    format!("{}/sensor/{}", run_prefix(run_id), agent.name())
+}
+
 /// Pursuers' team messages to the coordinator.
 pub fn team_up(run_id: &str) -> String {
     format!("{}/team/up", run_prefix(run_id))

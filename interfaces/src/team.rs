@@ -24,6 +24,9 @@ pub struct TeamMessage {
     /// Strategy data of the pursuers' own (phase, roles, sightings, wall lines), encoded by the
     /// pursuer crate through [`crate::codec`], length-prefixed.
     pub payload: [u8; TEAM_PAYLOAD_BYTES],
+    /// Benchmark stamp: the sender's `CLOCK_MONOTONIC` (ns) right before sending. Set by the
+    /// transport, never read by the game.
+    pub sent_ns: u64,
 }
 
 impl Default for TeamMessage {
@@ -35,6 +38,7 @@ impl Default for TeamMessage {
             tick: 0,
             pose: Pose::default(),
             payload: [0; TEAM_PAYLOAD_BYTES],
+            sent_ns: 0,
         }
     }
 }
@@ -54,6 +58,13 @@ pub struct TeamState {
     pub tick: u64,
     /// messages[i] is pursuer i+1's message (`from == 0` when it sent none).
     pub messages: [TeamMessage; N_PURSUERS],
+    /// Benchmark stamps, `CLOCK_MONOTONIC` ns, set by the coordinator's transport and never
+    /// read by the game: when the coordinator had every message of the tick,
+    pub gathered_ns: u64,
+    /// and right before it sent this state.
+    pub sent_ns: u64,
+    /// The coordinator process's CPU time (ns) when it sent this.
+    pub cpu_ns: u64,
 }
 
 impl Default for TeamState {
@@ -64,6 +75,9 @@ impl Default for TeamState {
             valid: 0,
             tick: 0,
             messages: [TeamMessage::default(); N_PURSUERS],
+            gathered_ns: 0,
+            sent_ns: 0,
+            cpu_ns: 0,
         }
     }
 }

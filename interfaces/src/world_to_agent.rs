@@ -106,6 +106,12 @@ pub struct Observation {
     pub gate: GateKnowledge,
     /// Memory block the agent returned in its command of tick k−1 (all zero at tick 0).
     pub memory: [u8; MEMORY_BYTES],
+    /// Size of the synthetic sensor frame that goes with this observation (0: none). The frame
+    /// travels beside the observation (its own service, or after it on a socket).
+    pub sensor_bytes: u64,
+    /// Benchmark stamp: the world's `CLOCK_MONOTONIC` (ns) right before it sent this
+    /// observation. Set by the transport, never read by the game.
+    pub sent_ns: u64,
 }
 
 impl Default for Observation {
@@ -129,6 +135,8 @@ impl Default for Observation {
             gate_seen: [[0.0; 2]; 2],
             gate: GateKnowledge::default(),
             memory: [0; MEMORY_BYTES],
+            sensor_bytes: 0,
+            sent_ns: 0,
         }
     }
 }

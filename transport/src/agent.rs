@@ -4,6 +4,11 @@
 //! observation k (pursuers also for the team state of k−1), decides, and publishes its command
 //! k (pursuers also their team message k), then wakes the world (and the coordinator). Until
 //! its first observation it repeats a hello command so the world knows it is up.
+//!
+//! With a sensor frame (`--sensor-bytes`), the agent also waits for the frame of tick k on its
+//! own service, reads it whole in shared memory and returns its checksum. Every command carries
+//! the agent's benchmark stamps (observation in, frame read, command out, CPU time), which the
+//! world turns into the per-hop latencies of the game benchmark.
 
 use std::time::{Duration, Instant};
 
@@ -12,9 +17,10 @@ use pegsim_interfaces::{
     AgentId, Observation, TeamMessage, TeamState, WheelCommand, HELLO_TICK, PROTOCOL_VERSION,
 };
 
+use crate::clock::{now_ns, process_cpu_ns};
 use crate::{
-    listener, notifier, open_node, publisher, subscriber, with_waiter, Receiver, Sender,
-    TransportError, WaitOutcome, WaitStrategy, Waker, EVENT_DATA, POLL,
+    frame_subscriber, listener, notifier, open_node, publisher, sensor, subscriber, with_waiter,
+    Receiver, Sender, TransportError, WaitOutcome, WaitStrategy, Waker, EVENT_DATA, POLL,
 };
 
 /// How often an agent repeats its hello until the world answers.
@@ -43,17 +49,61 @@ struct TeamPorts {
     wake: Waker,
 }
 
+/// What an agent read of its sensor frame.
+#[derive(Debug, Clone, Copy)]
+pub struct FrameRead {
+    /// The frame's tick.
+    pub tick: u64,
+    /// Its checksum ([`sensor::checksum`]).
+    pub sum: u64,
+    /// When it had been read (`CLOCK_MONOTONIC` ns).
+    pub done_ns: u64,
+}
+
+/// Fill in a command's benchmark stamps and sensor checksum right before it is sent:
+/// `received_ns` is when observation k came in, `frame` the frame of tick k (if any).
+pub fn stamp_command(cmd: &mut WheelCommand, received_ns: u64, frame: Option<FrameRead>) {
+    cmd.obs_received_ns = received_ns;
+    cmd.sensor_done_ns = frame.map_or(received_ns, |f| f.done_ns.max(received_ns));
+    cmd.sensor_sum = frame.map_or(0, |f| f.sum);
+    cmd.cpu_ns = process_cpu_ns();
+    cmd.sent_ns = now_ns();
+}
+
+/// Whether an agent (`pursuer`: one that reads team states) can answer `obs`, having the team
+/// state of tick `team_tick`: pursuers decide on the team state of k−1 (none exists before
+/// tick 1), and nobody answers the game-over observation.
+pub fn team_ready(pursuer: bool, obs: &Observation, team_tick: Option<u64>) -> bool {
+    !pursuer || obs.tick == 0 || obs.game_over == 1 || team_tick.is_some_and(|t| t + 1 >= obs.tick)
+}
+
+/// The team state a pursuer decides observation tick `tick` on: the one of tick k−1 when it
+/// is the latest it has, else an empty one.
+pub fn team_input(tick: u64, team_tick: Option<u64>, latest: &TeamState) -> TeamState {
+    if team_tick.is_some_and(|t| t + 1 == tick) {
+        *latest
+    } else {
+        TeamState::default()
+    }
+}
+
 /// Run agent `agent` of run `run_id` until the game ends. `idle` bounds the wait for the next
-/// observation (a world that never comes).
+/// observation (a world that never comes); `sensor_bytes > 0` subscribes to the agent's
+/// sensor frames (before the hello, so the world's first frame reaches it).
 pub fn run(
     run_id: &str,
     agent: AgentId,
     strategy: WaitStrategy,
     idle: Duration,
+    sensor_bytes: u64,
     decide: &mut Decide,
 ) -> Result<AgentExit, TransportError> {
     let node = open_node(run_id, &agent.name())?;
     let obs_in: Receiver<Observation> = subscriber(&node, &names::observation(run_id, agent))?;
+    let frames_in = match sensor_bytes {
+        0 => None,
+        _ => Some(frame_subscriber(&node, &names::sensor(run_id, agent))?),
+    };
     let cmd_out: Sender<WheelCommand> = publisher(&node, &names::command(run_id, agent))?;
     let world = notifier(&node, &names::wake(run_id, "world"))?;
     let team = match agent {
@@ -77,7 +127,8 @@ pub fn run(
         &wake,
         strategy,
         |waiter| -> Result<AgentExit, TransportError> {
-            let mut latest: Option<Observation> = None;
+            let mut latest: Option<(Observation, u64)> = None;
+            let mut frame: Option<FrameRead> = None;
             let mut team_state = TeamState::default();
             let mut team_tick: Option<u64> = None;
             let mut last_tick: Option<u64> = None;
@@ -112,9 +163,21 @@ pub fn run(
                                     game_over = o.game_over,
                                     "observation"
                                 );
-                                latest = Some(o);
+                                latest = Some((o, now_ns()));
                             }
                         })?;
+                        // The frame is read once its observation is in, so that the frame's
+                        // read time is never counted in the observation's hop.
+                        if let (Some(rx), Some(_)) = (&frames_in, &latest) {
+                            rx.drain(|tick, bytes| {
+                                let sum = sensor::checksum(bytes);
+                                frame = Some(FrameRead {
+                                    tick,
+                                    sum,
+                                    done_ns: now_ns(),
+                                });
+                            })?;
+                        }
                         if let Some(t) = &team {
                             t.down.drain(|s| {
                                 if s.version == PROTOCOL_VERSION
@@ -126,13 +189,15 @@ pub fn run(
                                 }
                             })?;
                         }
-                        let Some(o) = &latest else { return Ok(false) };
-                        // Pursuers decide on the team state of k−1 (none exists before tick 1).
-                        let team_ready = team.is_none()
-                            || o.tick == 0
+                        let Some((o, _)) = &latest else {
+                            return Ok(false);
+                        };
+                        let team_ready = team_ready(team.is_some(), o, team_tick);
+                        let frame_ready = o.sensor_bytes == 0
+                            || frames_in.is_none()
                             || o.game_over == 1
-                            || team_tick.is_some_and(|t| t + 1 >= o.tick);
-                        Ok(team_ready)
+                            || frame.is_some_and(|f| f.tick == o.tick);
+                        Ok(team_ready && frame_ready)
                     })?;
                     if outcome != WaitOutcome::TimedOut || Instant::now() >= until {
                         break outcome;
@@ -145,19 +210,19 @@ pub fn run(
                     WaitOutcome::TimedOut => return Ok(AgentExit::Idle),
                 }
                 greeted = true;
-                let Some(obs) = latest.take() else { continue };
+                let Some((obs, received_ns)) = latest.take() else {
+                    continue;
+                };
                 if obs.game_over == 1 {
                     return Ok(AgentExit::GameOver);
                 }
-                let team_in = if team_tick.is_some_and(|t| t + 1 == obs.tick) {
-                    team_state
-                } else {
-                    TeamState::default()
-                };
-                let (cmd, msg) = decide(&obs, &team_in);
+                let team_in = team_input(obs.tick, team_tick, &team_state);
+                let (mut cmd, msg) = decide(&obs, &team_in);
+                stamp_command(&mut cmd, received_ns, frame.filter(|f| f.tick == obs.tick));
                 cmd_out.send(cmd)?;
                 world.wake(EVENT_DATA)?;
-                if let (Some(t), Some(m)) = (&team, msg) {
+                if let (Some(t), Some(mut m)) = (&team, msg) {
+                    m.sent_ns = now_ns();
                     t.up.send(m)?;
                     t.wake.wake(EVENT_DATA)?;
                 }

@@ -36,20 +36,31 @@ pub struct RunArgs {
     /// When a process misses its deadline: pause (hold the clock) or stall (run on).
     #[arg(long, default_value = "pause")]
     pub policy: crate::LossPolicy,
+    /// How the processes talk: iceoryx2 (shared memory) or uds (Unix domain sockets).
+    #[arg(long, default_value = "iceoryx2")]
+    pub transport: crate::TransportKind,
+    /// Synthetic sensor frame the world sends each agent every tick, bytes (a multiple of 8;
+    /// 0: none).
+    #[arg(long, default_value_t = 0)]
+    pub sensor_bytes: u64,
 }
 
 impl RunArgs {
     /// Refuse a run id that cannot be part of a service name.
+    /// Also refuse a sensor frame size that is not a multiple of 8 or too large.
     pub fn check(&self, program: &str) -> Result<(), ExitCode> {
-        if pegsim_interfaces::names::valid_run_id(&self.run_id) {
-            Ok(())
-        } else {
+        if !pegsim_interfaces::names::valid_run_id(&self.run_id) {
             eprintln!(
                 "{program}: run id {:?} must be 1-64 letters, digits, '-' or '_'",
                 self.run_id
             );
-            Err(ExitCode::from(2))
+            return Err(ExitCode::from(2));
         }
+        if let Err(e) = crate::sensor::check_size(self.sensor_bytes) {
+            eprintln!("{program}: {e}");
+            return Err(ExitCode::from(2));
+        }
+        Ok(())
     }
 }
 
@@ -111,7 +122,20 @@ pub fn agent_main(
         };
     let run = &args.run;
     let idle = Duration::from_millis(run.idle_ms);
-    match agent::run(&run.run_id, agent, run.wait, idle, &mut decide_and_corrupt) {
+    let played = match run.transport {
+        crate::TransportKind::Iceoryx2 => agent::run(
+            &run.run_id,
+            agent,
+            run.wait,
+            idle,
+            run.sensor_bytes,
+            &mut decide_and_corrupt,
+        ),
+        crate::TransportKind::Uds => {
+            crate::uds::run_agent(&run.run_id, agent, run.wait, idle, &mut decide_and_corrupt)
+        }
+    };
+    match played {
         Ok(exit) => {
             tracing::info!(?exit, "{program} done");
             match exit {

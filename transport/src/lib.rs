@@ -16,6 +16,9 @@
 
 pub mod agent;
 pub mod cli;
+pub mod clock;
+pub mod sensor;
+pub mod uds;
 
 use std::time::{Duration, Instant};
 
@@ -78,6 +81,37 @@ fn service_err(service: &str, e: impl std::fmt::Debug) -> TransportError {
     TransportError::Service {
         service: service.to_string(),
         reason: format!("{e:?}"),
+    }
+}
+
+/// How the processes of a run talk to each other.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum TransportKind {
+    /// iceoryx2 shared memory, publish-subscribe plus events (the main transport).
+    #[default]
+    Iceoryx2,
+    /// Unix domain stream sockets carrying the same messages ([`uds`]): the baseline of the
+    /// game benchmark, without fault tolerance.
+    Uds,
+}
+
+impl std::str::FromStr for TransportKind {
+    type Err = String;
+    fn from_str(s: &str) -> Result<TransportKind, String> {
+        match s {
+            "iceoryx2" => Ok(TransportKind::Iceoryx2),
+            "uds" => Ok(TransportKind::Uds),
+            other => Err(format!("transport must be iceoryx2 or uds, got {other:?}")),
+        }
+    }
+}
+
+impl std::fmt::Display for TransportKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            TransportKind::Iceoryx2 => "iceoryx2",
+            TransportKind::Uds => "uds",
+        })
     }
 }
 
@@ -341,6 +375,127 @@ pub fn listener(node: &Node<Svc>, name: &str) -> Result<Listener<Svc>, Transport
         .listener_builder()
         .create()
         .map_err(|e| service_err(name, e))
+}
+
+/// The sensor-frame service `name`: a slice of bytes per sample with the tick in the user
+/// header. Buffers are short (2): a frame is read the tick it is written, and each buffered
+/// frame costs its size in shared memory.
+fn frame_pubsub(
+    node: &Node<Svc>,
+    name: &str,
+) -> Result<
+    iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, [u8], u64>,
+    TransportError,
+> {
+    let service = service_name(name)?;
+    let builder = || {
+        node.service_builder(&service)
+            .publish_subscribe::<[u8]>()
+            .user_header::<u64>()
+            .max_publishers(2)
+            .max_subscribers(2)
+            .max_nodes(16)
+            .history_size(0)
+            .subscriber_max_buffer_size(2)
+            .enable_safe_overflow(true)
+    };
+    with_retry(name, || builder().open_or_create())
+}
+
+/// A publisher of sensor frames of `bytes` bytes on `name`.
+pub fn frame_publisher(
+    node: &Node<Svc>,
+    name: &str,
+    bytes: usize,
+) -> Result<FrameSender, TransportError> {
+    let port = frame_pubsub(node, name)?
+        .publisher_builder()
+        .initial_max_slice_len(bytes.max(1))
+        .create()
+        .map_err(|e| service_err(name, e))?;
+    Ok(FrameSender {
+        port,
+        bytes,
+        service: name.to_string(),
+    })
+}
+
+/// A subscriber of sensor frames on `name`.
+pub fn frame_subscriber(node: &Node<Svc>, name: &str) -> Result<FrameReceiver, TransportError> {
+    let port = frame_pubsub(node, name)?
+        .subscriber_builder()
+        .create()
+        .map_err(|e| service_err(name, e))?;
+    Ok(FrameReceiver {
+        port,
+        service: name.to_string(),
+    })
+}
+
+/// Writes sensor frames in place in shared memory (zero-copy: the reader reads the very bytes
+/// written here).
+pub struct FrameSender {
+    port: Publisher<Svc, [u8], u64>,
+    bytes: usize,
+    service: String,
+}
+
+impl FrameSender {
+    /// Loan a frame, write the frame of [`sensor::fill`] from `base` into it in place, tag it
+    /// with `tick` and send it.
+    pub fn send(&self, tick: u64, base: u64) -> Result<(), TransportError> {
+        let io = |what: &'static str, e: &dyn std::fmt::Debug| TransportError::Io {
+            what,
+            service: self.service.clone(),
+            reason: format!("{e:?}"),
+        };
+        let mut sample = self
+            .port
+            .loan_slice_uninit(self.bytes)
+            .map_err(|e| io("loan", &e))?;
+        *sample.user_header_mut() = tick;
+        let payload = sample.payload_mut();
+        // SAFETY: `payload` is `self.bytes` bytes of the loaned sample; `MaybeUninit<u8>` has
+        // the layout of `u8`, and `sensor::fill` writes every byte before anything reads one, so
+        // the slice is initialised when `assume_init` runs.
+        let sample = unsafe {
+            let bytes =
+                std::slice::from_raw_parts_mut(payload.as_mut_ptr().cast::<u8>(), payload.len());
+            sensor::fill(bytes, base);
+            sample.assume_init()
+        };
+        sample.send().map_err(|e| io("send", &e))?;
+        Ok(())
+    }
+}
+
+/// Reads sensor frames in place.
+pub struct FrameReceiver {
+    port: Subscriber<Svc, [u8], u64>,
+    service: String,
+}
+
+impl FrameReceiver {
+    /// Hand every frame waiting, oldest first, to `f` with its tick; returns how many.
+    pub fn drain(&self, mut f: impl FnMut(u64, &[u8])) -> Result<usize, TransportError> {
+        let mut n = 0;
+        loop {
+            match self.port.receive() {
+                Ok(Some(sample)) => {
+                    f(*sample.user_header(), sample.payload());
+                    n += 1;
+                }
+                Ok(None) => return Ok(n),
+                Err(e) => {
+                    return Err(TransportError::Io {
+                        what: "receive",
+                        service: self.service.clone(),
+                        reason: format!("{e:?}"),
+                    })
+                }
+            }
+        }
+    }
 }
 
 /// A publisher that knows its service's name, for errors.

@@ -10,7 +10,8 @@ use pegsim_transport::{
     WaitOutcome, WaitStrategy, EVENT_DATA, POLL,
 };
 
-use crate::Coordinator;
+use crate::{stamp_state, Coordinator};
+use pegsim_transport::clock::now_ns;
 
 /// How the coordinator's run ended.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -157,6 +158,7 @@ pub fn run(
                     pending.retain(|m| m.tick > tick);
                     continue;
                 }
+                let gathered_ns = now_ns();
                 let mut slots: [Option<TeamMessage>; N_PURSUERS] = [None; N_PURSUERS];
                 for m in pending.iter().filter(|m| m.tick == tick) {
                     if let Some(slot) = (m.from as usize)
@@ -175,7 +177,7 @@ pub fn run(
                         relay.set_alive(i as u8 + 1, slot.is_some());
                     }
                 }
-                let state = relay.relay(tick, &slots);
+                let state = stamp_state(relay.relay(tick, &slots), gathered_ns);
                 down.send(state)?;
                 last_state = Some(state);
                 world.wake(EVENT_DATA)?;

@@ -9,6 +9,7 @@
 #![forbid(unsafe_code)]
 
 pub mod ipc;
+pub mod uds;
 
 use pegsim_interfaces::{TeamMessage, TeamState, N_PURSUERS, PROTOCOL_VERSION};
 
@@ -111,6 +112,15 @@ impl Coordinator {
         }
         state
     }
+}
+
+/// Fill in a team state's benchmark stamps right before it is sent: when the coordinator had
+/// the tick's messages (`gathered_ns`), its CPU time, and now.
+pub fn stamp_state(mut state: TeamState, gathered_ns: u64) -> TeamState {
+    state.gathered_ns = gathered_ns;
+    state.cpu_ns = pegsim_transport::clock::process_cpu_ns();
+    state.sent_ns = pegsim_transport::clock::now_ns();
+    state
 }
 
 #[cfg(test)]

@@ -5,6 +5,7 @@ use std::time::Duration;
 
 use clap::Parser;
 use pegsim_transport::cli::{init_tracing, RunArgs};
+use pegsim_transport::TransportKind;
 
 #[derive(Parser, Debug)]
 #[command(
@@ -27,13 +28,15 @@ fn main() -> ExitCode {
         return code;
     }
     let deadline = Duration::from_millis(args.deadline_ms);
-    match pegsim_coordinator::ipc::run(
-        &args.run.run_id,
-        args.run.wait,
-        args.run.policy,
-        deadline,
-        Duration::from_millis(args.run.idle_ms),
-    ) {
+    let idle = Duration::from_millis(args.run.idle_ms);
+    let run = &args.run;
+    let played = match run.transport {
+        TransportKind::Iceoryx2 => {
+            pegsim_coordinator::ipc::run(&run.run_id, run.wait, run.policy, deadline, idle)
+        }
+        TransportKind::Uds => pegsim_coordinator::uds::run(&run.run_id, run.wait, deadline, idle),
+    };
+    match played {
         Ok(exit) => {
             tracing::info!(?exit, "coordinator done");
             // Like the agents: giving up for want of input is not a clean end.

@@ -145,6 +145,7 @@ pub fn run(args: ChaosArgs) -> anyhow::Result<()> {
             restart_limit: args.kills + 1,
             backoff: std::time::Duration::from_millis(20),
             kills: planned.clone(),
+            child_args: Vec::new(),
         };
         let report = launcher::supervise(&cfg);
         let prefix = format!("pegsim/{run_id}/");

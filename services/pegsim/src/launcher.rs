@@ -93,6 +93,8 @@ pub struct RunConfig {
     pub backoff: Duration,
     /// Planned kills (fault injection).
     pub kills: Vec<Kill>,
+    /// More flags for every process (`--transport uds`, `--sensor-bytes N`).
+    pub child_args: Vec<String>,
 }
 
 /// A fresh run id: `r<pid>-<ms since the epoch, base 36>`.
@@ -238,7 +240,10 @@ fn recipes(cfg: &RunConfig, record: Option<&Path>) -> Result<Vec<Recipe>, Launch
         cfg.wait.clone(),
         "--policy".to_string(),
         cfg.policy.clone(),
-    ];
+    ]
+    .into_iter()
+    .chain(cfg.child_args.iter().cloned())
+    .collect::<Vec<_>>();
     let deadline = cfg.deadline_ms.to_string();
     let mut world = common.clone();
     world.extend([

@@ -76,6 +76,14 @@ enum Command {
         /// Wait strategy of every process: block, spin-then-block, spin-then-block:<µs>.
         #[arg(long, default_value = "block")]
         wait: pegsim_transport::WaitStrategy,
+        /// How the processes talk: iceoryx2 (shared memory) or uds (Unix domain sockets; no
+        /// fault tolerance).
+        #[arg(long, default_value = "iceoryx2")]
+        transport: pegsim_transport::TransportKind,
+        /// A synthetic sensor frame of this many bytes (a multiple of 8) from the world to
+        /// every agent every tick, read whole by the agent.
+        #[arg(long, default_value = "0", value_parser = pegsim_bench::cli::parse_size)]
+        sensor_bytes: usize,
         /// Write the recording to this file (refused if it exists).
         #[arg(long)]
         record: Option<PathBuf>,
@@ -272,6 +280,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             run_id,
             deadline_ms,
             wait,
+            transport,
+            sensor_bytes,
             record,
             realtime,
             speed,
@@ -279,6 +289,15 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         } => {
             // Validate here, so that bad input is refused before any process starts.
             load_scenario(&scenario, sweep)?;
+            pegsim_transport::sensor::check_size(sensor_bytes as u64).map_err(UsageError)?;
+            if transport == pegsim_transport::TransportKind::Uds && restart == RestartArg::Always {
+                return Err(UsageError(
+                    "--restart always needs --transport iceoryx2: the uds transport has no fault \
+                     tolerance (a process that dies ends the run)"
+                        .into(),
+                )
+                .into());
+            }
             if let Some(path) = &record {
                 if path.exists() {
                     return Err(UsageError(format!(
@@ -322,6 +341,12 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 restart_limit,
                 backoff: std::time::Duration::from_millis(backoff_ms),
                 kills: Vec::new(),
+                child_args: vec![
+                    "--transport".into(),
+                    transport.to_string(),
+                    "--sensor-bytes".into(),
+                    sensor_bytes.to_string(),
+                ],
             };
             let (value, processes) = pegsim::launcher::run(&cfg)?;
             if json {
@@ -334,6 +359,9 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                         "  wall time per tick: median {} µs, p99 {} µs over {} ticks",
                         t["median"], t["p99"], t["n"]
                     );
+                }
+                if let Some(rtf) = value["latency"]["rtf_10ms"].as_f64() {
+                    println!("  real-time factor at a 10 ms step: {rtf:.0}×");
                 }
                 let list: Vec<String> = processes
                     .iter()

@@ -1,6 +1,9 @@
 //! The world process's link over iceoryx2: the [`WorldLink`] that publishes each agent's
 //! observation on its own service, waits (with a deadline) for every command and for the
-//! coordinator's team state of the tick, and publishes ground truth for monitors.
+//! coordinator's team state of the tick, and publishes ground truth for monitors. With
+//! `--sensor-bytes N` it also writes each agent's sensor frame of the tick in place in shared
+//! memory, on the agent's own service, before the observation; and it records the per-hop
+//! latencies of every tick from the stamps in the messages ([`crate::latency`]).
 
 use std::time::{Duration, Instant};
 
@@ -9,11 +12,13 @@ use pegsim_interfaces::{
     AgentId, GroundTruth, Observation, TeamState, WheelCommand, HELLO_TICK, N_ROBOTS,
     PROTOCOL_VERSION,
 };
+use pegsim_transport::clock::now_ns;
 use pegsim_transport::{
-    notifier, publisher, subscriber, LossPolicy, Receiver, Sender, TransportError, WaitOutcome,
-    Waiter, Waker, EVENT_DATA, EVENT_GAME_OVER,
+    frame_publisher, notifier, publisher, sensor, subscriber, FrameSender, LossPolicy, Receiver,
+    Sender, TransportError, WaitOutcome, Waiter, Waker, EVENT_DATA, EVENT_GAME_OVER,
 };
 
+use crate::latency::HopRecorder;
 use crate::service::WorldLink;
 
 /// Why the world's link stopped.
@@ -36,6 +41,17 @@ pub enum LinkError {
         /// Who never said hello.
         missing: String,
     },
+    /// (uds) Some process did not answer within the deadline.
+    #[error("tick {tick}: no answer from {missing} within the deadline (the uds transport has no fault tolerance)")]
+    Deadline {
+        /// The tick.
+        tick: u64,
+        /// Who did not answer.
+        missing: String,
+    },
+    /// (uds) A process closed its connection mid-game.
+    #[error("{0} closed its connection before the game ended (the uds transport has no fault tolerance)")]
+    Closed(String),
 }
 
 /// Wall-clock pacing for `--realtime`.
@@ -45,6 +61,17 @@ pub struct Pacing {
     pub dt: f64,
     /// Speed-up over real time (1 = real time).
     pub speed: f64,
+}
+
+impl Pacing {
+    /// Sleep until tick `tick` is due, counting from `start`.
+    pub fn wait_for(&self, start: Instant, tick: u64) {
+        // Pacing for people watching, not synchronisation: the lockstep needs no clock.
+        let due = start + Duration::from_secs_f64(tick as f64 * self.dt / self.speed);
+        if let Some(wait) = due.checked_duration_since(Instant::now()) {
+            std::thread::sleep(wait);
+        }
+    }
 }
 
 /// The world's ports.
@@ -65,6 +92,10 @@ pub struct IpcWorldLink<'w, 'a> {
     /// Ticks at which some command or the team state missed the deadline.
     pub missed_ticks: Vec<u64>,
     tick_started: Option<Instant>,
+    frames: Vec<FrameSender>,
+    sensor_bytes: u64,
+    /// The per-hop latencies of every tick.
+    pub hops: HopRecorder,
 }
 
 fn who(i: usize) -> String {
@@ -80,11 +111,20 @@ impl<'w, 'a> IpcWorldLink<'w, 'a> {
         deadline: Duration,
         pacing: Option<Pacing>,
         policy: LossPolicy,
+        sensor_bytes: u64,
     ) -> Result<Self, TransportError> {
         let mut observations = Vec::new();
         let mut wakes = Vec::new();
         let mut commands = Vec::new();
+        let mut frames = Vec::new();
         for agent in AgentId::ALL {
+            if sensor_bytes > 0 {
+                frames.push(frame_publisher(
+                    node,
+                    &names::sensor(run_id, agent),
+                    sensor_bytes as usize,
+                )?);
+            }
             observations.push(publisher(node, &names::observation(run_id, agent))?);
             wakes.push(notifier(node, &names::wake(run_id, &agent.name()))?);
             commands.push(subscriber(node, &names::command(run_id, agent))?);
@@ -104,6 +144,9 @@ impl<'w, 'a> IpcWorldLink<'w, 'a> {
             tick_micros: Vec::new(),
             missed_ticks: Vec::new(),
             tick_started: None,
+            frames,
+            sensor_bytes,
+            hops: HopRecorder::new(sensor_bytes),
         })
     }
 
@@ -164,18 +207,27 @@ impl WorldLink for IpcWorldLink<'_, '_> {
         truth: &GroundTruth,
     ) -> Result<(), LinkError> {
         if let Some((p, start)) = self.pacing {
-            // Pacing for people watching, not synchronisation: the lockstep needs no clock.
-            let due = start + Duration::from_secs_f64(truth.tick as f64 * p.dt / p.speed);
-            if let Some(wait) = due.checked_duration_since(Instant::now()) {
-                std::thread::sleep(wait);
-            }
+            p.wait_for(start, truth.tick);
         }
         self.tick_started = Some(Instant::now());
-        self.last_published = Some(*observations);
-        for (i, obs) in observations.iter().enumerate() {
+        self.hops.tick_started(truth.tick);
+        let mut stamped = *observations;
+        for (i, obs) in stamped.iter_mut().enumerate() {
+            // The frame first, so that it is there when the agent has the observation; none
+            // with the last observation, which agents do not answer.
+            if obs.game_over == 0 {
+                if let Some(frames) = self.frames.get(i) {
+                    frames.send(obs.tick, sensor::base(obs.tick, i as u8))?;
+                    obs.sensor_bytes = self.sensor_bytes;
+                }
+            }
+            obs.sent_ns = now_ns();
+            self.hops.observation_sent(i, obs.sent_ns);
             self.observations[i].send(*obs)?;
             self.wakes[i].wake(EVENT_DATA)?;
         }
+        self.hops.published();
+        self.last_published = Some(stamped);
         self.truth.send(*truth)?;
         Ok(())
     }
@@ -191,6 +243,7 @@ impl WorldLink for IpcWorldLink<'_, '_> {
             let senders = &self.observations;
             let wakes = &self.wakes;
             let last = &self.last_published;
+            let hops = &mut self.hops;
             let mut resent: Vec<usize> = Vec::new();
             let outcome = self
                 .waiter
@@ -204,6 +257,9 @@ impl WorldLink for IpcWorldLink<'_, '_> {
                                 return;
                             }
                             if c.tick == tick {
+                                if pending[i].is_none() {
+                                    hops.command(i, &c, now_ns());
+                                }
                                 pending[i] = Some(c);
                             } else if c.tick == HELLO_TICK {
                                 republish[i] = true;
@@ -211,7 +267,10 @@ impl WorldLink for IpcWorldLink<'_, '_> {
                         })?;
                     }
                     team.drain(|s| {
-                        team_ok |= s.tick == tick && s.valid == 1;
+                        if s.tick == tick && s.valid == 1 && !team_ok {
+                            hops.team(&s, now_ns());
+                            team_ok = true;
+                        }
                         if s.tick == HELLO_TICK {
                             republish[1..].iter_mut().for_each(|r| *r = true);
                         }
@@ -258,6 +317,7 @@ impl WorldLink for IpcWorldLink<'_, '_> {
         if let Some(t) = self.tick_started.take() {
             self.tick_micros.push(t.elapsed().as_micros() as u64);
         }
+        self.hops.collected();
         Ok(pending)
     }
 }

@@ -12,10 +12,12 @@ pub mod arena;
 pub mod hash;
 pub mod ipc;
 pub mod kinematics;
+pub mod latency;
 pub mod recording;
 pub mod sensing;
 pub mod service;
 pub mod summary;
+pub mod uds;
 pub mod world;
 
 pub use summary::GameSummary;

@@ -1,6 +1,7 @@
 //! `pegsim-world`: the world as its own process. Owns ground truth, publishes each agent's
-//! observation over iceoryx2, steps the game in lockstep, records it, and prints the game's
-//! summary as one JSON object on stdout when the game ends.
+//! observation over iceoryx2 (or, with `--transport uds`, Unix sockets), steps the game in
+//! lockstep, records it, and prints the game's summary as one JSON object on stdout when the
+//! game ends, with the per-hop latencies of its ticks (`latency`).
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -9,10 +10,12 @@ use std::time::Duration;
 use clap::Parser;
 use pegsim_interfaces::scenario::{Scenario, SweepKind};
 use pegsim_transport::cli::{init_tracing, RunArgs};
-use pegsim_transport::{listener, open_node, with_waiter};
+use pegsim_transport::{listener, open_node, with_waiter, TransportKind};
 use pegsim_world::ipc::{IpcWorldLink, LinkError, Pacing};
+use pegsim_world::latency::LatencyReport;
 use pegsim_world::recording::{Header, Recorder, FORMAT_VERSION};
 use pegsim_world::service::{self, FrameSink, LoopError};
+use pegsim_world::uds::UdsWorldLink;
 use pegsim_world::{GameSummary, World};
 
 #[derive(Parser, Debug)]
@@ -72,6 +75,11 @@ fn run(args: Args) -> Result<(), (ExitCode, String)> {
         }
     }
     scenario.source.pursuers.sweep = scenario.sweep;
+    if args.resume && args.run.transport == TransportKind::Uds {
+        return Err(usage(
+            "--resume needs --transport iceoryx2: the uds transport has no fault tolerance".into(),
+        ));
+    }
     if !(args.speed.is_finite() && args.speed > 0.0) {
         return Err(usage(format!(
             "--speed must be a positive number, got {}",
@@ -119,61 +127,48 @@ fn run(args: Args) -> Result<(), (ExitCode, String)> {
     };
 
     let node = open_node(&args.run.run_id, "world").map_err(|e| fail(e.to_string()))?;
-    let wake = listener(
-        &node,
-        &pegsim_interfaces::names::wake(&args.run.run_id, "world"),
-    )
-    .map_err(|e| fail(e.to_string()))?;
     let deadline = Duration::from_millis(args.deadline_ms);
-    let outcome = with_waiter(
-        &wake,
-        args.run.wait,
-        |waiter| -> Result<(Vec<u64>, usize), LoopError<LinkError>> {
-            let mut link = IpcWorldLink::open(
+    let startup = Duration::from_millis(args.startup_ms);
+    let sink: &mut dyn FrameSink = match recorder.as_mut() {
+        Some(r) => r,
+        None => &mut (),
+    };
+    type Played = (Vec<u64>, usize, LatencyReport);
+    let outcome: Result<Played, LoopError<LinkError>> = match args.run.transport {
+        TransportKind::Uds => (|| {
+            let mut link = UdsWorldLink::open(
                 &node,
                 &args.run.run_id,
-                waiter,
+                args.run.wait,
                 deadline,
+                startup,
                 pacing,
-                args.run.policy,
+                args.run.sensor_bytes,
             )
-            .map_err(|e| LoopError::Link(e.into()))?;
-            // A resumed world's agents are (mostly) still there and waiting; one that is not
-            // says hello and is handed its observation again (see IpcWorldLink::collect).
-            if !resuming {
-                link.await_hellos(Duration::from_millis(args.startup_ms))
-                    .map_err(LoopError::Link)?;
-            }
-            let sink: &mut dyn FrameSink = match recorder.as_mut() {
-                Some(r) => r,
-                None => &mut (),
-            };
-            let played = service::run(&mut world, &mut link, sink);
-            let told = match &played {
-                // Stopped by a signal mid-game: flag the last observations so every
-                // process of the run ends too.
-                Err(LoopError::Link(LinkError::Terminated)) => {
-                    link.announce_stop(service::observations(&world))
-                }
-                _ => link.announce_game_over(),
-            };
-            if let Err(e) = told {
-                tracing::warn!(error = %e, "could not tell the run's processes that it ended");
-            }
-            played?;
-            Ok((
-                std::mem::take(&mut link.tick_micros),
-                link.missed_ticks.len(),
-            ))
-        },
-    )
-    .map_err(|e| fail(e.to_string()))?;
-    let (mut micros, missed) = outcome.map_err(|e| fail(e.to_string()))?;
+            .map_err(LoopError::Link)?;
+            // The game-over observations tell the agents; closing the sockets (dropping the
+            // link) tells the coordinator.
+            service::run(&mut world, &mut link, sink)?;
+            Ok((std::mem::take(&mut link.tick_micros), 0, link.hops.report()))
+        })(),
+        TransportKind::Iceoryx2 => {
+            let wake = listener(
+                &node,
+                &pegsim_interfaces::names::wake(&args.run.run_id, "world"),
+            )
+            .map_err(|e| fail(e.to_string()))?;
+            with_waiter(&wake, args.run.wait, |waiter| {
+                play_ipc(&args, &node, waiter, &mut world, sink, resuming, pacing)
+            })
+            .map_err(|e| fail(e.to_string()))?
+        }
+    };
+    let (mut micros, missed, latency) = outcome.map_err(|e| fail(e.to_string()))?;
     if let Some(r) = recorder {
         r.into_inner().map_err(|e| fail(e.to_string()))?;
     }
     micros.sort_unstable();
-    let summary = GameSummary::from_world(&world, "iceoryx2");
+    let summary = GameSummary::from_world(&world, &args.run.transport.to_string());
     let mut json = serde_json::to_value(&summary).map_err(|e| fail(e.to_string()))?;
     json["tick_wall_us"] = serde_json::json!({
         "n": micros.len(),
@@ -182,8 +177,57 @@ fn run(args: Args) -> Result<(), (ExitCode, String)> {
         "max": micros.last(),
     });
     json["missed_deadline_ticks"] = serde_json::json!(missed);
+    json["wait"] = serde_json::json!(args.run.wait.to_string());
+    json["latency"] = serde_json::to_value(&latency).map_err(|e| fail(e.to_string()))?;
     println!("{json}");
     Ok(())
+}
+
+/// Play the game over iceoryx2 (the waiter blocks on the world's wake-up listener).
+fn play_ipc(
+    args: &Args,
+    node: &pegsim_transport::IpcNode,
+    waiter: &mut pegsim_transport::Waiter<'_>,
+    world: &mut World,
+    sink: &mut dyn FrameSink,
+    resuming: bool,
+    pacing: Option<Pacing>,
+) -> Result<(Vec<u64>, usize, LatencyReport), LoopError<LinkError>> {
+    let deadline = Duration::from_millis(args.deadline_ms);
+    let mut link = IpcWorldLink::open(
+        node,
+        &args.run.run_id,
+        waiter,
+        deadline,
+        pacing,
+        args.run.policy,
+        args.run.sensor_bytes,
+    )
+    .map_err(|e| LoopError::Link(e.into()))?;
+    // A resumed world's agents are (mostly) still there and waiting; one that is not says
+    // hello and is handed its observation again (see IpcWorldLink::collect).
+    if !resuming {
+        link.await_hellos(Duration::from_millis(args.startup_ms))
+            .map_err(LoopError::Link)?;
+    }
+    let played = service::run(world, &mut link, sink);
+    let told = match &played {
+        // Stopped by a signal mid-game: flag the last observations so every process of the
+        // run ends too.
+        Err(LoopError::Link(LinkError::Terminated)) => {
+            link.announce_stop(service::observations(world))
+        }
+        _ => link.announce_game_over(),
+    };
+    if let Err(e) = told {
+        tracing::warn!(error = %e, "could not tell the run's processes that it ended");
+    }
+    played?;
+    Ok((
+        std::mem::take(&mut link.tick_micros),
+        link.missed_ticks.len(),
+        link.hops.report(),
+    ))
 }
 
 fn main() -> ExitCode {
