@@ -65,6 +65,7 @@
 #![warn(missing_docs)]
 
 pub mod cli;
+pub mod game;
 mod ice;
 pub mod payload;
 pub mod peer;

@@ -16,7 +16,7 @@ pub(crate) fn bytes_label(b: usize) -> String {
 }
 
 /// Nanoseconds as microseconds with 3 significant digits or so.
-fn us(ns: u64) -> String {
+pub(crate) fn us(ns: u64) -> String {
     let v = ns as f64 / 1000.0;
     if v < 10.0 {
         format!("{v:.2}")
@@ -70,13 +70,24 @@ pub fn table(results: &[TransportResult]) -> String {
             ]
         })
         .collect();
+    let mut out = table_text(&header, &rows, 3);
+    out.push_str(
+        "latencies in µs; 1w = one way (timestamp written -> message delivered), read = until the \
+         receiver has read the payload, rtt = until the answer is back; cpu/msg = µs of CPU of \
+         both processes per exchange\n",
+    );
+    out
+}
+
+/// A fixed-width text table: the header, a rule, the rows; the first `left` columns
+/// left-aligned, the rest right-aligned.
+pub(crate) fn table_text(header: &[&str], rows: &[Vec<String>], left: usize) -> String {
     let mut widths: Vec<usize> = header.iter().map(|h| h.chars().count()).collect();
-    for row in &rows {
+    for row in rows {
         for (w, cell) in widths.iter_mut().zip(row) {
             *w = (*w).max(cell.chars().count());
         }
     }
-    let left = 3; // transport, wait, mode: left-aligned; the rest right-aligned
     let line = |cells: &[String]| {
         let mut s = String::new();
         for (i, (cell, w)) in cells.iter().zip(&widths).enumerate() {
@@ -95,46 +106,83 @@ pub fn table(results: &[TransportResult]) -> String {
         s.trim_end().to_string()
     };
     let mut out = String::new();
-    out.push_str(&line(&header.map(String::from)));
+    out.push_str(&line(
+        &header.iter().map(|h| h.to_string()).collect::<Vec<_>>(),
+    ));
     out.push('\n');
     let total: usize = widths.iter().sum::<usize>() + 2 * (widths.len() - 1);
     out.push_str(&"-".repeat(total));
     out.push('\n');
-    for row in &rows {
+    for row in rows {
         out.push_str(&line(row));
         out.push('\n');
     }
-    out.push_str(
-        "latencies in µs; 1w = one way (timestamp written -> message delivered), read = until the \
-         receiver has read the payload, rtt = until the answer is back; cpu/msg = µs of CPU of \
-         both processes per exchange\n",
-    );
     out
 }
 
-fn xml_escape(s: &str) -> String {
+pub(crate) fn xml_escape(s: &str) -> String {
     s.replace('&', "&amp;")
         .replace('<', "&lt;")
         .replace('>', "&gt;")
         .replace('"', "&quot;")
 }
 
-/// Shades (dark to light) per transport: blue for iceoryx2, orange for Unix sockets, green
-/// for TCP; the n-th wait strategy of a transport gets the n-th shade and marker.
+/// A colour family of the plots: blue for iceoryx2, orange for Unix sockets, green for TCP
+/// (and the in-process game).
+#[derive(Debug, Clone, Copy)]
+pub(crate) enum Palette {
+    Blue,
+    Orange,
+    Green,
+}
+
+impl Palette {
+    /// Shade n (dark to light; the n-th wait strategy of a transport gets the n-th shade).
+    pub(crate) fn shade(self, n: usize) -> &'static str {
+        const BLUE: [&str; 4] = ["#08306b", "#2171b5", "#6baed6", "#9ecae1"];
+        const ORANGE: [&str; 4] = ["#7f2704", "#d94801", "#fd8d3c", "#fdae6b"];
+        const GREEN: [&str; 4] = ["#00441b", "#238b45", "#74c476", "#a1d99b"];
+        let shades = match self {
+            Palette::Blue => BLUE,
+            Palette::Orange => ORANGE,
+            Palette::Green => GREEN,
+        };
+        shades[n % shades.len()]
+    }
+}
+
 fn shade(t: crate::Transport, n: usize) -> &'static str {
-    const ICE: [&str; 4] = ["#08306b", "#2171b5", "#6baed6", "#9ecae1"];
-    const UDS: [&str; 4] = ["#7f2704", "#d94801", "#fd8d3c", "#fdae6b"];
-    const TCP: [&str; 4] = ["#00441b", "#238b45", "#74c476", "#a1d99b"];
-    let shades = match t {
-        crate::Transport::Iceoryx2 => ICE,
-        crate::Transport::Uds => UDS,
-        crate::Transport::Tcp => TCP,
-    };
-    shades[n % shades.len()]
+    match t {
+        crate::Transport::Iceoryx2 => Palette::Blue,
+        crate::Transport::Uds => Palette::Orange,
+        crate::Transport::Tcp => Palette::Green,
+    }
+    .shade(n)
+}
+
+/// A line through `points` in `colour` (`dash`: extra attributes, e.g. a dash array).
+pub(crate) fn polyline(points: &[(f64, f64)], colour: &str, dash: &str) -> String {
+    let text: Vec<String> = points
+        .iter()
+        .map(|(x, y)| format!("{x:.1},{y:.1}"))
+        .collect();
+    format!(
+        r#"<polyline points="{}" fill="none" stroke="{colour}" stroke-width="2"{dash}/>"#,
+        text.join(" ")
+    )
+}
+
+/// An axis label for a power of ten of microseconds: `10 µs`, `1 ms`.
+pub(crate) fn decade_label(us: f64) -> String {
+    if us >= 1000.0 {
+        format!("{} ms", us / 1000.0)
+    } else {
+        format!("{us} µs")
+    }
 }
 
 /// A marker (circle, square, triangle, diamond) at (x, y).
-fn marker(n: usize, x: f64, y: f64, colour: &str) -> String {
+pub(crate) fn marker(n: usize, x: f64, y: f64, colour: &str) -> String {
     match n % 4 {
         0 => format!(r#"<circle cx="{x:.1}" cy="{y:.1}" r="3.5" fill="{colour}"/>"#),
         1 => format!(
@@ -257,11 +305,7 @@ pub fn svg_latency_vs_payload(results: &[TransportResult]) -> String {
     while d <= y1 as i32 {
         let v = 10f64.powi(d);
         let y = py(v);
-        let label = if v >= 1000.0 {
-            format!("{} ms", v / 1000.0)
-        } else {
-            format!("{v} µs")
-        };
+        let label = decade_label(v);
         let _ = writeln!(
             svg,
             r##"<line x1="{ml}" y1="{y:.1}" x2="{:.1}" y2="{y:.1}" stroke="#ddd"/><text x="{:.1}" y="{:.1}" text-anchor="end">{label}</text>"##,
@@ -292,15 +336,7 @@ pub fn svg_latency_vs_payload(results: &[TransportResult]) -> String {
                     (px(r.payload_bytes as f64), py(lat_us(ns)))
                 })
                 .collect();
-            let text: Vec<String> = points
-                .iter()
-                .map(|(x, y)| format!("{x:.1},{y:.1}"))
-                .collect();
-            let _ = writeln!(
-                svg,
-                r#"<polyline points="{}" fill="none" stroke="{colour}" stroke-width="2"{dash}/>"#,
-                text.join(" ")
-            );
+            let _ = writeln!(svg, "{}", polyline(&points, colour, dash));
             if pick == 50 {
                 for &(x, y) in &points {
                     let _ = writeln!(svg, "{}", marker(n, x, y, colour));

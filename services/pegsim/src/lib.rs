@@ -9,6 +9,7 @@
 pub mod batch;
 pub mod chaos;
 pub mod export;
+pub mod gamebench;
 pub mod inproc;
 pub mod launcher;
 pub mod plot;

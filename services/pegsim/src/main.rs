@@ -151,6 +151,8 @@ enum SweepArg {
 enum BenchWhat {
     /// Transport latency between two processes: iceoryx2 against Unix sockets and TCP.
     Transport(pegsim_bench::cli::TransportArgs),
+    /// Whole games per transport (iceoryx2, uds, in-process), per hop, with sensor frames.
+    Game(pegsim::gamebench::GameArgs),
 }
 
 #[derive(ValueEnum, Clone, Copy, Debug, PartialEq)]
@@ -268,6 +270,11 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             what: BenchWhat::Transport(args),
         } => {
             pegsim_bench::cli::run_transport(&args)?;
+        }
+        Command::Bench {
+            what: BenchWhat::Game(args),
+        } => {
+            pegsim::gamebench::run(&args)?;
         }
         Command::Run {
             policy,

@@ -1,0 +1,356 @@
+//! `pegsim bench game`: whole games over each transport on the same scenario and seeds, with
+//! the per-hop latencies of every tick (issue 6).
+//!
+//! - `iceoryx2` and `uds`: a supervised `pegsim run` (six processes) per game, with
+//!   `--transport`, `--wait` and `--sensor-bytes` passed to every process; the world's summary
+//!   carries its [`pegsim_world::latency::LatencyReport`]. The CPU time of the children is also
+//!   taken from getrusage (whole run, start-up included).
+//! - `inproc`: the same game in this process through [`TimedInProcess`], the in-memory
+//!   transport with the same stamps and sensor frames (nothing waits, so no wait strategy).
+//!
+//! Every case plays the same seeds; the trajectory hashes must agree across all of them, and
+//! the report says whether they do. Results go to `--out`: `game.json`, `game-tick.svg` (tick
+//! latency against sensor frame size) and `game-tick-cdf-<size>.svg` (CDF of the tick).
+
+use std::path::PathBuf;
+
+use pegsim_bench::game::{
+    hashes_agree, hop_table, summary_table, svg_tick_cdf, svg_tick_vs_sensor, GameResult, GameRun,
+    GameTransport,
+};
+use pegsim_coordinator::stamp_state;
+use pegsim_interfaces::scenario::Scenario;
+use pegsim_interfaces::{GroundTruth, Observation, WheelCommand, N_ROBOTS};
+use pegsim_transport::agent::{stamp_command, FrameRead};
+use pegsim_transport::clock::now_ns;
+use pegsim_transport::{sensor, WaitStrategy};
+use pegsim_world::latency::{HopRecorder, LatencyReport};
+use pegsim_world::service::{self, WorldLink};
+use pegsim_world::{GameSummary, World};
+use serde::Serialize;
+
+use crate::inproc::InMemoryTransport;
+use crate::launcher::{self, RunConfig};
+
+/// Options of `pegsim bench game` (lists are comma-separated).
+#[derive(Debug, Clone, clap::Args)]
+pub struct GameArgs {
+    /// Game seeds; every case plays all of them.
+    #[arg(long, value_delimiter = ',', default_value = "1,2,3")]
+    pub seeds: Vec<u64>,
+    /// Transports: iceoryx2, uds, inproc.
+    #[arg(long, value_delimiter = ',', default_value = "iceoryx2,uds,inproc")]
+    pub transport: Vec<GameTransport>,
+    /// Sensor frame per agent per tick: bytes, or with K/KiB/M/MiB (multiples of 8).
+    #[arg(long, value_delimiter = ',', value_parser = pegsim_bench::cli::parse_size, default_value = "0,64K,1M")]
+    pub sensor_bytes: Vec<usize>,
+    /// Wait strategies of the processes: block, spin-then-block, spin-then-block:<µs>.
+    #[arg(long, value_delimiter = ',', default_value = "block,spin-then-block")]
+    pub wait: Vec<WaitStrategy>,
+    /// `paper` (built in) or a scenario TOML file.
+    #[arg(long, default_value = "paper")]
+    pub scenario: String,
+    /// Print the results as JSON on stdout instead of the tables.
+    #[arg(long)]
+    pub json: bool,
+    /// Directory for game.json and the SVG plots.
+    #[arg(long, default_value = "results/bench")]
+    pub out: PathBuf,
+    /// Print no progress on stderr.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+/// The in-memory transport of `pegsim sim`, with the stamps and sensor frames of the process
+/// transports: each agent's observation is stamped when the world hands it over, the agent
+/// reads its frame and decides, and the coordinator relays, all in this thread; the hops
+/// recorded are therefore the compute and the copying, with no transport at all.
+pub struct TimedInProcess {
+    bus: InMemoryTransport,
+    sensor_bytes: u64,
+    frames: Vec<Vec<u8>>,
+    /// The per-hop latencies.
+    pub hops: HopRecorder,
+}
+
+impl TimedInProcess {
+    /// A link whose agents get `sensor_bytes`-byte frames.
+    pub fn new(sensor_bytes: u64) -> TimedInProcess {
+        TimedInProcess {
+            bus: InMemoryTransport::default(),
+            sensor_bytes,
+            frames: vec![vec![0; sensor_bytes as usize]; N_ROBOTS],
+            hops: HopRecorder::new(sensor_bytes),
+        }
+    }
+}
+
+impl WorldLink for TimedInProcess {
+    type Error = std::convert::Infallible;
+
+    fn publish(
+        &mut self,
+        observations: &[Observation; N_ROBOTS],
+        truth: &GroundTruth,
+    ) -> Result<(), Self::Error> {
+        self.hops.tick_started(truth.tick);
+        let mut stamped = *observations;
+        for (i, obs) in stamped.iter_mut().enumerate() {
+            if self.sensor_bytes > 0 && obs.game_over == 0 {
+                sensor::fill(&mut self.frames[i], sensor::base(obs.tick, i as u8));
+                obs.sensor_bytes = self.sensor_bytes;
+            }
+            obs.sent_ns = now_ns();
+            self.hops.observation_sent(i, obs.sent_ns);
+        }
+        self.bus.publish(&stamped, truth)?;
+        self.hops.published();
+        Ok(())
+    }
+
+    fn collect(&mut self, tick: u64) -> Result<[Option<WheelCommand>; N_ROBOTS], Self::Error> {
+        // The same decisions, in the same order, as InMemoryTransport::collect.
+        for i in 0..N_ROBOTS {
+            let obs = self.bus.observations[i];
+            let received = now_ns();
+            let frame = (obs.sensor_bytes > 0).then(|| FrameRead {
+                tick: obs.tick,
+                sum: sensor::checksum(&self.frames[i]),
+                done_ns: now_ns(),
+            });
+            let mut cmd = if i == 0 {
+                pegsim_evader::decide(&obs)
+            } else {
+                let (cmd, mut msg) = pegsim_pursuer::decide(&obs, &self.bus.team_down);
+                msg.sent_ns = now_ns();
+                self.bus.team_up[i - 1] = Some(msg);
+                cmd
+            };
+            stamp_command(&mut cmd, received, frame);
+            self.hops.command(i, &cmd, now_ns());
+            self.bus.commands[i] = Some(cmd);
+        }
+        let gathered = now_ns();
+        let state = stamp_state(
+            self.bus.coordinator.relay(tick, &self.bus.team_up),
+            gathered,
+        );
+        self.hops.team(&state, now_ns());
+        self.bus.team_down = state;
+        self.hops.collected();
+        Ok(self.bus.commands)
+    }
+}
+
+/// Play one in-process game with the stamps.
+pub fn inproc_game(scenario: &Scenario, seed: u64, sensor_bytes: u64) -> anyhow::Result<GameRun> {
+    let mut world = World::new(scenario.clone(), seed)?;
+    let mut link = TimedInProcess::new(sensor_bytes);
+    match service::run(&mut world, &mut link, &mut ()) {
+        Ok(()) => {}
+        Err(e) => anyhow::bail!("in-process game: {e}"),
+    }
+    let summary = GameSummary::from_world(&world, "in-process");
+    Ok(GameRun {
+        seed,
+        trajectory_hash: summary.trajectory_hash,
+        ticks: summary.ticks,
+        latency: link.hops.report(),
+        rusage_cpu_ns_per_tick: None,
+    })
+}
+
+fn children_cpu_ns() -> u64 {
+    use nix::sys::resource::{getrusage, UsageWho};
+    getrusage(UsageWho::RUSAGE_CHILDREN).map_or(0, |u| {
+        let ns = |t: nix::sys::time::TimeVal| {
+            t.tv_sec() as u64 * 1_000_000_000 + t.tv_usec() as u64 * 1000
+        };
+        ns(u.user_time()) + ns(u.system_time())
+    })
+}
+
+/// Play one game with one process per robot.
+pub fn process_game(
+    scenario: &str,
+    seed: u64,
+    transport: GameTransport,
+    wait: WaitStrategy,
+    sensor_bytes: u64,
+    index: usize,
+) -> anyhow::Result<GameRun> {
+    let cfg = RunConfig {
+        run_id: format!("{}-g{index}", launcher::fresh_run_id()),
+        scenario: scenario.to_string(),
+        seed,
+        sweep: None,
+        record: None,
+        deadline_ms: 5000,
+        wait: wait.to_string(),
+        realtime: false,
+        speed: 1.0,
+        limit: std::time::Duration::from_secs(600),
+        policy: "pause".into(),
+        restart: false,
+        restart_limit: 0,
+        backoff: std::time::Duration::ZERO,
+        kills: Vec::new(),
+        child_args: vec![
+            "--transport".into(),
+            transport.to_string(),
+            "--sensor-bytes".into(),
+            sensor_bytes.to_string(),
+        ],
+    };
+    let cpu_before = children_cpu_ns();
+    let (summary, _) = launcher::run(&cfg)?;
+    let cpu = children_cpu_ns().saturating_sub(cpu_before);
+    let latency: LatencyReport = serde_json::from_value(summary["latency"].clone())
+        .map_err(|e| anyhow::anyhow!("the world's latency report: {e}"))?;
+    let ticks = summary["ticks"].as_u64().unwrap_or(0);
+    Ok(GameRun {
+        seed,
+        trajectory_hash: summary["trajectory_hash"]
+            .as_str()
+            .unwrap_or_default()
+            .to_string(),
+        ticks,
+        rusage_cpu_ns_per_tick: (ticks > 0).then(|| cpu as f64 / ticks as f64),
+        latency,
+    })
+}
+
+/// The file `game.json`.
+#[derive(Debug, Serialize)]
+pub struct GameReport<'a> {
+    /// The machine.
+    pub machine: pegsim_bench::cli::Machine,
+    /// The scenario.
+    pub scenario: &'a str,
+    /// The seeds.
+    pub seeds: &'a [u64],
+    /// Whether every case played the same game per seed.
+    pub hashes_agree: bool,
+    /// The disagreements, if any.
+    pub hash_disagreements: Vec<String>,
+    /// One entry per case.
+    pub results: &'a [GameResult],
+}
+
+/// Run `pegsim bench game`.
+pub fn run(args: &GameArgs) -> anyhow::Result<Vec<GameResult>> {
+    let scenario = Scenario::resolve(&args.scenario).map_err(|e| anyhow::anyhow!("{e}"))?;
+    for &b in &args.sensor_bytes {
+        sensor::check_size(b as u64).map_err(|e| anyhow::anyhow!(e))?;
+    }
+    anyhow::ensure!(!args.seeds.is_empty(), "--seeds needs at least one seed");
+    let mut cases: Vec<(GameTransport, Option<WaitStrategy>, u64)> = Vec::new();
+    for &t in &args.transport {
+        for &b in &args.sensor_bytes {
+            match t {
+                GameTransport::Inproc => cases.push((t, None, b as u64)),
+                _ => cases.extend(args.wait.iter().map(|&w| (t, Some(w), b as u64))),
+            }
+        }
+    }
+    let total = cases.len() * args.seeds.len();
+    let mut results = Vec::new();
+    let mut done = 0;
+    for (transport, wait, bytes) in cases {
+        let mut games = Vec::new();
+        for &seed in &args.seeds {
+            let game = match wait {
+                None => inproc_game(&scenario, seed, bytes)?,
+                Some(w) => process_game(&args.scenario, seed, transport, w, bytes, done)?,
+            };
+            done += 1;
+            if !args.quiet {
+                let t = game.latency.hops.get("tick").cloned().unwrap_or_default();
+                eprintln!(
+                    "[{done}/{total}] {transport} {} {} seed {seed}: {} ticks, tick p50 {:.1} µs p99 {:.1} µs, hash {}",
+                    wait.map_or("-".to_string(), |w| w.to_string()),
+                    bytes,
+                    game.ticks,
+                    t.p50_ns as f64 / 1e3,
+                    t.p99_ns as f64 / 1e3,
+                    game.trajectory_hash
+                );
+            }
+            games.push(game);
+        }
+        let wait = wait.map_or("-".to_string(), |w| w.to_string());
+        results.push(GameResult::merge(transport, wait, bytes, games));
+    }
+    let agree = hashes_agree(&results);
+    let report = GameReport {
+        machine: pegsim_bench::cli::Machine::this(),
+        scenario: &args.scenario,
+        seeds: &args.seeds,
+        hashes_agree: agree.is_ok(),
+        hash_disagreements: agree.clone().err().unwrap_or_default(),
+        results: &results,
+    };
+    let json = serde_json::to_string_pretty(&report)?;
+    std::fs::create_dir_all(&args.out)?;
+    std::fs::write(args.out.join("game.json"), format!("{json}\n"))?;
+    std::fs::write(args.out.join("game-tick.svg"), svg_tick_vs_sensor(&results))?;
+    let mut sizes: Vec<u64> = results.iter().map(|r| r.sensor_bytes).collect();
+    sizes.sort_unstable();
+    sizes.dedup();
+    for s in sizes {
+        let rows: Vec<GameResult> = results
+            .iter()
+            .filter(|r| r.sensor_bytes == s)
+            .cloned()
+            .collect();
+        let label = pegsim_bench::game::size_tag(s);
+        std::fs::write(
+            args.out.join(format!("game-tick-cdf-{label}.svg")),
+            svg_tick_cdf(
+                &rows,
+                &format!("CDF of the tick latency, sensor frame {label}"),
+            ),
+        )?;
+    }
+    if args.json {
+        println!("{json}");
+    } else {
+        print!("{}\n{}", summary_table(&results), hop_table(&results));
+        match &agree {
+            Ok(n) => println!(
+                "trajectory hashes agree: every case played the same game for each of the {n} seeds"
+            ),
+            Err(bad) => println!("TRAJECTORY HASHES DIFFER:\n  {}", bad.join("\n  ")),
+        }
+    }
+    if !args.quiet {
+        eprintln!("wrote {}/game.json and SVG plots", args.out.display());
+    }
+    if let Err(bad) = agree {
+        anyhow::bail!(
+            "trajectory hashes differ across transports: {}",
+            bad.join("; ")
+        );
+    }
+    Ok(results)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The instrumented in-memory link plays the game of `pegsim sim`, frames or not, and
+    /// every frame is read whole.
+    #[test]
+    fn timed_inproc_plays_the_same_game() {
+        let scenario = Scenario::resolve("paper").expect("built-in scenario");
+        let plain = crate::inproc::simulate(scenario.clone(), 2, &mut ()).expect("plays");
+        for bytes in [0, 4096] {
+            let g = inproc_game(&scenario, 2, bytes).expect("plays");
+            assert_eq!(g.trajectory_hash, plain.trajectory_hash, "{bytes} bytes");
+            assert_eq!(g.latency.sensor_mismatches, 0);
+            assert_eq!(g.latency.hops["compute"].count, 4 * g.ticks);
+            assert_eq!(g.latency.hops.contains_key("sensor_read"), bytes > 0);
+        }
+    }
+}

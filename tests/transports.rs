@@ -1,0 +1,145 @@
+//! The game benchmark's transports and sensor frames change how data moves, never the game:
+//! `pegsim run --transport uds` and `--sensor-bytes N` play the game of `pegsim sim`, every
+//! frame is read whole, the world's latency report covers every tick, and a uds run leaves no
+//! process, node, service or socket file behind.
+
+use std::process::Command;
+
+use pegsim_e2e::{
+    assert_run_gone, assert_same_game, bin, processes, run_json, run_process_alive, sim_json,
+    unique_run_id, Value,
+};
+
+/// The world's latency report of a run covers all its ticks and all four agents.
+fn assert_latency_complete(what: &str, run: &Value, sensor: bool) {
+    let ticks = run["ticks"].as_u64().expect("ticks");
+    let lat = &run["latency"];
+    assert_eq!(
+        lat["ticks"].as_u64(),
+        Some(ticks),
+        "{what}: ticks measured: {lat}"
+    );
+    for hop in ["observation", "compute", "command"] {
+        assert_eq!(
+            lat["hops"][hop]["count"].as_u64(),
+            Some(4 * ticks),
+            "{what}: {hop} samples, one per agent per tick"
+        );
+    }
+    for hop in ["coordinator", "lockstep"] {
+        assert_eq!(
+            lat["hops"][hop]["count"].as_u64(),
+            Some(ticks),
+            "{what}: {hop} samples"
+        );
+    }
+    assert!(
+        lat["rtf_10ms"].as_f64().is_some_and(|r| r > 0.0),
+        "{what}: real-time factor: {lat}"
+    );
+    assert_eq!(
+        lat["hops"].get("sensor_read").is_some(),
+        sensor,
+        "{what}: sensor_read hop present iff frames were sent"
+    );
+    assert_eq!(
+        lat["sensor_mismatches"].as_u64(),
+        Some(0),
+        "{what}: every sensor frame read whole"
+    );
+}
+
+fn socket_files(run_id: &str) -> Vec<std::path::PathBuf> {
+    ["world", "coordinator"]
+        .iter()
+        .map(|w| pegsim_transport::uds::socket_path(run_id, w))
+        .filter(|p| p.exists())
+        .collect()
+}
+
+fn uds_run_equals_sim(seed: u64, extra: &[&str]) {
+    let run_id = unique_run_id(&format!("uds-seed{seed}"));
+    let mut args = vec!["--transport", "uds"];
+    args.extend_from_slice(extra);
+    let run = run_json(seed, &run_id, &args);
+    let what = format!("seed {seed}: pegsim run --transport uds {extra:?}");
+    assert_same_game(&format!("{what} vs pegsim sim"), &run, &sim_json(seed));
+    assert_eq!(run["transport"], "uds", "{what}: transport");
+    let procs = processes(&run);
+    assert_eq!(procs.len(), 6, "{what}: six processes: {procs:?}");
+    let alive: Vec<_> = procs
+        .iter()
+        .filter(|(_, pid)| run_process_alive(*pid, &run_id))
+        .collect();
+    assert!(alive.is_empty(), "{what}: still running: {alive:?}");
+    assert_run_gone(&run_id, &what);
+    assert_eq!(
+        socket_files(&run_id),
+        Vec::<std::path::PathBuf>::new(),
+        "{what}: socket files left"
+    );
+    assert_latency_complete(&what, &run, false);
+}
+
+#[test]
+fn uds_seed_1_equals_sim() {
+    uds_run_equals_sim(1, &[]);
+}
+
+#[test]
+fn uds_seed_4_spin_then_block_equals_sim() {
+    uds_run_equals_sim(4, &["--wait", "spin-then-block"]);
+}
+
+/// A 64 KiB frame per agent per tick, over both transports: the same game, every frame read.
+#[test]
+fn sensor_frames_do_not_change_the_game() {
+    let seed = 2;
+    let sim = sim_json(seed);
+    for transport in ["iceoryx2", "uds"] {
+        let run_id = unique_run_id(&format!("sensor-{transport}"));
+        let run = run_json(
+            seed,
+            &run_id,
+            &["--transport", transport, "--sensor-bytes", "64K"],
+        );
+        let what = format!("--transport {transport} --sensor-bytes 64K");
+        assert_same_game(&format!("{what} vs pegsim sim"), &run, &sim);
+        assert_eq!(
+            run["latency"]["sensor_bytes"].as_u64(),
+            Some(65_536),
+            "{what}"
+        );
+        assert_latency_complete(&what, &run, true);
+        assert_run_gone(&run_id, &what);
+    }
+}
+
+/// What the uds transport does not do is refused before any process starts.
+#[test]
+fn uds_refuses_restarts_and_bad_frame_sizes() {
+    for (args, needle) in [
+        (
+            vec!["--transport", "uds", "--restart", "always"],
+            "no fault tolerance",
+        ),
+        (vec!["--sensor-bytes", "100"], "multiple of 8"),
+        (vec!["--transport", "tcp"], "iceoryx2 or uds"),
+    ] {
+        let out = Command::new(bin("pegsim"))
+            .arg("run")
+            .args(&args)
+            .output()
+            .expect("pegsim runs");
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(
+            out.status.code(),
+            Some(2),
+            "{args:?}: exit code; stderr: {stderr}"
+        );
+        assert!(
+            stderr.contains(needle),
+            "{args:?}: stderr says why: {stderr}"
+        );
+    }
+}
