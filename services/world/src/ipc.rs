@@ -211,6 +211,9 @@ impl WorldLink for IpcWorldLink<'_, '_> {
         }
         self.tick_started = Some(Instant::now());
         self.hops.tick_started(truth.tick);
+        // Ground truth first: the supervisor must know the game is over before an agent that
+        // has its game-over observation exits (else the exit looks like a fault).
+        self.truth.send(*truth)?;
         let mut stamped = *observations;
         for (i, obs) in stamped.iter_mut().enumerate() {
             // The frame first, so that it is there when the agent has the observation; none
@@ -228,7 +231,6 @@ impl WorldLink for IpcWorldLink<'_, '_> {
         }
         self.hops.published();
         self.last_published = Some(stamped);
-        self.truth.send(*truth)?;
         Ok(())
     }
 

@@ -120,6 +120,9 @@ impl WorldLink for UdsWorldLink<'_> {
         }
         self.tick_started = Some(Instant::now());
         self.hops.tick_started(truth.tick);
+        // Ground truth first: the supervisor must know the game is over before an agent that
+        // has its game-over observation exits (else the exit looks like a fault).
+        self.truth.send(*truth)?;
         for (i, obs) in observations.iter().enumerate() {
             let mut obs = *obs;
             // Agents do not answer the last observation: it carries no frame.
@@ -136,7 +139,6 @@ impl WorldLink for UdsWorldLink<'_> {
             }
         }
         self.hops.published();
-        self.truth.send(*truth)?;
         Ok(())
     }
 
