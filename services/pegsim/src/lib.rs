@@ -10,6 +10,7 @@ pub mod batch;
 pub mod bench_throughput;
 pub mod chaos;
 pub mod export;
+pub mod gamebench;
 pub mod inproc;
 pub mod launcher;
 pub mod plot;
