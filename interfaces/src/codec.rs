@@ -49,11 +49,21 @@ pub fn decode<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, CodecError> {
     Ok(value)
 }
 
-/// Encode a value into a fixed-size block (length prefix, bytes, zero fill).
+/// Encode a value into a fixed-size block (length prefix, bytes, zero fill). On an error the
+/// block is left empty (all zero), whatever it held before.
 ///
 /// The value is encoded straight into the block (no intermediate buffer: agents write two
 /// blocks every tick); only a value that does not fit is encoded again, to say how big it is.
 pub fn encode_block<T: Serialize>(value: &T, block: &mut [u8]) -> Result<(), CodecError> {
+    let written = encode_block_or_garbage(value, block);
+    if written.is_err() {
+        block.fill(0);
+    }
+    written
+}
+
+/// [`encode_block`], but an error may leave part of an encoding in the block.
+fn encode_block_or_garbage<T: Serialize>(value: &T, block: &mut [u8]) -> Result<(), CodecError> {
     let capacity = block.len();
     let too_large = |value: &T| match encode(value) {
         Ok(bytes) => CodecError::TooLarge {
@@ -159,12 +169,13 @@ mod tests {
             b: vec![0.0; 20],
             c: String::new(),
         };
-        let mut block = [0u8; 16];
+        let mut block = [0x5au8; 16];
         let size = encode(&value).expect("encode").len() + 2;
         assert!(matches!(
             encode_block(&value, &mut block),
             Err(CodecError::TooLarge { size: s, capacity: 16 }) if s == size
         ));
+        assert_eq!(block, [0u8; 16], "a failed encode leaves the block empty");
         assert!(matches!(
             encode_block(&value, &mut [0u8; 1]),
             Err(CodecError::TooLarge { capacity: 1, .. })
