@@ -205,6 +205,14 @@ pub fn wanted_velocity(obs: &Observation, memory: &mut EvaderMemory) -> (Vec2, C
 
 /// One control step: observation in, wheel command (with the new memory) out.
 pub fn decide(obs: &Observation) -> WheelCommand {
+    let mut cmd = WheelCommand::default();
+    decide_into(obs, &mut cmd);
+    cmd
+}
+
+/// [`decide`] written over `cmd`, every field of it (the in-process mode keeps one command
+/// per agent instead of moving a 1 kB struct each tick).
+pub fn decide_into(obs: &Observation, cmd: &mut WheelCommand) {
     let mut memory = match decode_block::<EvaderMemory>(&obs.memory) {
         Ok(Some(m)) => m,
         Ok(None) => initial_memory(obs),
@@ -215,20 +223,17 @@ pub fn decide(obs: &Observation) -> WheelCommand {
     };
     let (wanted, _case) = wanted_velocity(obs, &mut memory);
     let [left, right] = wheel_speeds(wanted, obs.pose.heading, &obs.params);
-    let mut cmd = WheelCommand {
-        version: PROTOCOL_VERSION,
-        agent: 0,
-        phase: Phase::Sweep.code(),
-        role: Role::None.code(),
-        tick: obs.tick,
-        left,
-        right,
-        ..WheelCommand::default()
-    };
+    cmd.version = PROTOCOL_VERSION;
+    cmd.agent = 0;
+    cmd.phase = Phase::Sweep.code();
+    cmd.role = Role::None.code();
+    cmd.reserved = 0;
+    cmd.tick = obs.tick;
+    cmd.left = left;
+    cmd.right = right;
     if let Err(e) = encode_block(&memory, &mut cmd.memory) {
         tracing::error!(error = %e, "evader memory does not fit its block");
     }
-    cmd
 }
 
 #[cfg(test)]
