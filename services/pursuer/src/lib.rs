@@ -370,6 +370,14 @@ pub fn decide(obs: &Observation, team_state: &TeamState) -> (WheelCommand, TeamM
 /// [`decide`] on a team state already decoded: every pursuer reads the same team state, so
 /// whoever decides for all three (the in-process mode) decodes it once.
 pub fn decide_with_team(obs: &Observation, team: &Team) -> (WheelCommand, TeamMessage) {
+    let mut out = (WheelCommand::default(), TeamMessage::default());
+    decide_into(obs, team, &mut out.0, &mut out.1);
+    out
+}
+
+/// [`decide_with_team`] written over `cmd` and `msg`, every field of them (the in-process mode
+/// keeps one command and one message per pursuer instead of moving 1.8 kB each tick).
+pub fn decide_into(obs: &Observation, team: &Team, cmd: &mut WheelCommand, msg: &mut TeamMessage) {
     let me = obs.agent.clamp(1, N_PURSUERS as u8);
     let d = obs.params.sensing_range;
     let mut mem = match decode_block::<PursuerMemory>(&obs.memory) {
@@ -428,16 +436,14 @@ pub fn decide_with_team(obs: &Observation, team: &Team) -> (WheelCommand, TeamMe
     let wanted = bound_velocity(wanted, ctx.here, &mem.walls, margin);
     let [left, right] = wheel_speeds(wanted, obs.pose.heading, &obs.params);
 
-    let mut cmd = WheelCommand {
-        version: PROTOCOL_VERSION,
-        agent: me,
-        phase: mem.view.phase.code(),
-        role: role.code(),
-        tick: obs.tick,
-        left,
-        right,
-        ..WheelCommand::default()
-    };
+    cmd.version = PROTOCOL_VERSION;
+    cmd.agent = me;
+    cmd.phase = mem.view.phase.code();
+    cmd.role = role.code();
+    cmd.reserved = 0;
+    cmd.tick = obs.tick;
+    cmd.left = left;
+    cmd.right = right;
     let payload = TeamPayload {
         view: mem.view,
         sighting: own,
@@ -447,18 +453,15 @@ pub fn decide_with_team(obs: &Observation, team: &Team) -> (WheelCommand, TeamMe
         vertex: mem.vertex,
         zigzag: mem.zigzag,
     };
-    let mut msg = TeamMessage {
-        version: PROTOCOL_VERSION,
-        from: me,
-        tick: obs.tick,
-        pose: obs.pose,
-        ..TeamMessage::default()
-    };
+    msg.version = PROTOCOL_VERSION;
+    msg.from = me;
+    msg.reserved = [0; 3];
+    msg.tick = obs.tick;
+    msg.pose = obs.pose;
     if let Err(e) = encode_block(&payload, &mut msg.payload) {
         tracing::error!(pursuer = me, error = %e, "team payload does not fit its block");
     }
     if let Err(e) = encode_block(&mem, &mut cmd.memory) {
         tracing::error!(pursuer = me, error = %e, "pursuer memory does not fit its block");
     }
-    (cmd, msg)
 }
