@@ -18,8 +18,8 @@ use std::time::Instant;
 
 use pegsim_coordinator::Coordinator;
 use pegsim_interfaces::scenario::Scenario;
-use pegsim_interfaces::{Outcome, TeamState, WheelCommand, N_PURSUERS, N_ROBOTS};
-use pegsim_pursuer::decide_with_team;
+use pegsim_interfaces::{Observation, Outcome, TeamState, WheelCommand, N_PURSUERS, N_ROBOTS};
+use pegsim_pursuer::decide_into;
 use pegsim_pursuer::team::Team;
 use pegsim_world::World;
 use serde::Serialize;
@@ -193,21 +193,26 @@ fn play_taken_apart(
     let mut team_down = TeamState::default();
     let mut team_up = [None; N_PURSUERS];
     let mut commands: [Option<WheelCommand>; N_ROBOTS] = [None; N_ROBOTS];
+    let mut observations = [Observation::default(); N_ROBOTS];
     while world.outcome() == Outcome::Running {
         let t0 = Instant::now();
-        let observations = pegsim_world::service::observations(&world);
+        pegsim_world::service::observe_all(&world, &mut observations);
         let t1 = Instant::now();
         let truth = world.truth();
         std::hint::black_box(&truth);
         let t2 = Instant::now();
-        commands[0] = Some(pegsim_evader::decide(&observations[0]));
+        // As the in-process transport does: in place, the team state decoded once for all.
+        let [evader, pursuers @ ..] = &mut commands;
+        pegsim_evader::decide_into(&observations[0], evader.get_or_insert_default());
         let t3 = Instant::now();
-        // As the in-process transport does: the team state decoded once for all three.
         let team = Team::decode(&team_down);
-        for p in 0..N_PURSUERS {
-            let (cmd, msg) = decide_with_team(&observations[p + 1], &team);
-            commands[p + 1] = Some(cmd);
-            team_up[p] = Some(msg);
+        for (p, (cmd, msg)) in pursuers.iter_mut().zip(&mut team_up).enumerate() {
+            decide_into(
+                &observations[p + 1],
+                &team,
+                cmd.get_or_insert_default(),
+                msg.get_or_insert_default(),
+            );
         }
         let t4 = Instant::now();
         team_down = coordinator.relay(world.tick(), &team_up);

@@ -11,7 +11,7 @@ use pegsim_interfaces::scenario::Scenario;
 use pegsim_interfaces::{
     GroundTruth, Observation, TeamMessage, TeamState, WheelCommand, N_PURSUERS, N_ROBOTS,
 };
-use pegsim_pursuer::decide_with_team;
+use pegsim_pursuer::decide_into;
 use pegsim_pursuer::team::Team;
 use pegsim_world::recording::{Header, RecordingError};
 use pegsim_world::service::{self, FrameSink, LoopError, WorldLink};
@@ -70,12 +70,17 @@ impl WorldLink for InMemoryTransport {
 
     fn collect(&mut self, tick: u64) -> Result<[Option<WheelCommand>; N_ROBOTS], Infallible> {
         // Agents read observation k (pursuers also team state k−1) and answer.
-        self.commands[0] = Some(pegsim_evader::decide(&self.observations[0]));
+        // Commands and messages are written in place (1 kB and 0.8 kB structs, every tick).
+        let [evader, pursuers @ ..] = &mut self.commands;
+        pegsim_evader::decide_into(&self.observations[0], evader.get_or_insert_default());
         let team = Team::decode(&self.team_down);
-        for p in 0..N_PURSUERS {
-            let (cmd, msg) = decide_with_team(&self.observations[p + 1], &team);
-            self.commands[p + 1] = Some(cmd);
-            self.team_up[p] = Some(msg);
+        for (p, (cmd, msg)) in pursuers.iter_mut().zip(&mut self.team_up).enumerate() {
+            decide_into(
+                &self.observations[p + 1],
+                &team,
+                cmd.get_or_insert_default(),
+                msg.get_or_insert_default(),
+            );
         }
         // The coordinator relays team state k, read at k+1.
         self.team_down = self.coordinator.relay(tick, &self.team_up);

@@ -81,20 +81,28 @@ pub enum LoopError<E: std::error::Error + 'static> {
 
 /// Every agent's observation of the current tick.
 pub fn observations(world: &World) -> [Observation; N_ROBOTS] {
-    // Filled in place: mapping over the agents would move each 1.4 kB observation again.
     let mut out = [Observation::default(); N_ROBOTS];
-    for (agent, obs) in AgentId::ALL.into_iter().zip(&mut out) {
-        world.observe_into(agent, obs);
-    }
+    observe_all(world, &mut out);
     out
 }
 
-/// Publish the current tick and collect its commands.
+/// Every agent's observation of the current tick, written over `out` (by robot index).
+pub fn observe_all(world: &World, out: &mut [Observation; N_ROBOTS]) {
+    for (agent, obs) in AgentId::ALL.into_iter().zip(out) {
+        world.observe_into(agent, obs);
+    }
+}
+
+/// Publish the current tick (its observations built in `buffer`) and collect its commands.
+/// The buffer outlives the tick so that 5.6 kB of observations are neither zeroed nor moved
+/// each tick.
 fn exchange<L: WorldLink>(
     world: &World,
     link: &mut L,
+    buffer: &mut [Observation; N_ROBOTS],
 ) -> Result<[Option<WheelCommand>; N_ROBOTS], LoopError<L::Error>> {
-    link.publish(&observations(world), &world.truth())
+    observe_all(world, buffer);
+    link.publish(buffer, &world.truth())
         .map_err(LoopError::Link)?;
     link.collect(world.tick()).map_err(LoopError::Link)
 }
@@ -108,7 +116,7 @@ pub fn tick<L: WorldLink>(
     if world.outcome() != Outcome::Running {
         return Ok(None);
     }
-    let commands = exchange(world, link)?;
+    let commands = exchange(world, link, &mut [Observation::default(); N_ROBOTS])?;
     let frame = world.step(&commands);
     if let Some(f) = &frame {
         sink.frame(f)?;
@@ -126,8 +134,9 @@ pub fn run<L: WorldLink>(
     if sink.wants_frames() {
         while tick(world, link, sink)?.is_some() {}
     } else {
+        let mut buffer = [Observation::default(); N_ROBOTS];
         while world.outcome() == Outcome::Running {
-            let commands = exchange(world, link)?;
+            let commands = exchange(world, link, &mut buffer)?;
             world.advance(&commands);
         }
     }
