@@ -211,6 +211,64 @@ pub fn run_transport(args: &TransportArgs) -> Result<Vec<TransportResult>, Bench
     Ok(results)
 }
 
+/// Options of `pegsim bench page`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct PageArgs {
+    /// The transport benchmark's `transport.json`.
+    #[arg(long)]
+    pub transport_json: PathBuf,
+    /// The game benchmark's `game.json`.
+    #[arg(long)]
+    pub game_json: PathBuf,
+    /// `rustc --version` of the build.
+    #[arg(long, default_value = "")]
+    pub rustc: String,
+    /// The commit benchmarked.
+    #[arg(long, default_value = "")]
+    pub commit: String,
+    /// When (UTC).
+    #[arg(long, default_value = "")]
+    pub date: String,
+    /// A command line that made the figures (repeatable).
+    #[arg(long = "command")]
+    pub commands: Vec<String>,
+    /// A plot to show: `title=relative/path.svg` (repeatable).
+    #[arg(long = "image")]
+    pub images: Vec<String>,
+    /// The page to write.
+    #[arg(long, default_value = "docs/bench.md")]
+    pub out: PathBuf,
+}
+
+/// Write the benchmark page from the two JSON files.
+pub fn run_page(args: &PageArgs) -> Result<(), BenchError> {
+    let read = |p: &PathBuf| -> Result<serde_json::Value, BenchError> {
+        let text = std::fs::read_to_string(p)
+            .map_err(|e| BenchError::io(format!("read {}", p.display()), e))?;
+        serde_json::from_str(&text)
+            .map_err(|e| BenchError::Config(format!("{} is not JSON: {e}", p.display())))
+    };
+    let images = args
+        .images
+        .iter()
+        .map(|i| {
+            i.split_once('=')
+                .map(|(t, p)| (t.to_string(), p.to_string()))
+                .ok_or_else(|| BenchError::Config(format!("--image takes title=path, got {i:?}")))
+        })
+        .collect::<Result<Vec<_>, _>>()?;
+    let ctx = crate::page::PageContext {
+        rustc: args.rustc.clone(),
+        commit: args.commit.clone(),
+        date: args.date.clone(),
+        commands: args.commands.clone(),
+        images,
+    };
+    let page = crate::page::render(&read(&args.transport_json)?, &read(&args.game_json)?, &ctx);
+    std::fs::write(&args.out, page)
+        .map_err(|e| BenchError::io(format!("write {}", args.out.display()), e))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -523,7 +523,7 @@ pub fn svg_tick_cdf(results: &[GameResult], title: &str) -> String {
         );
         d += 1;
     }
-    for q in [0.0, 0.25, 0.5, 0.75, 0.9, 0.99, 1.0] {
+    for q in [0.0, 0.25, 0.5, 0.75, 0.9, 1.0] {
         let y = py(q);
         let _ = writeln!(
             svg,

@@ -67,6 +67,7 @@
 pub mod cli;
 pub mod game;
 mod ice;
+pub mod page;
 pub mod payload;
 pub mod peer;
 mod report;

@@ -153,6 +153,8 @@ enum BenchWhat {
     Transport(pegsim_bench::cli::TransportArgs),
     /// Whole games per transport (iceoryx2, uds, in-process), per hop, with sensor frames.
     Game(pegsim::gamebench::GameArgs),
+    /// Write the benchmark page (docs/bench.md) from transport.json and game.json.
+    Page(pegsim_bench::cli::PageArgs),
 }
 
 #[derive(ValueEnum, Clone, Copy, Debug, PartialEq)]
@@ -275,6 +277,11 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             what: BenchWhat::Game(args),
         } => {
             pegsim::gamebench::run(&args)?;
+        }
+        Command::Bench {
+            what: BenchWhat::Page(args),
+        } => {
+            pegsim_bench::cli::run_page(&args)?;
         }
         Command::Run {
             policy,
