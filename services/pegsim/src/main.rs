@@ -156,6 +156,8 @@ enum BenchWhat {
     Throughput(pegsim::bench_throughput::ThroughputArgs),
     /// Whole games per transport (iceoryx2, uds, in-process), per hop, with sensor frames.
     Game(pegsim::gamebench::GameArgs),
+    /// Write the benchmark page (docs/bench.md) from transport.json and game.json.
+    Page(pegsim_bench::cli::PageArgs),
 }
 
 #[derive(ValueEnum, Clone, Copy, Debug, PartialEq)]
@@ -293,6 +295,11 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             what: BenchWhat::Game(args),
         } => {
             pegsim::gamebench::run(&args)?;
+        }
+        Command::Bench {
+            what: BenchWhat::Page(args),
+        } => {
+            pegsim_bench::cli::run_page(&args)?;
         }
         Command::Run {
             policy,
