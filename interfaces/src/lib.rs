@@ -23,10 +23,10 @@ pub use agent_to_world::WheelCommand;
 pub use common::{AgentId, Outcome, Phase, Pose, Role};
 pub use team::{TeamMessage, TeamState};
 pub use truth::GroundTruth;
-pub use world_to_agent::{GateKnowledge, Observation, RobotParams, SeenRobot};
+pub use world_to_agent::{GateKnowledge, Observation, RobotParams, RoomKnowledge, SeenRobot};
 
 /// Version of the wire protocol; every message carries it and a receiver refuses a mismatch.
-pub const PROTOCOL_VERSION: u32 = 1;
+pub const PROTOCOL_VERSION: u32 = 2;
 /// Number of pursuers in the game (the paper's three).
 pub const N_PURSUERS: usize = 3;
 /// Number of robots: the evader and the pursuers.

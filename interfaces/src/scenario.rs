@@ -140,6 +140,14 @@ pub struct EvaderSpec {
     /// `"random"` (default) or `{ x, y, heading }`.
     #[serde(default)]
     pub start: StartSpec,
+    /// The evader's strategy (default `"paper"`). Left out of the written TOML when it is the
+    /// default, so that the paper scenario's text (and every recording header) stays as it was.
+    #[serde(default, skip_serializing_if = "is_default")]
+    pub strategy: EvaderStrategy,
+}
+
+fn is_default<T: Default + PartialEq>(value: &T) -> bool {
+    *value == T::default()
 }
 
 /// The evader's start as written.
@@ -177,6 +185,9 @@ pub struct PursuersSpec {
     /// Sweep variant.
     #[serde(default)]
     pub sweep: SweepKind,
+    /// The pursuers' strategy (default `"paper"`); left out of the written TOML when default.
+    #[serde(default, skip_serializing_if = "is_default")]
+    pub strategy: PursuerStrategy,
 }
 
 /// Which sweep the pursuers play.
@@ -217,6 +228,123 @@ impl SweepKind {
     }
 }
 
+/// A strategy enum: its names as written in scenario files and on the command line, and its
+/// wire code in observations (an unknown code plays the default, variant 0).
+macro_rules! strategy_enum {
+    ($(#[$meta:meta])* $name:ident, $what:literal {
+        $($(#[$vmeta:meta])* $variant:ident = $code:literal => $text:literal),+ $(,)?
+    }) => {
+        $(#[$meta])*
+        #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
+        pub enum $name {
+            $($(#[$vmeta])* #[serde(rename = $text)] $variant),+
+        }
+
+        impl $name {
+            /// Every variant, in code order.
+            pub const ALL: &'static [$name] = &[$($name::$variant),+];
+
+            /// Wire code carried in observations.
+            pub fn code(self) -> u8 {
+                match self {
+                    $($name::$variant => $code),+
+                }
+            }
+
+            /// Decode a wire code; an unknown code plays the default.
+            pub fn from_code(code: u8) -> $name {
+                match code {
+                    $($code => $name::$variant,)+
+                    _ => $name::default(),
+                }
+            }
+
+            /// Name as written in scenario files and on the command line.
+            pub fn as_str(self) -> &'static str {
+                match self {
+                    $($name::$variant => $text),+
+                }
+            }
+
+            /// The names, for error messages: `"a", "b", "c"`.
+            pub fn names() -> String {
+                $name::ALL
+                    .iter()
+                    .map(|v| format!("\"{}\"", v.as_str()))
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            }
+        }
+
+        impl std::str::FromStr for $name {
+            type Err = String;
+            fn from_str(s: &str) -> Result<$name, String> {
+                $name::ALL
+                    .iter()
+                    .copied()
+                    .find(|v| v.as_str() == s)
+                    .ok_or_else(|| format!(
+                        "unknown {} strategy {s:?}; expected one of {}",
+                        $what,
+                        $name::names()
+                    ))
+            }
+        }
+
+        impl std::fmt::Display for $name {
+            fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+                f.write_str(self.as_str())
+            }
+        }
+    };
+}
+
+strategy_enum! {
+    /// Which strategy the pursuers play (`[pursuers] strategy`, `--pursuers`).
+    PursuerStrategy, "pursuer" {
+        /// The paper's sweep → pursuit → capture (Sec. 4), with the scenario's sweep.
+        #[default]
+        Paper = 0 => "paper",
+        /// The paper's strategy with the changes of docs/strategy-notes.md ("Improved").
+        Improved = 1 => "improved",
+        /// Baseline: omniscient Voronoi pursuit (Zhou et al. 2016); the world grants full
+        /// information (every robot's pose and the room).
+        Voronoi = 2 => "voronoi",
+        /// Baseline: all three pursuers guard the gate.
+        GateGuard = 3 => "gate-guard",
+        /// Baseline: straight at the evader when seen or last seen, otherwise the sweep.
+        Greedy = 4 => "greedy",
+    }
+}
+
+strategy_enum! {
+    /// Which strategy the evader plays (`[evader] strategy`, `--evader`).
+    EvaderStrategy, "evader" {
+        /// The paper's evader (Sec. 3): it does not know the gate.
+        #[default]
+        Paper = 0 => "paper",
+        /// Baseline: a seeded random walk (a new heading every few seconds, bouncing off walls).
+        RandomWalk = 1 => "random-walk",
+        /// Baseline: knows the gate from the start (the world grants it) and heads for it,
+        /// avoiding pursuers.
+        GateAware = 2 => "gate-aware",
+    }
+}
+
+impl PursuerStrategy {
+    /// Whether the world grants this strategy full information (every robot, the room).
+    pub fn omniscient(self) -> bool {
+        self == PursuerStrategy::Voronoi
+    }
+}
+
+impl EvaderStrategy {
+    /// Whether the world tells the evader where the gate is.
+    pub fn knows_gate(self) -> bool {
+        self == EvaderStrategy::GateAware
+    }
+}
+
 /// The evader's start, validated.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum EvaderStart {
@@ -254,6 +382,10 @@ pub struct Scenario {
     pub evader_start: EvaderStart,
     /// The pursuers' sweep.
     pub sweep: SweepKind,
+    /// The pursuers' strategy.
+    pub pursuer_strategy: PursuerStrategy,
+    /// The evader's strategy.
+    pub evader_strategy: EvaderStrategy,
     /// The raw file this came from, for recordings and replays.
     pub source: ScenarioFile,
 }
@@ -469,8 +601,29 @@ impl Scenario {
             timeout,
             evader_start,
             sweep: file.pursuers.sweep,
+            pursuer_strategy: file.pursuers.strategy,
+            evader_strategy: file.evader.strategy,
             source: file,
         })
+    }
+
+    /// Set the sweep (the validated field and the raw source, which recordings and batch
+    /// files carry).
+    pub fn set_sweep(&mut self, sweep: SweepKind) {
+        self.sweep = sweep;
+        self.source.pursuers.sweep = sweep;
+    }
+
+    /// Set the pursuers' strategy (validated field and source).
+    pub fn set_pursuer_strategy(&mut self, strategy: PursuerStrategy) {
+        self.pursuer_strategy = strategy;
+        self.source.pursuers.strategy = strategy;
+    }
+
+    /// Set the evader's strategy (validated field and source).
+    pub fn set_evader_strategy(&mut self, strategy: EvaderStrategy) {
+        self.evader_strategy = strategy;
+        self.source.evader.strategy = strategy;
     }
 
     /// The pursuers' start poses `[x, y, heading]` (Eq. 2, 3).
@@ -733,6 +886,39 @@ mod tests {
         );
         let s = Scenario::from_toml(&text).expect("valid");
         assert_eq!(s.gate, [[0.0, 0.0], [1.0, 0.0]]);
+    }
+
+    #[test]
+    fn default_strategies_are_left_out_of_the_written_toml() {
+        let s = Scenario::paper();
+        assert_eq!(s.pursuer_strategy, PursuerStrategy::Paper);
+        assert_eq!(s.evader_strategy, EvaderStrategy::Paper);
+        assert!(!s.to_toml().contains("strategy"), "{}", s.to_toml());
+        let mut t = s.clone();
+        t.set_pursuer_strategy(PursuerStrategy::GateGuard);
+        t.set_evader_strategy(EvaderStrategy::RandomWalk);
+        let again = Scenario::from_toml(&t.to_toml()).expect("round trip");
+        assert_eq!(again.pursuer_strategy, PursuerStrategy::GateGuard);
+        assert_eq!(again.evader_strategy, EvaderStrategy::RandomWalk);
+    }
+
+    #[test]
+    fn strategy_names_and_codes_round_trip() {
+        for &p in PursuerStrategy::ALL {
+            assert_eq!(p.as_str().parse::<PursuerStrategy>(), Ok(p));
+            assert_eq!(PursuerStrategy::from_code(p.code()), p);
+        }
+        for &e in EvaderStrategy::ALL {
+            assert_eq!(e.as_str().parse::<EvaderStrategy>(), Ok(e));
+            assert_eq!(EvaderStrategy::from_code(e.code()), e);
+        }
+        let Err(err) = "zigzag".parse::<PursuerStrategy>() else {
+            panic!("zigzag is no pursuer strategy");
+        };
+        assert!(
+            err.contains("\"zigzag\"") && err.contains("\"gate-guard\""),
+            "{err}"
+        );
     }
 
     #[test]

@@ -4,6 +4,10 @@
 //! the part of the gate within D), its own pose and wheel speeds, the robot parameters it needs
 //! to drive, and its memory block echoed from its previous command. Pursuers additionally get the
 //! gate's position and edge directions, which the paper says they know a priori.
+//!
+//! Full information is granted only when the scenario's strategy says so (the world alone knows
+//! the truth): omniscient pursuers get every robot whatever the range, and the room's polygon;
+//! a gate-aware evader gets the gate knowledge pursuers have.
 
 use iceoryx2::prelude::ZeroCopySend;
 
@@ -65,6 +69,48 @@ pub struct GateKnowledge {
     pub theta2: f64,
 }
 
+/// Most room vertices an observation carries (the scenario refuses rooms with more).
+pub const MAX_ROOM_VERTICES: usize = crate::truth::MAX_TRUTH_VERTICES;
+
+/// The room, for strategies granted full information.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[type_name("pegsim::RoomKnowledge")]
+pub struct RoomKnowledge {
+    /// 1 when the room is given, 0 otherwise.
+    pub known: u8,
+    /// Number of vertices in `vertices` (the rest are zero).
+    pub count: u8,
+    /// Padding, always zero.
+    pub reserved: [u8; 6],
+    /// Vertices, counter-clockwise.
+    pub vertices: [[f64; 2]; MAX_ROOM_VERTICES],
+}
+
+impl RoomKnowledge {
+    /// The room of `vertices` (at most [`MAX_ROOM_VERTICES`] are kept).
+    pub fn of(vertices: &[[f64; 2]]) -> RoomKnowledge {
+        let mut room = RoomKnowledge {
+            known: 1,
+            count: vertices.len().min(MAX_ROOM_VERTICES) as u8,
+            ..RoomKnowledge::default()
+        };
+        for (slot, v) in room.vertices.iter_mut().zip(vertices) {
+            *slot = *v;
+        }
+        room
+    }
+
+    /// The given vertices (empty when not known).
+    pub fn polygon(&self) -> &[[f64; 2]] {
+        if self.known == 1 {
+            &self.vertices[..(self.count as usize).min(MAX_ROOM_VERTICES)]
+        } else {
+            &[]
+        }
+    }
+}
+
 /// Observation of tick k for one agent.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
@@ -76,10 +122,11 @@ pub struct Observation {
     pub agent: u8,
     /// 1 when the game is over (the agent may exit), 0 while it runs.
     pub game_over: u8,
-    /// Strategy variant the agent plays (pursuers: [`crate::scenario::SweepKind::code`]).
+    /// Sweep variant the pursuers play ([`crate::scenario::SweepKind::code`]; 0 for the evader).
     pub variant: u8,
-    /// Padding, always zero.
-    pub reserved: u8,
+    /// Strategy the agent plays: [`crate::scenario::PursuerStrategy::code`] for pursuers,
+    /// [`crate::scenario::EvaderStrategy::code`] for the evader.
+    pub strategy: u8,
     /// Tick number k.
     pub tick: u64,
     /// Game time of tick k in seconds.
@@ -102,8 +149,10 @@ pub struct Observation {
     pub reserved2: [u8; 7],
     /// The part of the gate segment within D (valid when `gate_visible == 1`).
     pub gate_seen: [[f64; 2]; 2],
-    /// A priori knowledge of the gate (pursuers only).
+    /// A priori knowledge of the gate (pursuers, and a gate-aware evader).
     pub gate: GateKnowledge,
+    /// The room's polygon (omniscient pursuers only; `known == 0` otherwise).
+    pub room: RoomKnowledge,
     /// Memory block the agent returned in its command of tick k−1 (all zero at tick 0).
     pub memory: [u8; MEMORY_BYTES],
 }
@@ -115,7 +164,7 @@ impl Default for Observation {
             agent: 0,
             game_over: 0,
             variant: 0,
-            reserved: 0,
+            strategy: 0,
             tick: 0,
             time: 0.0,
             seed: 0,
@@ -128,6 +177,7 @@ impl Default for Observation {
             reserved2: [0; 7],
             gate_seen: [[0.0; 2]; 2],
             gate: GateKnowledge::default(),
+            room: RoomKnowledge::default(),
             memory: [0; MEMORY_BYTES],
         }
     }

@@ -13,7 +13,9 @@
 use std::f64::consts::{FRAC_PI_2, PI};
 use std::path::{Path, PathBuf};
 
-use pegsim_interfaces::scenario::{EvaderStart, Scenario, ScenarioError, SweepKind};
+use pegsim_interfaces::scenario::{
+    EvaderStart, EvaderStrategy, PursuerStrategy, Scenario, ScenarioError, SweepKind,
+};
 
 /// Fewer invalid cases than this means files went missing: the test would become vacuous.
 const MIN_INVALID_CASES: usize = 20;
@@ -58,6 +60,9 @@ const REQUIRED_INVALID: &[&str] = &[
     "missing_environment",
     "not_toml",
     "negative_epsilon",
+    "unknown_pursuer_strategy",
+    "evader_strategy_capitalised",
+    "evader_strategy_for_pursuers",
 ];
 
 const REQUIRED_VALID: &[&str] = &[
@@ -72,6 +77,8 @@ const REQUIRED_VALID: &[&str] = &[
     "sweep_paper",
     "minimal",
     "far_from_origin",
+    "strategies_baselines",
+    "strategy_improved",
 ];
 
 const TOL: f64 = 1e-12;
@@ -517,4 +524,19 @@ fn missing_file_is_an_io_error_naming_the_path() {
         matches!(resolved, Err(ScenarioError::Io { .. })),
         "{resolved:?}"
     );
+}
+
+#[test]
+fn strategies_are_read_from_the_file_and_default_to_the_papers() {
+    let s = load_valid("strategies_baselines");
+    assert_eq!(s.pursuer_strategy, PursuerStrategy::Voronoi);
+    assert_eq!(s.evader_strategy, EvaderStrategy::GateAware);
+    assert_eq!(s.sweep, SweepKind::Default);
+    let s = load_valid("strategy_improved");
+    assert_eq!(s.pursuer_strategy, PursuerStrategy::Improved);
+    assert_eq!(s.evader_strategy, EvaderStrategy::RandomWalk);
+    assert_eq!(s.sweep, SweepKind::Paper);
+    let s = load_valid("paper");
+    assert_eq!(s.pursuer_strategy, PursuerStrategy::Paper);
+    assert_eq!(s.evader_strategy, EvaderStrategy::Paper);
 }

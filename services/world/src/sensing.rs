@@ -55,6 +55,20 @@ pub fn sense(
     }
 }
 
+/// Full information (omniscient strategies): every other robot, whatever its distance, in the
+/// same slot order as [`sense`] uses.
+pub fn reveal_robots(poses: &[Pose; N_ROBOTS], me: usize, obs: &mut Observation) {
+    let others = (0..N_ROBOTS).filter(|&i| i != me);
+    for (slot, index) in obs.robots.iter_mut().zip(others) {
+        *slot = SeenRobot {
+            present: 1,
+            index: index as u8,
+            reserved: [0; 6],
+            pose: poses[index],
+        };
+    }
+}
+
 /// The pursuers' a-priori gate knowledge.
 pub fn gate_knowledge(arena: &Arena, theta1: f64, theta2: f64) -> GateKnowledge {
     GateKnowledge {

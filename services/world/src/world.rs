@@ -8,8 +8,8 @@
 use pegsim_geometry::{v2, wrap_angle, Vec2};
 use pegsim_interfaces::scenario::{EvaderStart, Scenario};
 use pegsim_interfaces::{
-    AgentId, GroundTruth, Observation, Outcome, Phase, Pose, Role, WheelCommand, MEMORY_BYTES,
-    N_PURSUERS, N_ROBOTS, PROTOCOL_VERSION,
+    AgentId, GroundTruth, Observation, Outcome, Phase, Pose, Role, RoomKnowledge, WheelCommand,
+    MEMORY_BYTES, N_PURSUERS, N_ROBOTS, PROTOCOL_VERSION,
 };
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -18,7 +18,7 @@ use serde::{Deserialize, Serialize};
 use crate::arena::Arena;
 use crate::hash::TrajectoryHash;
 use crate::kinematics::{arc_point, integrate, path_length};
-use crate::sensing::{distance, gate_knowledge, position, sense};
+use crate::sensing::{distance, gate_knowledge, position, reveal_robots, sense};
 use pegsim_interfaces::truth::MAX_TRUTH_VERTICES;
 
 /// Bisection steps when cutting a step short at a wall (2^-40 of a step).
@@ -271,9 +271,27 @@ impl World {
             ..Observation::default()
         };
         sense(&self.arena, &self.poses, me, params.sensing_range, &mut obs);
-        if let AgentId::Pursuer(_) = agent {
-            obs.gate = gate_knowledge(&self.arena, self.scenario.theta1, self.scenario.theta2);
-            obs.variant = self.scenario.sweep.code();
+        let gate = || gate_knowledge(&self.arena, self.scenario.theta1, self.scenario.theta2);
+        // The strategies the scenario names, and the full information some of them are granted:
+        // only the world knows the truth, so only it can hand it out.
+        match agent {
+            AgentId::Pursuer(_) => {
+                let strategy = self.scenario.pursuer_strategy;
+                obs.gate = gate();
+                obs.variant = self.scenario.sweep.code();
+                obs.strategy = strategy.code();
+                if strategy.omniscient() {
+                    reveal_robots(&self.poses, me, &mut obs);
+                    obs.room = RoomKnowledge::of(&self.scenario.vertices);
+                }
+            }
+            AgentId::Evader => {
+                let strategy = self.scenario.evader_strategy;
+                obs.strategy = strategy.code();
+                if strategy.knows_gate() {
+                    obs.gate = gate();
+                }
+            }
         }
         obs
     }
