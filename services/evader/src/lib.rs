@@ -10,6 +10,10 @@
 //!
 //! otherwise it keeps going straight at full speed. Its only state (the wall-following flag
 //! and the side) lives in the memory block the world echoes, so a restarted evader carries on.
+//!
+//! The scenario may name a baseline evader instead (the observation's `strategy` code):
+//! [`random_walk`] (a seeded random walk that ignores pursuers and gate) or [`gate_aware`]
+//! (told by the world where the gate is, it heads for it while avoiding the pursuers it sees).
 
 #![warn(missing_docs)]
 #![forbid(unsafe_code)]
@@ -18,6 +22,7 @@ use pegsim_geometry::controller::wheel_speeds;
 use pegsim_geometry::walls::{beam_hits, bound_velocity, lines_from_beams};
 use pegsim_geometry::{angle_of, closest_on_segment, unit, v2, wrap_angle, Vec2};
 use pegsim_interfaces::codec::{decode_block, encode_block};
+use pegsim_interfaces::scenario::EvaderStrategy;
 use pegsim_interfaces::{Observation, Phase, Role, WheelCommand, PROTOCOL_VERSION};
 use serde::{Deserialize, Serialize};
 
@@ -31,6 +36,10 @@ pub struct EvaderMemory {
     pub side: i8,
     /// Circumnavigating the boundary (case 1) until case 2 or 3 applies.
     pub following_wall: bool,
+    /// Random walk: the heading of the current leg (rad).
+    pub walk_heading: f64,
+    /// Random walk: the tick at which the current leg ends (0: no leg yet).
+    pub walk_until: u64,
 }
 
 /// Which of the paper's cases drove this step.
@@ -50,6 +59,8 @@ fn initial_memory(obs: &Observation) -> EvaderMemory {
     EvaderMemory {
         side: if obs.seed & 1 == 0 { 1 } else { -1 },
         following_wall: false,
+        walk_heading: obs.pose.heading,
+        walk_until: 0,
     }
 }
 
@@ -82,6 +93,152 @@ pub fn avoidance_heading(evader: Vec2, pursuers: &[(Vec2, f64)]) -> Option<f64> 
             Some(wrap_angle(best.1))
         }
     }
+}
+
+/// Below this fraction of the wanted speed left by the walls, the evader counts as pinned.
+pub const PINNED: f64 = 0.3;
+
+/// Pinned at a wall: run along the nearest one, away from the nearest pursuer (rule 4);
+/// `fallback` when no wall is known.
+fn along_wall_away(
+    here: Vec2,
+    walls: &[pegsim_geometry::walls::WallLine],
+    pursuers: &[(Vec2, f64)],
+    speed: f64,
+    fallback: Vec2,
+) -> Vec2 {
+    let Some(wall) = walls
+        .iter()
+        .min_by(|a, b| a.distance(here).total_cmp(&b.distance(here)))
+    else {
+        return fallback;
+    };
+    let n = v2(wall.normal);
+    let tangent = Vec2::new(-n.y, n.x);
+    let nearest = pursuers
+        .iter()
+        .min_by(|a, b| (a.0 - here).norm().total_cmp(&(b.0 - here).norm()))
+        .map(|p| p.0)
+        .unwrap_or(here);
+    let t = if tangent.dot(&(here - nearest)) >= 0.0 {
+        tangent
+    } else {
+        -tangent
+    };
+    t * speed
+}
+
+/// The seen pursuers: position and heading.
+fn seen_pursuers(obs: &Observation) -> Vec<(Vec2, f64)> {
+    obs.seen()
+        .filter(|r| r.index >= 1)
+        .map(|r| (v2(r.pose.position()), r.pose.heading))
+        .collect()
+}
+
+/// splitmix64: the random walk's draws, a pure function of the seed and the tick.
+fn mix(mut z: u64) -> u64 {
+    z = z.wrapping_add(0x9e37_79b9_7f4a_7c15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+    z ^ (z >> 31)
+}
+
+/// A uniform draw in [0, 1) from the seed, the tick and a stream number.
+fn uniform(seed: u64, tick: u64, stream: u64) -> f64 {
+    (mix(seed ^ mix(tick.wrapping_mul(4).wrapping_add(stream))) >> 11) as f64 / (1u64 << 53) as f64
+}
+
+/// Shortest and longest leg of the random walk, seconds.
+pub const WALK_LEG_S: (f64, f64) = (1.0, 4.0);
+
+/// Baseline evader: a random walk. Legs of a random heading and a random length (1–4 s) at full
+/// speed; where a wall stops it, a new leg starts, heading away from that wall. The draws are
+/// a pure function of the game's evader seed and the tick: the same seed walks the same walk.
+pub fn random_walk(obs: &Observation, memory: &mut EvaderMemory) -> Vec2 {
+    let params = &obs.params;
+    let speed = params.max_speed;
+    let here = v2(obs.pose.position());
+    let walls = lines_from_beams(obs);
+    let margin = params.radius + 0.05;
+    let mut wanted = unit(memory.walk_heading) * speed;
+    let pinned = bound_velocity(wanted, here, &walls, margin).norm() < PINNED * speed;
+    if obs.tick >= memory.walk_until || pinned {
+        let turn = uniform(obs.seed, obs.tick, 0);
+        memory.walk_heading = match walls
+            .iter()
+            .filter(|w| w.distance(here) < margin + 0.05)
+            .min_by(|a, b| a.distance(here).total_cmp(&b.distance(here)))
+        {
+            // Away from the wall: within ±80° of its inward normal.
+            Some(w) if pinned => angle_of(v2(w.normal)) + (turn - 0.5) * 0.9 * std::f64::consts::PI,
+            _ => turn * std::f64::consts::TAU,
+        };
+        let (lo, hi) = WALK_LEG_S;
+        let leg = lo + (hi - lo) * uniform(obs.seed, obs.tick, 1);
+        memory.walk_until = obs.tick + (leg / params.dt).round().max(1.0) as u64;
+        wanted = unit(memory.walk_heading) * speed;
+    }
+    bound_velocity(wanted, here, &walls, margin)
+}
+
+/// How strongly a seen pursuer pushes the gate-aware evader away, against the gate's pull of 1.
+pub const REPULSION: f64 = 2.0;
+
+/// Baseline evader that knows the gate (the world grants it): head for the part of the gate its
+/// body fits through, pushed away from every pursuer it sees (harder the nearer), sliding
+/// along walls; pinned at a wall, run along it away from the nearest pursuer.
+pub fn gate_aware(obs: &Observation) -> Vec2 {
+    let params = &obs.params;
+    let speed = params.max_speed;
+    let d = params.sensing_range;
+    let here = v2(obs.pose.position());
+    if obs.gate.known != 1 {
+        return unit(obs.pose.heading) * speed;
+    }
+    let (o1, o2) = (v2(obs.gate.o1), v2(obs.gate.o2));
+    let along = o2 - o1;
+    let len = along.norm();
+    if len < 1e-12 {
+        return Vec2::zeros();
+    }
+    let u = along / len;
+    // Room to the left of O1→O2: outward is to the right.
+    let outward = Vec2::new(u.y, -u.x);
+    let fit = (params.radius * 1.5).min(len / 2.0);
+    let target =
+        closest_on_segment(here, o1 + u * fit, o2 - u * fit) + outward * params.radius * 2.0;
+    let pull = target - here;
+    let mut wanted = if pull.norm() > 1e-9 {
+        pull.normalize()
+    } else {
+        outward
+    };
+    let pursuers = seen_pursuers(obs);
+    for (p, _) in &pursuers {
+        let away = here - p;
+        let dist = away.norm();
+        if dist > 1e-9 && dist < d {
+            wanted += away / dist * (REPULSION * (1.0 - dist / d));
+        }
+    }
+    if wanted.norm() < 1e-9 {
+        wanted = pull;
+    }
+    let wanted = wanted.normalize() * speed;
+    let walls = lines_from_beams(obs);
+    let margin = params.radius + 0.05;
+    // The gate line is a wall line for the beams too; near the gate it must not hold the evader
+    // back, so walls are only applied away from the gate's opening.
+    let near_gate = (closest_on_segment(here, o1, o2) - here).norm() < d;
+    if near_gate {
+        return wanted;
+    }
+    let bounded = bound_velocity(wanted, here, &walls, margin);
+    if bounded.norm() > PINNED * speed || pursuers.is_empty() {
+        return bounded;
+    }
+    along_wall_away(here, &walls, &pursuers, speed, bounded)
 }
 
 /// The wanted velocity and the case that chose it.
@@ -139,38 +296,18 @@ pub fn wanted_velocity(obs: &Observation, memory: &mut EvaderMemory) -> (Vec2, C
 
     let walls = lines_from_beams(obs);
     let margin = params.radius + 0.05;
-    let pursuers: Vec<(Vec2, f64)> = obs
-        .seen()
-        .filter(|r| r.index >= 1)
-        .map(|r| (v2(r.pose.position()), r.pose.heading))
-        .collect();
+    let pursuers = seen_pursuers(obs);
     if let Some(heading) = avoidance_heading(here, &pursuers) {
         memory.following_wall = false;
         let wanted = unit(heading) * speed;
         let bounded = bound_velocity(wanted, here, &walls, margin);
-        if bounded.norm() > 0.3 * speed {
+        if bounded.norm() > PINNED * speed {
             return (bounded.normalize() * speed, Case::Avoid);
         }
-        // Pinned at a wall: run along it, away from the nearest pursuer (rule 4).
-        if let Some(wall) = walls
-            .iter()
-            .min_by(|a, b| a.distance(here).total_cmp(&b.distance(here)))
-        {
-            let n = v2(wall.normal);
-            let tangent = Vec2::new(-n.y, n.x);
-            let nearest = pursuers
-                .iter()
-                .min_by(|a, b| (a.0 - here).norm().total_cmp(&(b.0 - here).norm()))
-                .map(|p| p.0)
-                .unwrap_or(here);
-            let t = if tangent.dot(&(here - nearest)) >= 0.0 {
-                tangent
-            } else {
-                -tangent
-            };
-            return (t * speed, Case::Avoid);
-        }
-        return (wanted, Case::Avoid);
+        return (
+            along_wall_away(here, &walls, &pursuers, speed, wanted),
+            Case::Avoid,
+        );
     }
 
     let ahead = obs.beams[0];
@@ -213,7 +350,11 @@ pub fn decide(obs: &Observation) -> WheelCommand {
             initial_memory(obs)
         }
     };
-    let (wanted, _case) = wanted_velocity(obs, &mut memory);
+    let wanted = match EvaderStrategy::from_code(obs.strategy) {
+        EvaderStrategy::Paper => wanted_velocity(obs, &mut memory).0,
+        EvaderStrategy::RandomWalk => random_walk(obs, &mut memory),
+        EvaderStrategy::GateAware => gate_aware(obs),
+    };
     let [left, right] = wheel_speeds(wanted, obs.pose.heading, &obs.params);
     let mut cmd = WheelCommand {
         version: PROTOCOL_VERSION,

@@ -8,22 +8,29 @@
 //!
 //! Modules: [`frame`] (the gate's coordinates), [`estimate`] (the evader's track), [`team`]
 //! (agreeing on phase and roles through the delayed channel), [`sweep`] (the two sweeps),
-//! [`pursuit`] (follower, guard, encloser, capture geometry).
+//! [`pursuit`] (follower, guard, encloser, capture geometry), [`baselines`] and [`voronoi`]
+//! (the baseline strategies the scenario may name instead of the paper's).
+//!
+//! Which strategy a pursuer plays is the observation's `strategy` code (the scenario's
+//! `[pursuers] strategy`, handed out by the world), so that every mode plays the same one.
 
 #![warn(missing_docs)]
 #![forbid(unsafe_code)]
 
+pub mod baselines;
 pub mod estimate;
 pub mod frame;
+mod improved;
 pub mod pursuit;
 pub mod sweep;
 pub mod team;
+pub mod voronoi;
 
 use pegsim_geometry::controller::wheel_speeds;
 use pegsim_geometry::walls::{bound_velocity, lines_from_beams, outside, WallLine};
 use pegsim_geometry::{v2, Vec2};
 use pegsim_interfaces::codec::{decode_block, encode_block};
-use pegsim_interfaces::scenario::SweepKind;
+use pegsim_interfaces::scenario::{PursuerStrategy, SweepKind};
 use pegsim_interfaces::{
     Observation, Phase, Role, TeamMessage, TeamState, WheelCommand, N_PURSUERS, PROTOCOL_VERSION,
 };
@@ -66,6 +73,8 @@ pub struct PursuerMemory {
     pub stage: Stage,
     /// Vertex held or headed for (1 or 2; 0 none).
     pub vertex: u8,
+    /// Greedy baseline: the tick of the last sighting whose point this pursuer reached.
+    pub greedy_reached: Option<u64>,
 }
 
 impl PursuerMemory {
@@ -78,6 +87,7 @@ impl PursuerMemory {
             track: Track::default(),
             stage: Stage::Hold,
             vertex: 0,
+            greedy_reached: None,
         }
     }
 }
@@ -362,6 +372,65 @@ fn capture_velocity(ctx: &Ctx, mem: &PursuerMemory, e: &EvaderEstimate) -> Vec2 
     }
 }
 
+/// The sweep the scenario names, one step.
+fn sweep_velocity(ctx: &Ctx, mem: &mut PursuerMemory) -> Vec2 {
+    let margin = ctx.obs.params.radius + WALL_MARGIN;
+    match SweepKind::from_code(ctx.obs.variant) {
+        SweepKind::Default => lanes_step(&mut mem.lanes, ctx.obs, &mem.walls, &ctx.frame, margin),
+        SweepKind::Paper => zigzag_step(&mut mem.zigzag, ctx.me, ctx.obs, &ctx.team, &ctx.frame),
+    }
+}
+
+/// The paper's strategy (and the improved variant): adopt or propose the team view, then play
+/// the phase and role it gives.
+fn paper_velocity(ctx: &Ctx, mem: &mut PursuerMemory, own: Option<Sighting>) -> Vec2 {
+    let obs = ctx.obs;
+    let me = ctx.me;
+    let before = mem.view.roles[me as usize - 1];
+    update_view(ctx, mem, own);
+    let role = mem.view.roles[me as usize - 1];
+    if role != before {
+        mem.stage = initial_stage(role);
+        mem.vertex = 0;
+    }
+    let estimate = mem
+        .track
+        .estimate(obs.tick, obs.params.dt, obs.params.max_speed);
+    let improved = PursuerStrategy::from_code(obs.strategy) == PursuerStrategy::Improved;
+    match (mem.view.phase, estimate) {
+        (Phase::Sweep, _) | (_, None) => sweep_velocity(ctx, mem),
+        (_, Some(e)) if improved => improved::velocity(ctx, mem, role, &e),
+        (Phase::Pursuit, Some(e)) => pursuit_velocity(ctx, mem, role, &e),
+        (Phase::Capture, Some(e)) => capture_velocity(ctx, mem, &e),
+    }
+}
+
+/// A baseline strategy: no roles; the phase reported is the sweep until the team has seen the
+/// evader, the pursuit after.
+fn baseline_velocity(strategy: PursuerStrategy, ctx: &Ctx, mem: &mut PursuerMemory) -> Vec2 {
+    let obs = ctx.obs;
+    if mem.track.last.is_some() && mem.view.phase == Phase::Sweep {
+        mem.view.phase = Phase::Pursuit;
+        mem.view.detection_tick = obs.tick;
+    }
+    let estimate = mem
+        .track
+        .estimate(obs.tick, obs.params.dt, obs.params.max_speed);
+    match strategy {
+        PursuerStrategy::Voronoi => baselines::voronoi_velocity(obs),
+        PursuerStrategy::GateGuard => {
+            baselines::gate_guard_velocity(obs, &ctx.frame, estimate.as_ref())
+        }
+        _ => {
+            let last_seen = mem.track.last.map(|s| (v2(s.position), s.tick));
+            match baselines::greedy_velocity(obs, last_seen, &mut mem.greedy_reached) {
+                Some(v) => v,
+                None => sweep_velocity(ctx, mem),
+            }
+        }
+    }
+}
+
 /// One control step of pursuer `obs.agent` (1..=3): its command and its team message.
 pub fn decide(obs: &Observation, team_state: &TeamState) -> (WheelCommand, TeamMessage) {
     let me = obs.agent.clamp(1, N_PURSUERS as u8);
@@ -399,26 +468,15 @@ pub fn decide(obs: &Observation, team_state: &TeamState) -> (WheelCommand, TeamM
         mem.track.add(s);
     }
 
-    let before = mem.view.roles[me as usize - 1];
-    update_view(&ctx, &mut mem, own);
-    let role = mem.view.roles[me as usize - 1];
-    if role != before {
-        mem.stage = initial_stage(role);
-        mem.vertex = 0;
-    }
-
     let margin = obs.params.radius + WALL_MARGIN;
-    let estimate = mem
-        .track
-        .estimate(obs.tick, obs.params.dt, obs.params.max_speed);
-    let wanted = match (mem.view.phase, estimate) {
-        (Phase::Sweep, _) | (_, None) => match SweepKind::from_code(obs.variant) {
-            SweepKind::Default => lanes_step(&mut mem.lanes, obs, &mem.walls, &ctx.frame, margin),
-            SweepKind::Paper => zigzag_step(&mut mem.zigzag, me, obs, &ctx.team, &ctx.frame),
-        },
-        (Phase::Pursuit, Some(e)) => pursuit_velocity(&ctx, &mut mem, role, &e),
-        (Phase::Capture, Some(e)) => capture_velocity(&ctx, &mem, &e),
+    let strategy = PursuerStrategy::from_code(obs.strategy);
+    let wanted = match strategy {
+        PursuerStrategy::Paper | PursuerStrategy::Improved => paper_velocity(&ctx, &mut mem, own),
+        PursuerStrategy::Voronoi | PursuerStrategy::GateGuard | PursuerStrategy::Greedy => {
+            baseline_velocity(strategy, &ctx, &mut mem)
+        }
     };
+    let role = mem.view.roles[me as usize - 1];
     let wanted = bound_velocity(wanted, ctx.here, &mem.walls, margin);
     let [left, right] = wheel_speeds(wanted, obs.pose.heading, &obs.params);
 
