@@ -5,7 +5,7 @@ use std::collections::BTreeSet;
 
 use pegsim_e2e::{
     assert_run_gone, assert_same_game, processes, run_json, run_process_alive, sim_json,
-    unique_run_id, ROLES,
+    sim_json_with, unique_run_id, ROLES,
 };
 
 /// `pegsim run` and `pegsim sim` of `seed` agree, and the run cleaned up after itself.
@@ -82,4 +82,41 @@ fn spin_then_block_equals_block() {
     assert_same_game("--wait block vs pegsim sim", &block, &sim_json(seed));
     assert_run_gone(&block_id, "after the --wait block run");
     assert_run_gone(&spin_id, "after the --wait spin-then-block run");
+}
+
+/// A scenario naming non-default strategies (omniscient Voronoi pursuers, whose full
+/// information the world grants, against the gate-aware evader) plays the same game in both
+/// modes: the strategies travel in the scenario, not in the agents' command lines.
+#[test]
+fn baseline_strategies_run_equals_sim() {
+    let dir = std::env::temp_dir().join(unique_run_id("ppr-strategies"));
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    let file = dir.join("baselines.toml");
+    let text = pegsim_interfaces::scenario::PAPER_TOML
+        .replace(
+            "start = \"random\"",
+            "start = \"random\"\nstrategy = \"gate-aware\"",
+        )
+        .replace(
+            "sweep = \"default\"",
+            "sweep = \"default\"\nstrategy = \"voronoi\"",
+        );
+    std::fs::write(&file, text).expect("scenario file");
+    let path = file.to_str().expect("utf-8 path");
+    let seed = 6;
+    let sim = sim_json_with(seed, &["--scenario", path]);
+    let default = sim_json(seed);
+    assert_ne!(
+        sim["trajectory_hash"], default["trajectory_hash"],
+        "the strategies must change the game: {sim}"
+    );
+    let run_id = unique_run_id("ppr-strategies");
+    let run = run_json(seed, &run_id, &["--scenario", path]);
+    assert_same_game(
+        "voronoi vs gate-aware: pegsim run vs pegsim sim",
+        &run,
+        &sim,
+    );
+    assert_run_gone(&run_id, "after the strategies run");
+    let _ = std::fs::remove_dir_all(&dir);
 }

@@ -825,12 +825,22 @@ pub fn parse_one_json(text: &str, what: &str) -> Value {
 /// # Panics
 /// If it fails, takes longer than [`GAME`], or prints anything but one JSON object.
 pub fn sim_json(seed: u64) -> Value {
+    sim_json_with(seed, &[])
+}
+
+/// `pegsim sim --seed <seed> --json <extra_args>` (e.g. `--scenario FILE`).
+///
+/// # Panics
+/// As [`sim_json`].
+pub fn sim_json_with(seed: u64, extra_args: &[&str]) -> Value {
     let dir = log_dir(&format!("sim-{seed}"));
     let mut cmd = Command::new(bin("pegsim"));
     cmd.args(["sim", "--seed", &seed.to_string(), "--json"]);
+    cmd.args(extra_args);
+    let what = format!("pegsim sim --seed {seed} {}", extra_args.join(" "));
     let mut child = ChildGuard::spawn("sim", cmd, &dir);
-    child.expect_success(GAME, &format!("pegsim sim --seed {seed}"));
-    let v = parse_one_json(&child.stdout(), &format!("pegsim sim --seed {seed}"));
+    child.expect_success(GAME, &what);
+    let v = parse_one_json(&child.stdout(), &what);
     drop(child);
     let _ = fs::remove_dir_all(&dir);
     v

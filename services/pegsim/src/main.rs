@@ -9,7 +9,7 @@ use clap::{Parser, Subcommand, ValueEnum};
 use pegsim::batch::BatchSummary;
 use pegsim::export::{export, ExportFormat};
 use pegsim::inproc::{header, simulate};
-use pegsim_interfaces::scenario::{Scenario, ScenarioError};
+use pegsim_interfaces::scenario::{EvaderStrategy, PursuerStrategy, Scenario, ScenarioError};
 use pegsim_world::recording::{read_file, Recorder};
 
 #[derive(Parser, Debug)]
@@ -36,6 +36,8 @@ enum Command {
         /// Override the scenario's sweep.
         #[arg(long, value_enum)]
         sweep: Option<SweepArg>,
+        #[command(flatten)]
+        strategies: StrategyArgs,
         /// Write the recording to this file (refused if it exists).
         #[arg(long)]
         record: Option<PathBuf>,
@@ -133,6 +135,28 @@ enum Command {
     },
 }
 
+/// `--pursuers NAME` / `--evader NAME`: override the scenario's strategies.
+#[derive(clap::Args, Debug, Clone, Copy, Default)]
+struct StrategyArgs {
+    /// Override the pursuers' strategy: paper, improved, voronoi, gate-guard, greedy.
+    #[arg(long, value_name = "NAME")]
+    pursuers: Option<PursuerStrategy>,
+    /// Override the evader's strategy: paper, random-walk, gate-aware.
+    #[arg(long, value_name = "NAME")]
+    evader: Option<EvaderStrategy>,
+}
+
+impl StrategyArgs {
+    fn apply(self, scenario: &mut Scenario) {
+        if let Some(p) = self.pursuers {
+            scenario.set_pursuer_strategy(p);
+        }
+        if let Some(e) = self.evader {
+            scenario.set_evader_strategy(e);
+        }
+    }
+}
+
 #[derive(ValueEnum, Clone, Copy, Debug, PartialEq)]
 enum SweepArg {
     Default,
@@ -178,6 +202,8 @@ struct BatchArgs {
     /// Sweep(s) to play (default: the scenario's).
     #[arg(long, value_enum)]
     sweep: Option<BatchSweepArg>,
+    #[command(flatten)]
+    strategies: StrategyArgs,
     /// Directory for batch.json, games.jsonl, games.csv, summary.json.
     #[arg(long)]
     out: Option<PathBuf>,
@@ -235,10 +261,12 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             scenario,
             seed,
             sweep,
+            strategies,
             record,
             json,
         } => {
-            let scenario = load_scenario(&scenario, sweep)?;
+            let mut scenario = load_scenario(&scenario, sweep)?;
+            strategies.apply(&mut scenario);
             let summary = match record {
                 Some(path) => {
                     let mut recorder = Recorder::create(&path, &header(&scenario, seed))
@@ -409,7 +437,8 @@ fn batch(args: BatchArgs) -> anyhow::Result<()> {
         }
         return print_batch(&summary, json);
     }
-    let scenario = load_scenario(&args.scenario, None)?;
+    let mut scenario = load_scenario(&args.scenario, None)?;
+    args.strategies.apply(&mut scenario);
     let sweeps = match args.sweep {
         None => vec![scenario.sweep],
         Some(BatchSweepArg::Default) => vec![SweepKind::Default],

@@ -402,6 +402,42 @@ struct Cli {
 }
 
 #[test]
+fn a_tiny_baselines_study_has_every_pairing_in_its_table_and_plot() {
+    let common = common(vec![SweepKind::Paper]);
+    let report = study::baselines::study(2, &common).unwrap();
+    let tables = assert_complete_tables("baselines", &report.markdown);
+    // paper, improved, greedy with the one sweep; voronoi and gate-guard: 5 × 3 evaders.
+    assert_eq!(tables, vec![15]);
+    let svg = report.file("baselines.svg").unwrap();
+    assert_well_formed_svg("baselines.svg", svg);
+    for name in ["gate-guard", "voronoi", "improved", "greedy"] {
+        assert!(svg.contains(name), "{name} not in the plot");
+    }
+    let csv = report.file("baselines.csv").unwrap();
+    assert_eq!(csv.lines().count(), 1 + 15);
+    assert!(csv.contains("\npaper,paper,gate-aware,2,"), "{csv}");
+    // Each pairing plays exactly the games of the batch with the same strategies and seed.
+    let p = study::baselines::Pairing {
+        pursuers: pegsim_interfaces::scenario::PursuerStrategy::GateGuard,
+        sweep: None,
+        evader: pegsim_interfaces::scenario::EvaderStrategy::RandomWalk,
+    };
+    let played: Vec<_> = (0..2)
+        .map(|i| pegsim::inproc::simulate(p.scenario(), game_seed(11, i), &mut ()).unwrap())
+        .collect();
+    let pairings = report.json["pairings"].as_array().unwrap();
+    let row = pairings
+        .iter()
+        .find(|r| r["pursuers"] == "gate-guard" && r["evader"] == "random-walk")
+        .unwrap();
+    assert_eq!(row["figures"]["runs"], 2);
+    for outcome in ["captured", "escaped", "timeout"] {
+        let n = played.iter().filter(|g| g.outcome == outcome).count() as u64;
+        assert_eq!(row["figures"][outcome].as_u64(), Some(n), "{outcome}");
+    }
+}
+
+#[test]
 fn the_command_line_takes_flags_after_the_study() {
     let cli = Cli::try_parse_from([
         "study",
@@ -439,4 +475,11 @@ fn the_command_line_takes_flags_after_the_study() {
     assert!(Cli::try_parse_from(["study", "map", "--cells", "0x3"]).is_err());
     assert!(Cli::try_parse_from(["study", "table1", "--runs", "0"]).is_err());
     assert!(Cli::try_parse_from(["study", "table1"]).is_ok());
+    assert!(matches!(
+        Cli::try_parse_from(["study", "baselines", "--runs", "5"])
+            .unwrap()
+            .args
+            .what,
+        StudyWhat::Baselines
+    ));
 }

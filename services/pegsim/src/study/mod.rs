@@ -8,12 +8,14 @@
 //! - [`map`]: capture probability over the evader's start position (fixed starts on a grid);
 //! - [`params`]: capture rate and interception time against D, gate width and room size;
 //! - [`rooms`]: random convex rooms from a seeded generator;
-//! - [`counter`]: counterexamples to the sufficient condition.
+//! - [`counter`]: counterexamples to the sufficient condition;
+//! - [`baselines`]: every pursuer strategy against every evader strategy.
 //!
 //! Games are seeded from `--seed` through [`crate::batch::game_seed`], so every figure is
 //! reproducible; where a study is "N seeds of one scenario" it runs [`crate::batch::run`], and
 //! `pegsim batch` with the same scenario, seed and runs plays exactly the same games.
 
+pub mod baselines;
 pub mod counter;
 pub mod map;
 pub mod params;
@@ -41,7 +43,7 @@ pub struct StudyArgs {
     #[command(subcommand)]
     pub what: StudyWhat,
     /// Games per configuration (default: the study's own — table1 1000 per sweep, map 1 per
-    /// cell and heading, params 100 per value, rooms 25 per room).
+    /// cell and heading, params 100 per value, rooms 25 per room, baselines 200 per pairing).
     #[arg(long, global = true, value_parser = clap::value_parser!(u64).range(1..))]
     pub runs: Option<u64>,
     /// Base seed; game i of a configuration plays `batch::game_seed(seed, i)`.
@@ -56,7 +58,7 @@ pub struct StudyArgs {
     /// Print the study's figures as one JSON object instead of the Markdown table.
     #[arg(long, global = true)]
     pub json: bool,
-    /// Sweep(s) played by map, params and rooms (table1 always plays both).
+    /// Sweep(s) played by map, params, rooms and baselines (table1 always plays both).
     #[arg(long, global = true, value_enum, default_value_t = SweepChoice::Both)]
     pub sweep: SweepChoice,
 }
@@ -90,6 +92,9 @@ pub enum StudyWhat {
         #[arg(long, default_value_t = 20, value_parser = clap::value_parser!(u32).range(1..=10_000))]
         rooms: u32,
     },
+    /// Every pursuer strategy (paper, improved, voronoi, gate-guard, greedy) against every
+    /// evader (paper, random-walk, gate-aware) on the paper scenario.
+    Baselines,
 }
 
 /// Sweeps to play.
@@ -256,6 +261,9 @@ pub fn run(args: StudyArgs) -> anyhow::Result<()> {
             &params::ParamsConfig::defaults(which, args.runs.unwrap_or(params::DEFAULT_RUNS)),
             &common,
         )?,
+        StudyWhat::Baselines => {
+            baselines::study(args.runs.unwrap_or(baselines::DEFAULT_RUNS), &common)?
+        }
         StudyWhat::Rooms { rooms } => rooms::study(
             &rooms::RoomsConfig {
                 rooms,
@@ -451,6 +459,31 @@ impl Figures {
             not_held_captured: count(&|g| not_held(g) && g.outcome == "captured"),
         }
     }
+
+    /// CSV cells of the outcome counts and the capture rate, in the order of
+    /// [`Figures::OUTCOME_COLUMNS`].
+    pub fn outcome_cells(&self) -> Vec<String> {
+        vec![
+            self.runs.to_string(),
+            self.captured.to_string(),
+            self.escaped.to_string(),
+            self.timeout.to_string(),
+            csv_opt(self.capture_rate),
+            csv_opt(self.capture_rate_ci95.map(|c| c[0])),
+            csv_opt(self.capture_rate_ci95.map(|c| c[1])),
+        ]
+    }
+
+    /// The CSV columns of [`Figures::outcome_cells`].
+    pub const OUTCOME_COLUMNS: [&'static str; 7] = [
+        "games",
+        "captured",
+        "escaped",
+        "timeout",
+        "capture_rate",
+        "ci95_lo",
+        "ci95_hi",
+    ];
 
     /// "97.0 % [95.8, 97.9]".
     pub fn rate_cell(&self) -> String {
