@@ -5,7 +5,8 @@
 #
 # Environment: SEED (default 1), JOBS (default: all cores), and the sizes TABLE1_RUNS (1000 games
 # per sweep), MAP_CELLS (13x11), MAP_HEADINGS (4), MAP_RUNS (1), PARAMS_RUNS (100), ROOMS (20),
-# ROOMS_RUNS (25). With the defaults it plays about 10,000 games: a few minutes on two cores.
+# ROOMS_RUNS (25), BASELINES_RUNS (200 per pairing). With the defaults it plays about 15,000
+# games: several minutes on two cores.
 set -euo pipefail
 
 cd "$(dirname "$0")/.."
@@ -30,6 +31,7 @@ run "$PEGSIM" study map --cells "${MAP_CELLS:-13x11}" --headings "${MAP_HEADINGS
     --runs "${MAP_RUNS:-1}" --seed "$SEED" --out "$OUT" "${JOBS_FLAG[@]}"
 run "$PEGSIM" study params --which all --runs "${PARAMS_RUNS:-100}" --seed "$SEED" --out "$OUT" "${JOBS_FLAG[@]}"
 run "$PEGSIM" study rooms --rooms "${ROOMS:-20}" --runs "${ROOMS_RUNS:-25}" --seed "$SEED" --out "$OUT" "${JOBS_FLAG[@]}"
+run "$PEGSIM" study baselines --runs "${BASELINES_RUNS:-200}" --seed "$SEED" --out "$OUT" "${JOBS_FLAG[@]}"
 
 # Illustrations: every counterexample found, and two games of the table1 batch (seed 1) that show
 # where the strategy loses: game 827 of the default sweep (the evader slips past the lanes unseen
@@ -54,6 +56,6 @@ if [[ "$SEED" == 1 ]]; then
     plot_game paper-timeout --sweep paper --seed 13175171516544324150
 fi
 
-echo "tables: $OUT/table1.md $OUT/map.md $OUT/params.md $OUT/rooms.md" >&2
+echo "tables: $OUT/table1.md $OUT/map.md $OUT/params.md $OUT/rooms.md $OUT/baselines.md" >&2
 n=$(find "$OUT/counterexamples" -name '*.toml' 2>/dev/null | wc -l)
 echo "counterexamples to the sufficient condition: $n (under $OUT/counterexamples/)" >&2
