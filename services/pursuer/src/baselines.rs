@@ -140,6 +140,7 @@ mod tests {
     fn voronoi_pursuer_heads_for_the_shared_edge_midpoint() {
         // Room 4 × 4; evader (1, 2); P1 (3, 2) — the edge on x = 2 is cut below by P2's
         // bisector y = 1.2 (P2 at (1, 0.4)) and runs to the wall y = 4: midpoint (2, 2.6).
+        // P3 at (3.9, 0.1): its bisector 2.9x − 1.9y = 5.11 passes below that edge.
         let mut obs = Observation {
             agent: 1,
             pose: Pose {
@@ -151,7 +152,7 @@ mod tests {
             ..Observation::default()
         };
         params(&mut obs);
-        obs.robots = [seen(0, 1.0, 2.0), seen(2, 1.0, 0.4), seen(3, 3.9, 3.9)];
+        obs.robots = [seen(0, 1.0, 2.0), seen(2, 1.0, 0.4), seen(3, 3.9, 0.1)];
         let v = voronoi_velocity(&obs);
         let want = (Vec2::new(2.0, 2.6) - Vec2::new(3.0, 2.0)).normalize() * 0.5;
         assert!((v - want).norm() < 1e-12, "{v} vs {want}");
