@@ -23,11 +23,12 @@ pub use agent_to_world::WheelCommand;
 pub use common::{AgentId, Outcome, Phase, Pose, Role};
 pub use team::{TeamMessage, TeamState};
 pub use truth::GroundTruth;
-pub use world_to_agent::{GateKnowledge, Observation, RobotParams, SeenRobot};
+pub use world_to_agent::{GateKnowledge, Observation, RobotParams, RoomKnowledge, SeenRobot};
 
 /// Version of the wire protocol; every message carries it and a receiver refuses a mismatch.
-/// (2: benchmark stamps and the sensor frame size in the messages.)
-pub const PROTOCOL_VERSION: u32 = 2;
+/// (2: benchmark stamps and the sensor frame size in the messages; 3: the strategy code and
+/// the room's polygon for full-information strategies in the observation.)
+pub const PROTOCOL_VERSION: u32 = 3;
 /// Number of pursuers in the game (the paper's three).
 pub const N_PURSUERS: usize = 3;
 /// Number of robots: the evader and the pursuers.

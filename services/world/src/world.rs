@@ -8,8 +8,8 @@
 use pegsim_geometry::{v2, wrap_angle, Vec2};
 use pegsim_interfaces::scenario::{EvaderStart, Scenario};
 use pegsim_interfaces::{
-    AgentId, GateKnowledge, GroundTruth, Observation, Outcome, Phase, Pose, Role, WheelCommand,
-    MEMORY_BYTES, N_PURSUERS, N_ROBOTS, PROTOCOL_VERSION,
+    AgentId, GateKnowledge, GroundTruth, Observation, Outcome, Phase, Pose, Role, RoomKnowledge,
+    WheelCommand, MEMORY_BYTES, N_PURSUERS, N_ROBOTS, PROTOCOL_VERSION,
 };
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -18,7 +18,7 @@ use serde::{Deserialize, Serialize};
 use crate::arena::Arena;
 use crate::hash::TrajectoryHash;
 use crate::kinematics::{arc_point, integrate, path_length};
-use crate::sensing::{distance, gate_knowledge, position, sense};
+use crate::sensing::{distance, gate_knowledge, position, reveal_robots, sense};
 use pegsim_interfaces::truth::MAX_TRUTH_VERTICES;
 
 /// Bisection steps when cutting a step short at a wall (2^-40 of a step).
@@ -275,21 +275,42 @@ impl World {
         } else {
             0
         };
-        obs.reserved = 0;
+        obs.strategy = 0;
         obs.tick = self.tick;
         obs.time = self.time();
         obs.seed = agent_seed(self.seed, me);
         obs.params = params;
         obs.wheels = self.wheels[me];
         obs.reserved2 = [0; 7];
-        obs.gate = if pursuer {
-            gate_knowledge(&self.arena, self.scenario.theta1, self.scenario.theta2)
-        } else {
-            GateKnowledge::default()
-        };
+        obs.gate = GateKnowledge::default();
+        obs.room = RoomKnowledge::default();
         obs.memory = self.memories[me];
+        // Stamped by the link that sends it, if any (benchmarks); never read by the game.
+        obs.sensor_bytes = 0;
+        obs.sent_ns = 0;
         // Pose, robots in view, beams and the gate in view.
         sense(&self.arena, &self.poses, me, params.sensing_range, obs);
+        let gate = || gate_knowledge(&self.arena, self.scenario.theta1, self.scenario.theta2);
+        // The strategies the scenario names, and the full information some of them are granted:
+        // only the world knows the truth, so only it can hand it out.
+        match agent {
+            AgentId::Pursuer(_) => {
+                let strategy = self.scenario.pursuer_strategy;
+                obs.gate = gate();
+                obs.strategy = strategy.code();
+                if strategy.omniscient() {
+                    reveal_robots(&self.poses, me, obs);
+                    obs.room = RoomKnowledge::of(&self.scenario.vertices);
+                }
+            }
+            AgentId::Evader => {
+                let strategy = self.scenario.evader_strategy;
+                obs.strategy = strategy.code();
+                if strategy.knows_gate() {
+                    obs.gate = gate();
+                }
+            }
+        }
     }
 
     /// Ground truth of the current tick (wheels: those applied over the last step).
