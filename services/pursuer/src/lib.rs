@@ -377,7 +377,7 @@ fn sweep_velocity(ctx: &Ctx, mem: &mut PursuerMemory) -> Vec2 {
     let margin = ctx.obs.params.radius + WALL_MARGIN;
     match SweepKind::from_code(ctx.obs.variant) {
         SweepKind::Default => lanes_step(&mut mem.lanes, ctx.obs, &mem.walls, &ctx.frame, margin),
-        SweepKind::Paper => zigzag_step(&mut mem.zigzag, ctx.me, ctx.obs, &ctx.team, &ctx.frame),
+        SweepKind::Paper => zigzag_step(&mut mem.zigzag, ctx.me, ctx.obs, ctx.team, &ctx.frame),
     }
 }
 
