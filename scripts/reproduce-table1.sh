@@ -36,8 +36,7 @@ run "$PEGSIM" study baselines --runs "${BASELINES_RUNS:-200}" --seed "$SEED" --o
 
 # Illustrations: every counterexample found, and two games of the table1 batch (seed 1) that show
 # where the strategy loses: game 827 of the default sweep (the evader slips past the lanes unseen
-# and escapes) and game 348 of the paper sweep (a cornered evader the pursuers never enclose:
-# timeout).
+# and escapes) and game 503 of the paper sweep (the same, passing just outside D of a pursuer).
 ILL="$OUT/illustrations"
 mkdir -p "$ILL"
 plot_game() { # NAME SIM-ARGS...
@@ -54,7 +53,7 @@ for f in "$OUT"/counterexamples/*.toml; do
 done
 if [[ "$SEED" == 1 ]]; then
     plot_game default-unseen-escape --sweep default --seed 15667910195802753779
-    plot_game paper-timeout --sweep paper --seed 13175171516544324150
+    plot_game paper-unseen-escape --sweep paper --seed 14494543592376242072
 fi
 
 echo "tables: $OUT/table1.md $OUT/map.md $OUT/params.md $OUT/rooms.md $OUT/degraded.md $OUT/baselines.md" >&2
