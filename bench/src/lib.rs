@@ -63,6 +63,8 @@
 //! recorded exchanges, divided by the number of samples.
 
 #![warn(missing_docs)]
+// Benchmarks measure and plot; nothing here feeds a game, so std math (log scales) is fine.
+#![allow(clippy::disallowed_methods)]
 
 pub mod cli;
 pub mod game;

@@ -19,7 +19,7 @@ pub fn wheel_speeds(wanted: Vec2, heading: f64, params: &RobotParams) -> [f64; 2
     let error = wrap_angle(angle_of(wanted) - heading);
     let omega_max = 2.0 * params.max_speed / params.axle;
     let omega = (HEADING_GAIN * error).clamp(-omega_max, omega_max);
-    let v = speed * error.cos().max(0.0);
+    let v = speed * pegsim_math::cos(error).max(0.0);
     let right = v + omega * params.axle / 2.0;
     let left = v - omega * params.axle / 2.0;
     let peak = left.abs().max(right.abs());

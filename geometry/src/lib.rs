@@ -29,7 +29,7 @@ pub fn arr(v: Vec2) -> [f64; 2] {
 
 /// Wrap an angle to (-π, π].
 pub fn wrap_angle(a: f64) -> f64 {
-    let mut a = a % std::f64::consts::TAU;
+    let mut a = pegsim_math::rem(a, std::f64::consts::TAU);
     if a <= -std::f64::consts::PI {
         a += std::f64::consts::TAU;
     } else if a > std::f64::consts::PI {
@@ -40,12 +40,13 @@ pub fn wrap_angle(a: f64) -> f64 {
 
 /// Unit vector at angle `a`.
 pub fn unit(a: f64) -> Vec2 {
-    Vec2::new(a.cos(), a.sin())
+    let (s, c) = pegsim_math::sin_cos(a);
+    Vec2::new(c, s)
 }
 
 /// Angle of a vector (atan2).
 pub fn angle_of(v: Vec2) -> f64 {
-    v.y.atan2(v.x)
+    pegsim_math::atan2(v.y, v.x)
 }
 
 /// 2-D cross product (z of the 3-D one).
@@ -94,7 +95,7 @@ pub fn beam_directions(heading: f64) -> [Vec2; pegsim_interfaces::N_BEAMS] {
             unit(std::f64::consts::TAU * i as f64 / pegsim_interfaces::N_BEAMS as f64)
         })
     });
-    let (s, c) = heading.sin_cos();
+    let (s, c) = pegsim_math::sin_cos(heading);
     ring.map(|u| Vec2::new(c * u.x - s * u.y, s * u.x + c * u.y))
 }
 

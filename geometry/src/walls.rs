@@ -152,8 +152,8 @@ mod tests {
         let mut beams = [NO_HIT; N_BEAMS];
         for (i, b) in beams.iter_mut().enumerate() {
             let a = std::f64::consts::TAU * i as f64 / N_BEAMS as f64;
-            if a.sin() < -0.5 {
-                *b = 0.5 / -a.sin();
+            if pegsim_math::sin(a) < -0.5 {
+                *b = 0.5 / -pegsim_math::sin(a);
             }
         }
         let lines = lines_from_beams(&obs_at(1.0, 0.5, 0.0, beams));

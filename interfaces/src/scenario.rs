@@ -449,7 +449,7 @@ fn positive(field: &str, value: f64) -> Result<f64, ScenarioError> {
 
 /// Angle of `v` measured from `axis`, in [0, 2π).
 fn angle_from(axis: [f64; 2], v: [f64; 2]) -> f64 {
-    let a = cross(axis, v).atan2(dot(axis, v));
+    let a = pegsim_math::atan2(cross(axis, v), dot(axis, v));
     if a < 0.0 {
         a + std::f64::consts::TAU
     } else {
@@ -645,7 +645,7 @@ pub fn pursuer_starts(gate: [[f64; 2]; 2], theta1: f64, theta2: f64, radius: f64
     let len = norm(along);
     let axis = [along[0] / len, along[1] / len];
     let inward = [-axis[1], axis[0]];
-    let axis_angle = axis[1].atan2(axis[0]);
+    let axis_angle = pegsim_math::atan2(axis[1], axis[0]);
     let mut starts = [[0.0; 3]; 3];
     for (k, start) in starts.iter_mut().enumerate() {
         let f = (2.0 * (k + 1) as f64 - 1.0) / 6.0;
@@ -653,7 +653,7 @@ pub fn pursuer_starts(gate: [[f64; 2]; 2], theta1: f64, theta2: f64, radius: f64
         *start = [
             gate[0][0] + along[0] * f + inward[0] * radius,
             gate[0][1] + along[1] * f + inward[1] * radius,
-            heading.sin().atan2(heading.cos()),
+            pegsim_math::atan2(pegsim_math::sin(heading), pegsim_math::cos(heading)),
         ];
     }
     starts

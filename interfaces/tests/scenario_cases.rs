@@ -10,6 +10,9 @@
 //! line is the `# expect:` comment itself; so the fragment is looked for in the message with the
 //! quoted source lines removed, and in the `from_toml` message (which carries no file path).
 
+// Expected values and test inputs: std math is fine here; the game itself uses pegsim-math.
+#![allow(clippy::disallowed_methods)]
+
 use std::f64::consts::{FRAC_PI_2, PI};
 use std::path::{Path, PathBuf};
 

@@ -16,6 +16,9 @@
 //! The last pose drawn is the last recorded one (tick `end − 1`): a frame holds the state at its
 //! tick, and the pose the game ended at is not recorded. It is at most one step (a few mm) away.
 
+// Drawing only: nothing here feeds a game, so std math is fine (see clippy.toml).
+#![allow(clippy::disallowed_methods)]
+
 use std::fmt::Write as _;
 
 use pegsim_interfaces::scenario::{Scenario, ScenarioError};

@@ -7,6 +7,9 @@
 //! it before the timeout. A sample of grid points is then played for real, with a motionless
 //! evader standing there, to check that equivalence.
 
+// Expected values and test inputs: std math is fine here; the game itself uses pegsim-math.
+#![allow(clippy::disallowed_methods)]
+
 use pegsim_coordinator::Coordinator;
 use pegsim_interfaces::scenario::{FixedStart, Scenario, StartSpec};
 use pegsim_interfaces::{

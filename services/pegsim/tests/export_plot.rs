@@ -1,5 +1,7 @@
 //! `pegsim export` (CSV, JSON lines) and `pegsim plot` (SVG) on real games played in process.
 
+// Expected values and test inputs: std math is fine here; the game itself uses pegsim-math.
+#![allow(clippy::disallowed_methods)]
 #![allow(clippy::unwrap_used)]
 
 use pegsim::export::{export, ExportFormat};

@@ -2,6 +2,8 @@
 //! room generator is deterministic and its rooms validate; a counterexample file replays its
 //! game. No figure copied from the paper is asserted anywhere here.
 
+// Expected values and test inputs: std math is fine here; the game itself uses pegsim-math.
+#![allow(clippy::disallowed_methods)]
 #![allow(clippy::unwrap_used)]
 
 use std::path::PathBuf;

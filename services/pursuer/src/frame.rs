@@ -43,7 +43,7 @@ impl GateFrame {
             n: Vec2::new(-u.y, u.x),
             theta1: gate.theta1,
             theta2: gate.theta2,
-            axis_angle: u.y.atan2(u.x),
+            axis_angle: pegsim_math::atan2(u.y, u.x),
         }
     }
 

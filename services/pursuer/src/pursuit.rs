@@ -157,7 +157,7 @@ mod tests {
     fn est(x: f64, y: f64, vx: f64, vy: f64) -> EvaderEstimate {
         EvaderEstimate {
             position: Vec2::new(x, y),
-            heading: vy.atan2(vx),
+            heading: pegsim_math::atan2(vy, vx),
             velocity: Vec2::new(vx, vy),
             age: 0,
         }

@@ -176,11 +176,12 @@ pub fn beta(k: u32, d: f64, delta: f64) -> f64 {
     if k <= 1 {
         let h1 = d;
         std::f64::consts::PI
-            - ((d + lambda) / h1).atan()
+            - pegsim_math::atan((d + lambda) / h1)
             - (std::f64::consts::FRAC_PI_2 - delta / 6.0)
     } else {
-        let hk = (d / (delta / 6.0).tan() + (k as f64 - 1.0) * (d + lambda)) * (delta / 3.0).tan();
-        std::f64::consts::PI - ((d + lambda) / hk).atan()
+        let hk = (d / pegsim_math::tan(delta / 6.0) + (k as f64 - 1.0) * (d + lambda))
+            * pegsim_math::tan(delta / 3.0);
+        std::f64::consts::PI - pegsim_math::atan((d + lambda) / hk)
     }
 }
 
@@ -253,7 +254,7 @@ mod tests {
         // Δ = π/2, D = 1, λ = 0.5: π − atan(1.5) − (π/2 − π/12).
         let b = beta(1, 1.0, std::f64::consts::FRAC_PI_2);
         let expect = std::f64::consts::PI
-            - 1.5f64.atan()
+            - pegsim_math::atan(1.5)
             - (std::f64::consts::FRAC_PI_2 - std::f64::consts::PI / 12.0);
         assert!((b - expect).abs() < 1e-12);
     }

@@ -25,13 +25,13 @@ pub fn arc_point(pose: Pose, left: f64, right: f64, axle: f64, dt: f64, s: f64) 
     let sinc = if half.abs() < 1e-4 {
         1.0 - half * half / 6.0
     } else {
-        half.sin() / half
+        pegsim_math::sin(half) / half
     };
     let chord = v * t * sinc;
-    let direction = pose.heading + half;
+    let (sin_dir, cos_dir) = pegsim_math::sin_cos(pose.heading + half);
     Pose {
-        x: pose.x + chord * direction.cos(),
-        y: pose.y + chord * direction.sin(),
+        x: pose.x + chord * cos_dir,
+        y: pose.y + chord * sin_dir,
         heading: wrap_angle(pose.heading + omega * t),
     }
 }
@@ -61,11 +61,13 @@ mod tests {
             let v = (r + l) / 2.0;
             let w = (r - l) / axle;
             let radius = v / w;
-            let (cx, cy) = (x - radius * h.sin(), y + radius * h.cos());
+            let (sh, ch) = pegsim_math::sin_cos(h);
+            let (cx, cy) = (x - radius * sh, y + radius * ch);
             let a = w * dt;
             let (dx, dy) = (x - cx, y - cy);
-            let ex = cx + dx * a.cos() - dy * a.sin();
-            let ey = cy + dx * a.sin() + dy * a.cos();
+            let (sa, ca) = pegsim_math::sin_cos(a);
+            let ex = cx + dx * ca - dy * sa;
+            let ey = cy + dx * sa + dy * ca;
             prop_assert!((end.x - ex).abs() < 1e-9 && (end.y - ey).abs() < 1e-9);
             prop_assert!((wrap_angle(end.heading - (h + a))).abs() < 1e-9);
         }
@@ -82,7 +84,8 @@ mod tests {
             for _ in 0..n {
                 let v = (r + l) / 2.0;
                 let w = (r - l) / axle;
-                p = Pose { x: p.x + v * dt * p.heading.cos(), y: p.y + v * dt * p.heading.sin(), heading: p.heading + w * dt };
+                let (s, c) = pegsim_math::sin_cos(p.heading);
+                p = Pose { x: p.x + v * dt * c, y: p.y + v * dt * s, heading: p.heading + w * dt };
             }
             prop_assert!((p.x - exact.x).abs() < 1e-3 && (p.y - exact.y).abs() < 1e-3);
         }

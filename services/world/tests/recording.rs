@@ -1,6 +1,9 @@
 //! Recording file format: round trip, torn-tail recovery, damage detection, no overwrite, and
 //! no panic on arbitrary bytes.
 
+// Expected values and test inputs: std math is fine here; the game itself uses pegsim-math.
+#![allow(clippy::disallowed_methods)]
+
 use std::path::{Path, PathBuf};
 
 use pegsim_interfaces::{codec, N_PURSUERS, N_ROBOTS};

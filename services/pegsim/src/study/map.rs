@@ -70,7 +70,7 @@ pub fn grid(scenario: &Scenario, cells: (u32, u32)) -> Vec<Cell> {
             let clearance = min_wall_distance(&scenario.vertices, centre);
             let near = starts
                 .iter()
-                .map(|s| (s[0] - centre[0]).hypot(s[1] - centre[1]))
+                .map(|s| pegsim_math::hypot(s[0] - centre[0], s[1] - centre[1]))
                 .fold(f64::INFINITY, f64::min);
             let skipped = if clearance < r {
                 Some(format!(

@@ -79,7 +79,7 @@ impl Param {
             Param::Sensing => file.robots.sensing_range = v,
             Param::Gate => {
                 let [o1, o2] = base.gate;
-                let len = (o2[0] - o1[0]).hypot(o2[1] - o1[1]);
+                let len = pegsim_math::hypot(o2[0] - o1[0], o2[1] - o1[1]);
                 let axis = [(o2[0] - o1[0]) / len, (o2[1] - o1[1]) / len];
                 file.environment.gate = [o1, [o1[0] + axis[0] * v, o1[1] + axis[1] * v]];
             }

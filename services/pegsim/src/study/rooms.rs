@@ -120,7 +120,7 @@ pub fn polygon_area(v: &[[f64; 2]]) -> f64 {
 }
 
 fn dist(a: [f64; 2], b: [f64; 2]) -> f64 {
-    (b[0] - a[0]).hypot(b[1] - a[1])
+    pegsim_math::hypot(b[0] - a[0], b[1] - a[1])
 }
 
 /// One draw: a candidate room file (not yet validated).
@@ -132,12 +132,13 @@ fn draw(rng: &mut SplitMix, index_name: &str) -> Option<pegsim_interfaces::scena
         .map(|_| rng.range(0.0, std::f64::consts::TAU))
         .collect();
     angles.sort_by(f64::total_cmp);
-    let (c, s) = (rotation.cos(), rotation.sin());
+    let (s, c) = pegsim_math::sin_cos(rotation);
     let points: Vec<[f64; 2]> = angles
         .iter()
         .map(|a| {
             let r = rng.range(0.75, 1.0);
-            let (x, y) = (aspect * r * a.cos(), r * a.sin());
+            let (sin_a, cos_a) = pegsim_math::sin_cos(*a);
+            let (x, y) = (aspect * r * cos_a, r * sin_a);
             [c * x - s * y, s * x + c * y]
         })
         .collect();

@@ -3,6 +3,9 @@
 //! every element is a line of text, every text is escaped, every number is finite (a value that
 //! is not is drawn nowhere).
 
+// Drawing only: nothing here feeds a game, so std math is fine (see clippy.toml).
+#![allow(clippy::disallowed_methods)]
+
 use std::fmt::Write as _;
 
 /// Series colours, in order: blue, orange, green, purple, brown.
