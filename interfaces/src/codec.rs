@@ -11,12 +11,26 @@ use serde::Serialize;
 /// Why encoding or decoding failed.
 #[derive(Debug, thiserror::Error)]
 pub enum CodecError {
-    /// The value could not be encoded.
+    /// The value could not be encoded (bincode's error is the source).
     #[error("encode failed: {0}")]
-    Encode(String),
-    /// The bytes are not a valid encoding of the expected type.
+    Encode(#[source] bincode::error::EncodeError),
+    /// The bytes are not a valid encoding of the expected type (bincode's error is the source).
     #[error("decode failed: {0}")]
-    Decode(String),
+    Decode(#[source] bincode::error::DecodeError),
+    /// A whole value was decoded, but bytes are left after it.
+    #[error("decode failed: {0} trailing bytes after the value")]
+    TrailingBytes(usize),
+    /// A fixed-size block shorter than its two-byte length prefix.
+    #[error("decode failed: block of {0} B is shorter than its length prefix")]
+    ShortBlock(usize),
+    /// A block whose length prefix points past its end.
+    #[error("decode failed: length prefix {len} exceeds the block of {capacity} B")]
+    LengthPastBlock {
+        /// The length the prefix claims.
+        len: usize,
+        /// Bytes after the prefix.
+        capacity: usize,
+    },
     /// The encoding does not fit in the fixed-size block.
     #[error("encoded size {size} B does not fit in a block of {capacity} B")]
     TooLarge {
@@ -33,18 +47,15 @@ fn config() -> bincode::config::Configuration {
 
 /// Encode a value into bytes.
 pub fn encode<T: Serialize>(value: &T) -> Result<Vec<u8>, CodecError> {
-    bincode::serde::encode_to_vec(value, config()).map_err(|e| CodecError::Encode(e.to_string()))
+    bincode::serde::encode_to_vec(value, config()).map_err(CodecError::Encode)
 }
 
 /// Decode a value from bytes; trailing bytes are an error.
 pub fn decode<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, CodecError> {
-    let (value, used) = bincode::serde::decode_from_slice(bytes, config())
-        .map_err(|e| CodecError::Decode(e.to_string()))?;
+    let (value, used) =
+        bincode::serde::decode_from_slice(bytes, config()).map_err(CodecError::Decode)?;
     if used != bytes.len() {
-        return Err(CodecError::Decode(format!(
-            "{} trailing bytes after the value",
-            bytes.len() - used
-        )));
+        return Err(CodecError::TrailingBytes(bytes.len() - used));
     }
     Ok(value)
 }
@@ -78,7 +89,7 @@ fn encode_block_or_garbage<T: Serialize>(value: &T, block: &mut [u8]) -> Result<
     let len = match bincode::serde::encode_into_slice(value, &mut *body, config()) {
         Ok(len) => len,
         Err(bincode::error::EncodeError::UnexpectedEnd) => return Err(too_large(value)),
-        Err(e) => return Err(CodecError::Encode(e.to_string())),
+        Err(e) => return Err(CodecError::Encode(e)),
     };
     if len > u16::MAX as usize {
         return Err(CodecError::TooLarge {
@@ -94,17 +105,16 @@ fn encode_block_or_garbage<T: Serialize>(value: &T, block: &mut [u8]) -> Result<
 /// Decode a block written by [`encode_block`]; `Ok(None)` for an empty block.
 pub fn decode_block<T: DeserializeOwned>(block: &[u8]) -> Result<Option<T>, CodecError> {
     if block.len() < 2 {
-        return Err(CodecError::Decode(
-            "block shorter than its length prefix".into(),
-        ));
+        return Err(CodecError::ShortBlock(block.len()));
     }
     let len = u16::from_le_bytes([block[0], block[1]]) as usize;
     if len == 0 {
         return Ok(None);
     }
-    let body = block
-        .get(2..2 + len)
-        .ok_or_else(|| CodecError::Decode(format!("length prefix {len} exceeds the block")))?;
+    let body = block.get(2..2 + len).ok_or(CodecError::LengthPastBlock {
+        len,
+        capacity: block.len() - 2,
+    })?;
     decode(body).map(Some)
 }
 
@@ -186,7 +196,28 @@ mod tests {
     fn garbage_is_an_error_not_a_panic() {
         let mut block = [0xffu8; 32];
         block[0] = 200; // length beyond the block
-        assert!(decode_block::<Sample>(&block).is_err());
-        assert!(decode::<Sample>(&[1, 2, 3]).is_err());
+        assert!(matches!(
+            decode_block::<Sample>(&block),
+            Err(CodecError::LengthPastBlock {
+                len: 0xff_c8,
+                capacity: 30
+            })
+        ));
+        assert!(matches!(
+            decode_block::<Sample>(&[1]),
+            Err(CodecError::ShortBlock(1))
+        ));
+        let err = decode::<Sample>(&[1, 2, 3]).expect_err("too short for a Sample");
+        assert!(matches!(err, CodecError::Decode(_)), "{err}");
+        assert!(
+            std::error::Error::source(&err).is_some(),
+            "bincode's error is kept as the source"
+        );
+        let mut long = encode(&7u32).expect("encode");
+        long.extend([0, 0]);
+        assert!(matches!(
+            decode::<u32>(&long),
+            Err(CodecError::TrailingBytes(2))
+        ));
     }
 }

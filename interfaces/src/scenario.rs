@@ -394,12 +394,15 @@ pub struct Scenario {
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum ScenarioError {
     /// The file could not be read.
-    #[error("cannot read scenario file {path}: {reason}")]
+    #[error("cannot read scenario file {path}: {source}")]
     Io {
         /// The path.
         path: String,
+        /// What kind of failure (not found, permission denied, a directory…).
+        kind: std::io::ErrorKind,
         /// The OS error.
-        reason: String,
+        #[source]
+        source: SharedIoError,
     },
     /// Not valid TOML, or a key or type the schema does not have.
     #[error("scenario is not valid: {0}")]
@@ -412,6 +415,31 @@ pub enum ScenarioError {
         /// Why.
         reason: String,
     },
+}
+
+/// An `io::Error` that can be cloned and compared, so that [`ScenarioError`] stays `Clone` and
+/// `PartialEq` while keeping the operating system's error as its source. Two are equal when
+/// they are the same error or have the same kind and message.
+#[derive(Debug, Clone)]
+pub struct SharedIoError(pub std::sync::Arc<std::io::Error>);
+
+impl std::fmt::Display for SharedIoError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        self.0.fmt(f)
+    }
+}
+
+impl std::error::Error for SharedIoError {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        Some(&*self.0)
+    }
+}
+
+impl PartialEq for SharedIoError {
+    fn eq(&self, other: &SharedIoError) -> bool {
+        std::sync::Arc::ptr_eq(&self.0, &other.0)
+            || (self.0.kind() == other.0.kind() && self.0.to_string() == other.0.to_string())
+    }
 }
 
 fn invalid(field: &str, reason: impl Into<String>) -> ScenarioError {
@@ -474,7 +502,8 @@ impl Scenario {
     pub fn load(path: &std::path::Path) -> Result<Scenario, ScenarioError> {
         let text = std::fs::read_to_string(path).map_err(|e| ScenarioError::Io {
             path: path.display().to_string(),
-            reason: e.to_string(),
+            kind: e.kind(),
+            source: SharedIoError(std::sync::Arc::new(e)),
         })?;
         Scenario::from_toml(&text).map_err(|e| match e {
             ScenarioError::Parse(m) => ScenarioError::Parse(format!("{}: {m}", path.display())),

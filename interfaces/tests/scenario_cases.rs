@@ -504,10 +504,16 @@ fn missing_file_is_an_io_error_naming_the_path() {
     match &error {
         ScenarioError::Io {
             path: named,
-            reason,
+            kind,
+            source,
         } => {
             assert_eq!(named, &path.display().to_string());
-            assert!(!reason.is_empty());
+            assert_eq!(*kind, std::io::ErrorKind::NotFound);
+            assert!(!source.to_string().is_empty());
+            assert!(
+                std::error::Error::source(&error).is_some(),
+                "the OS error is kept as the source"
+            );
         }
         other => panic!("expected ScenarioError::Io, got {other:?}"),
     }

@@ -450,7 +450,16 @@ pub fn decide_into(obs: &Observation, team: &Team, cmd: &mut WheelCommand, msg: 
     let me = obs.agent.clamp(1, N_PURSUERS as u8);
     let d = obs.params.sensing_range;
     let mut mem = match decode_block::<PursuerMemory>(&obs.memory) {
-        Ok(Some(m)) => m,
+        Ok(Some(m)) if m.vertex <= team::MAX_VERTEX => m,
+        Ok(Some(m)) => {
+            tracing::warn!(
+                tick = obs.tick,
+                pursuer = me,
+                vertex = m.vertex,
+                "pursuer memory names a triangle vertex that does not exist; starting afresh"
+            );
+            PursuerMemory::new(me, d)
+        }
         Ok(None) => PursuerMemory::new(me, d),
         Err(e) => {
             tracing::warn!(tick = obs.tick, pursuer = me, error = %e, "pursuer memory unreadable; starting afresh");

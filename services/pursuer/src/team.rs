@@ -20,6 +20,11 @@ use crate::sweep::ZigZagShared;
 /// Most wall lines a pursuer keeps and shares.
 pub const MAX_WALLS: usize = 10;
 
+/// Highest triangle vertex a pursuer can hold or head for (Algorithm 4.3 has two; 0 is none).
+/// A decoded memory block or team payload naming a higher one is damaged and is refused, not
+/// used as an index.
+pub const MAX_VERTEX: u8 = 2;
+
 /// Sub-stage of the encloser and the guard (Algorithm 4.3 and the guard's last vertex).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 pub enum Stage {
@@ -137,6 +142,11 @@ impl Team {
                 continue;
             }
             match decode_block::<TeamPayload>(&msg.payload) {
+                Ok(Some(payload)) if payload.vertex > MAX_VERTEX => tracing::warn!(
+                    from = msg.from,
+                    vertex = payload.vertex,
+                    "team payload names a triangle vertex that does not exist; skipped"
+                ),
                 Ok(Some(payload)) => team.mates.push(Mate {
                     id: msg.from,
                     position: v2(msg.pose.position()),

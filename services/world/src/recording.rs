@@ -75,12 +75,25 @@ const WORD_BYTES: usize = 4;
 #[derive(Debug, thiserror::Error)]
 pub enum RecordingError {
     /// The operating system refused a read, write, create or flush.
-    #[error("recording {path}: I/O error: {reason}")]
+    #[error("recording {path}: I/O error: {source}")]
     Io {
         /// The file.
         path: String,
+        /// What kind of failure (not found, permission denied, disk full…), for callers that
+        /// decide on it.
+        kind: std::io::ErrorKind,
         /// What the operating system said.
-        reason: String,
+        #[source]
+        source: std::io::Error,
+    },
+    /// An earlier write failed part-way, so the file may end in a partial frame; the recorder
+    /// refuses to append after it (a reader would stop at the torn frame anyway).
+    #[error("recording {path}: an earlier write failed; refusing to append after {frames} frames")]
+    AfterFailedWrite {
+        /// The file.
+        path: String,
+        /// Whole frames written before the failure.
+        frames: u64,
     },
     /// The file already exists; a recorder never overwrites a recording.
     #[error("recording {path} already exists; refusing to overwrite it")]
@@ -127,10 +140,11 @@ pub enum RecordingError {
     },
 }
 
-fn io_error(path: &str, error: &std::io::Error) -> RecordingError {
+fn io_error(path: &str, error: std::io::Error) -> RecordingError {
     RecordingError::Io {
         path: path.to_owned(),
-        reason: error.to_string(),
+        kind: error.kind(),
+        source: error,
     }
 }
 
@@ -196,7 +210,7 @@ impl<W: std::io::Write> Recorder<W> {
         bytes.extend_from_slice(&len.to_le_bytes());
         bytes.extend_from_slice(&body);
         bytes.extend_from_slice(&crc32fast::hash(&body).to_le_bytes());
-        writer.write_all(&bytes).map_err(|e| io_error(&path, &e))?;
+        writer.write_all(&bytes).map_err(|e| io_error(&path, e))?;
         Ok(Recorder {
             writer,
             path,
@@ -213,12 +227,9 @@ impl<W: std::io::Write> Recorder<W> {
     /// because the reader would refuse such a frame. Nothing is written in that case.
     pub fn write_frame(&mut self, frame: &Frame) -> Result<(), RecordingError> {
         if self.failed {
-            return Err(RecordingError::Io {
+            return Err(RecordingError::AfterFailedWrite {
                 path: self.path.clone(),
-                reason: format!(
-                    "an earlier write failed; refusing to append after {} frames",
-                    self.frames
-                ),
+                frames: self.frames,
             });
         }
         let expected = self.frames;
@@ -251,7 +262,7 @@ impl<W: std::io::Write> Recorder<W> {
         record.extend_from_slice(&crc32fast::hash(&payload).to_le_bytes());
         if let Err(e) = self.writer.write_all(&record) {
             self.failed = true;
-            return Err(io_error(&self.path, &e));
+            return Err(io_error(&self.path, e));
         }
         self.offset += record.len() as u64;
         self.frames += 1;
@@ -263,7 +274,7 @@ impl<W: std::io::Write> Recorder<W> {
         if let Err(e) = self.writer.flush() {
             // A generic writer may have written part of its buffer: treat it like a failed write.
             self.failed = true;
-            return Err(io_error(&self.path, &e));
+            return Err(io_error(&self.path, e));
         }
         Ok(())
     }
@@ -302,7 +313,7 @@ impl Recorder<std::io::BufWriter<std::fs::File>> {
                         path: label.clone(),
                     }
                 } else {
-                    io_error(&label, &e)
+                    io_error(&label, e)
                 }
             })?;
         let started = Recorder::with_label(std::io::BufWriter::new(file), header, label)
@@ -325,17 +336,17 @@ impl Recorder<std::io::BufWriter<std::fs::File>> {
         let end = match recording.torn {
             Some(t) => t.offset,
             None => std::fs::metadata(path)
-                .map_err(|e| io_error(&label, &e))?
+                .map_err(|e| io_error(&label, e))?
                 .len(),
         };
         let file = std::fs::OpenOptions::new()
             .write(true)
             .open(path)
-            .map_err(|e| io_error(&label, &e))?;
-        file.set_len(end).map_err(|e| io_error(&label, &e))?;
+            .map_err(|e| io_error(&label, e))?;
+        file.set_len(end).map_err(|e| io_error(&label, e))?;
         let mut file = file;
         std::io::Seek::seek(&mut file, std::io::SeekFrom::Start(end))
-            .map_err(|e| io_error(&label, &e))?;
+            .map_err(|e| io_error(&label, e))?;
         let recorder = Recorder {
             writer: std::io::BufWriter::new(file),
             path: label,
@@ -367,7 +378,7 @@ pub fn read_bytes(bytes: &[u8]) -> Result<Recording, RecordingError> {
 /// returns take about as much anyway.
 pub fn read_file(path: &std::path::Path) -> Result<Recording, RecordingError> {
     let label = path.display().to_string();
-    let bytes = std::fs::read(path).map_err(|e| io_error(&label, &e))?;
+    let bytes = std::fs::read(path).map_err(|e| io_error(&label, e))?;
     parse(&bytes, &label)
 }
 

@@ -397,7 +397,7 @@ fn recorder_stops_after_a_failed_write_leaving_a_torn_tail() {
     // Even if the disk recovers, nothing is appended after the partial frame.
     assert!(matches!(
         recorder.write_frame(&frame(1)),
-        Err(RecordingError::Io { .. })
+        Err(RecordingError::AfterFailedWrite { frames: 1, .. })
     ));
     let written = recorder.into_inner().expect("flush").written;
     let recording = read_bytes(&written).expect("torn, not an error");
@@ -442,7 +442,18 @@ fn create_refuses_to_overwrite() {
 fn missing_file_is_an_io_error_naming_it() {
     let file = TempPath::new("missing");
     let err = read_file(file.path()).expect_err("missing");
-    assert!(matches!(err, RecordingError::Io { .. }), "{err}");
+    assert!(
+        matches!(
+            err,
+            RecordingError::Io {
+                kind: std::io::ErrorKind::NotFound,
+                ..
+            }
+        ),
+        "{err}"
+    );
+    let cause = std::error::Error::source(&err).expect("the OS error is kept as the source");
+    assert!(cause.downcast_ref::<std::io::Error>().is_some(), "{cause}");
     assert!(
         err.to_string().contains(&file.path().display().to_string()),
         "{err}"
