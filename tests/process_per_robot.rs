@@ -23,6 +23,16 @@ fn run_equals_sim(seed: u64) {
         "seed {seed}: the run's transport: {run}"
     );
     assert_eq!(run["run_id"], run_id.as_str(), "seed {seed}: run id: {run}");
+    // The JSON users see has the committed example's shape: the same keys at every level.
+    let example = pegsim_e2e::parse_one_json(
+        include_str!("../docs/examples/run-report.json"),
+        "the committed run report",
+    );
+    assert_eq!(
+        pegsim_e2e::key_paths(&run),
+        pegsim_e2e::key_paths(&example),
+        "seed {seed}: pegsim run --json and docs/examples/run-report.json differ in shape"
+    );
 
     let procs = processes(&run);
     assert_eq!(procs.len(), 6, "seed {seed}: six processes: {procs:?}");

@@ -1237,3 +1237,32 @@ impl TruthMonitor {
         )
     }
 }
+
+/// Every key path of a JSON value (`latency.hops.tick.count`; array elements as `[]`), to
+/// compare the shape of two reports whose numbers differ.
+pub fn key_paths(value: &Value) -> BTreeSet<String> {
+    fn walk(v: &Value, at: String, out: &mut BTreeSet<String>) {
+        match v {
+            Value::Object(map) => {
+                for (k, child) in map {
+                    let path = if at.is_empty() {
+                        k.clone()
+                    } else {
+                        format!("{at}.{k}")
+                    };
+                    out.insert(path.clone());
+                    walk(child, path, out);
+                }
+            }
+            Value::Array(items) => {
+                for child in items {
+                    walk(child, format!("{at}[]"), out);
+                }
+            }
+            _ => {}
+        }
+    }
+    let mut out = BTreeSet::new();
+    walk(value, String::new(), &mut out);
+    out
+}

@@ -11,11 +11,26 @@ use serde::Serialize;
 use pegsim_interfaces::N_ROBOTS;
 use pegsim_world::Frame;
 
+use crate::config::{Kill, Restart, RunConfig, UsageError, MAX_BACKOFF_MS};
 use crate::inproc::simulate;
-use crate::launcher::{self, Fault, Kill, ProcessInfo, RunConfig};
+use crate::launcher::{self, LaunchError};
+use crate::report::{Fault, ProcessInfo};
+use crate::signals;
+use pegsim_interfaces::names::ProcessRole;
+use pegsim_interfaces::AgentId;
 
-/// The processes a drill can kill.
-pub const TARGETS: [&str; 4] = ["world", "coordinator", "pursuer", "evader"];
+/// The kinds of process a drill can kill (a pursuer is drawn among the three).
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Target {
+    /// The world.
+    World,
+    /// The coordinator.
+    Coordinator,
+    /// One of the pursuers.
+    Pursuer,
+    /// The evader.
+    Evader,
+}
 
 /// `pegsim chaos` flags.
 #[derive(clap::Args, Debug, Clone)]
@@ -32,10 +47,11 @@ pub struct ChaosArgs {
     /// Comma-separated kinds of process to kill: world, coordinator, pursuer, evader.
     #[arg(
         long,
+        value_enum,
         default_value = "world,coordinator,pursuer,evader",
         value_delimiter = ','
     )]
-    pub targets: Vec<String>,
+    pub targets: Vec<Target>,
     /// Loss policy: pause or stall.
     #[arg(long, default_value = "pause")]
     pub policy: pegsim_transport::LossPolicy,
@@ -177,15 +193,15 @@ fn median_p99_max(mut v: Vec<f64>) -> [Option<f64>; 3] {
     ]
 }
 
-/// Plan `n` kills for a game of `ticks` ticks from `rng`.
-pub fn plan_kills(rng: &mut ChaCha8Rng, targets: &[String], n: u32, ticks: u64) -> Vec<Kill> {
+/// Plan `n` kills for a game of `ticks` ticks from `rng` (`targets` not empty).
+pub fn plan_kills(rng: &mut ChaCha8Rng, targets: &[Target], n: u32, ticks: u64) -> Vec<Kill> {
     let mut kills: Vec<Kill> = (0..n)
         .map(|_| {
-            let kind = &targets[rng.random_range(0..targets.len())];
-            let role = if kind == "pursuer" {
-                format!("pursuer{}", rng.random_range(1..=3))
-            } else {
-                kind.clone()
+            let role = match targets[rng.random_range(0..targets.len())] {
+                Target::World => ProcessRole::World,
+                Target::Coordinator => ProcessRole::Coordinator,
+                Target::Pursuer => ProcessRole::Agent(AgentId::Pursuer(rng.random_range(1..=3))),
+                Target::Evader => ProcessRole::Agent(AgentId::Evader),
             };
             Kill {
                 role,
@@ -197,14 +213,18 @@ pub fn plan_kills(rng: &mut ChaCha8Rng, targets: &[String], n: u32, ticks: u64) 
     kills
 }
 
-/// Run the drill.
+/// Run the drill. SIGINT/SIGTERM end it at once, in a game or between games, with every
+/// process of the game in play stopped: the error is [`LaunchError::Terminated`].
 pub fn run(args: ChaosArgs) -> anyhow::Result<()> {
-    for t in &args.targets {
-        if !TARGETS.contains(&t.as_str()) {
-            anyhow::bail!("unknown target {t:?}; targets are {}", TARGETS.join(", "));
-        }
+    let usage = |m: String| anyhow::Error::new(UsageError(m));
+    if args.targets.is_empty() {
+        return Err(usage("--targets needs at least one kind of process".into()));
     }
-    let scenario = Scenario::resolve(&args.scenario)?;
+    let deadline = pegsim_world::limits::check_deadline_ms(args.deadline_ms).map_err(usage)?;
+    let backoff =
+        pegsim_world::limits::check_ms("--backoff-ms", args.backoff_ms, 0, MAX_BACKOFF_MS)
+            .map_err(usage)?;
+    let scenario = Scenario::resolve(&args.scenario).map_err(|e| usage(e.to_string()))?;
     if let Some(dir) = &args.record_dir {
         std::fs::create_dir_all(dir)
             .map_err(|e| anyhow::anyhow!("cannot create {}: {e}", dir.display()))?;
@@ -212,6 +232,9 @@ pub fn run(args: ChaosArgs) -> anyhow::Result<()> {
     let mut games = Vec::new();
     let mut world_waits = Vec::new();
     for index in 0..args.runs {
+        if let Some(sig) = signals::requested() {
+            return Err(LaunchError::Terminated(sig).into());
+        }
         let seed = crate::batch::game_seed(args.seed, index as u64);
         let mut reference_frames: Vec<Frame> = Vec::new();
         let reference = simulate(scenario.clone(), seed, &mut reference_frames)?;
@@ -232,24 +255,21 @@ pub fn run(args: ChaosArgs) -> anyhow::Result<()> {
         let planned = plan_kills(&mut rng, &args.targets, args.kills, reference.ticks);
         let run_id = format!("chaos{}-{index}", std::process::id());
         let cfg = RunConfig {
-            run_id: run_id.clone(),
-            scenario: args.scenario.clone(),
-            seed,
-            sweep: None,
             record: record.clone(),
-            deadline_ms: args.deadline_ms,
-            wait: "block".into(),
-            realtime: false,
-            speed: 1.0,
+            deadline,
             limit: std::time::Duration::from_secs(300),
-            policy: args.policy.to_string(),
-            restart: true,
-            restart_limit: args.kills + 1,
-            backoff: std::time::Duration::from_millis(args.backoff_ms),
+            policy: args.policy,
+            restart: Restart::Always {
+                limit: args.kills + 1,
+                backoff,
+            },
             kills: planned.clone(),
-            child_args: Vec::new(),
+            ..RunConfig::new(run_id.clone(), &args.scenario, seed)
         };
         let report = launcher::supervise(&cfg);
+        if let Err(LaunchError::Terminated(sig)) = report {
+            return Err(LaunchError::Terminated(sig).into());
+        }
         let prefix = format!("pegsim/{run_id}/");
         let node_prefix = format!("pegsim-{run_id}-");
         let mut leftovers: Vec<String> = pegsim_transport::service_names()
@@ -266,17 +286,15 @@ pub fn run(args: ChaosArgs) -> anyhow::Result<()> {
             .map(|p| RecordingVerdict::check(p, &reference_frames));
         let game = match report {
             Ok(r) => {
-                if let Some(list) = r.summary["missed_deadlines"].as_array() {
-                    world_waits.extend(list.iter().filter_map(|m| m["waited_ms"].as_f64()));
-                }
-                let hash = r.summary["trajectory_hash"].as_str().map(str::to_string);
+                world_waits.extend(r.world.missed_deadlines.iter().map(|m| m.waited_ms));
+                let hash = Some(r.world.game.trajectory_hash.clone());
                 ChaosGame {
                     index,
                     seed,
                     planned,
                     processes: r.processes,
                     faults: r.faults,
-                    outcome: r.summary["outcome"].as_str().unwrap_or("?").to_string(),
+                    outcome: r.world.game.outcome.clone(),
                     equal_to_fault_free: hash.as_deref()
                         == Some(reference.trajectory_hash.as_str()),
                     trajectory_hash: hash,

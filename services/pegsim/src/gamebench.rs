@@ -180,40 +180,24 @@ pub fn process_game(
     index: usize,
 ) -> anyhow::Result<GameRun> {
     let cfg = RunConfig {
-        run_id: format!("{}-g{index}", launcher::fresh_run_id()),
-        scenario: scenario.to_string(),
-        seed,
-        sweep: None,
-        record: None,
-        deadline_ms: 5000,
-        wait: wait.to_string(),
-        realtime: false,
-        speed: 1.0,
+        wait,
         limit: std::time::Duration::from_secs(600),
-        policy: "pause".into(),
-        restart: false,
-        restart_limit: 0,
-        backoff: std::time::Duration::ZERO,
-        kills: Vec::new(),
-        child_args: vec![
-            "--transport".into(),
-            transport.to_string(),
-            "--sensor-bytes".into(),
-            sensor_bytes.to_string(),
-        ],
+        transport: transport.to_string().parse().map_err(anyhow::Error::msg)?,
+        sensor_bytes,
+        ..RunConfig::new(
+            format!("{}-g{index}", launcher::fresh_run_id()),
+            scenario,
+            seed,
+        )
     };
     let cpu_before = children_cpu_ns();
     let (summary, _) = launcher::run(&cfg)?;
     let cpu = children_cpu_ns().saturating_sub(cpu_before);
-    let latency: LatencyReport = serde_json::from_value(summary["latency"].clone())
-        .map_err(|e| anyhow::anyhow!("the world's latency report: {e}"))?;
-    let ticks = summary["ticks"].as_u64().unwrap_or(0);
+    let latency: LatencyReport = summary.world.latency;
+    let ticks = summary.world.game.ticks;
     Ok(GameRun {
         seed,
-        trajectory_hash: summary["trajectory_hash"]
-            .as_str()
-            .unwrap_or_default()
-            .to_string(),
+        trajectory_hash: summary.world.game.trajectory_hash,
         ticks,
         rusage_cpu_ns_per_tick: (ticks > 0).then(|| cpu as f64 / ticks as f64),
         latency,

@@ -9,7 +9,12 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-use serde::Serialize;
+use pegsim_interfaces::names::ProcessRole;
+
+pub use crate::config::{Kill, Restart, RunConfig};
+use crate::report::parse_world_report;
+pub use crate::report::{Fault, ProcessInfo, RecordingCheck, RunReport};
+use crate::signals;
 
 /// Why a run failed.
 #[derive(Debug, thiserror::Error)]
@@ -23,78 +28,36 @@ pub enum LaunchError {
         dir: String,
     },
     /// A child could not be started.
-    #[error("cannot start {role}: {reason}")]
+    #[error("cannot start {role}: {source}")]
     Spawn {
         /// Its role.
-        role: String,
+        role: ProcessRole,
         /// Why.
-        reason: String,
+        #[source]
+        source: std::io::Error,
     },
+    /// The supervisor could not watch the run's ground truth.
+    #[error("the supervisor cannot follow the run: {0}")]
+    Monitor(#[source] pegsim_transport::TransportError),
     /// A child failed.
     #[error("{role} (pid {pid}) {status}; stderr above says why")]
     Child {
         /// Its role.
-        role: String,
+        role: ProcessRole,
         /// Its pid.
         pid: u32,
         /// How it ended.
         status: String,
     },
-    /// The world printed no summary.
+    /// The world printed no summary, or not one this build reads.
     #[error("the world's summary could not be read: {0}")]
     Summary(String),
-    /// SIGINT or SIGTERM to the launcher.
-    #[error("terminated by a signal; every process of the run was stopped")]
-    Terminated,
+    /// SIGINT or SIGTERM (the number) to the launcher.
+    #[error("terminated by signal {0}; every process of the run was stopped")]
+    Terminated(i32),
     /// The run took longer than its limit.
     #[error("the run did not finish within {0:?}")]
     Timeout(Duration),
-}
-
-/// A child process of the run.
-#[derive(Debug, Clone, Serialize)]
-pub struct ProcessInfo {
-    /// `world`, `coordinator`, `pursuer1`…, `evader`.
-    pub role: String,
-    /// Its pid.
-    pub pid: u32,
-}
-
-/// What `pegsim run` was asked.
-#[derive(Debug, Clone)]
-pub struct RunConfig {
-    /// Run id.
-    pub run_id: String,
-    /// `paper` or a file.
-    pub scenario: String,
-    /// Seed.
-    pub seed: u64,
-    /// Sweep override.
-    pub sweep: Option<String>,
-    /// Recording path.
-    pub record: Option<PathBuf>,
-    /// Per-tick deadline, ms.
-    pub deadline_ms: u64,
-    /// Wait strategy, as the children take it.
-    pub wait: String,
-    /// Pace to the wall clock.
-    pub realtime: bool,
-    /// Pace speed-up.
-    pub speed: f64,
-    /// Give up after this long.
-    pub limit: Duration,
-    /// Loss policy of every process: `pause` or `stall`.
-    pub policy: String,
-    /// Restart processes that die.
-    pub restart: bool,
-    /// Most restarts per role.
-    pub restart_limit: u32,
-    /// Wait before a restart.
-    pub backoff: Duration,
-    /// Planned kills (fault injection).
-    pub kills: Vec<Kill>,
-    /// More flags for every process (`--transport uds`, `--sensor-bytes N`).
-    pub child_args: Vec<String>,
 }
 
 /// A fresh run id: `r<pid>-<ms since the epoch, base 36>`.
@@ -139,8 +102,8 @@ pub fn binary(name: &str) -> Result<PathBuf, LaunchError> {
 
 /// The children of a run; whatever is still running is killed on drop.
 pub struct Children {
-    /// (role, child).
-    pub procs: Vec<(String, Child)>,
+    /// (role, child), in [`ProcessRole::ALL`]'s order.
+    pub procs: Vec<(ProcessRole, Child)>,
 }
 
 impl Children {
@@ -149,7 +112,7 @@ impl Children {
         self.procs
             .iter()
             .map(|(role, c)| ProcessInfo {
-                role: role.clone(),
+                role: *role,
                 pid: c.id(),
             })
             .collect()
@@ -195,147 +158,39 @@ impl Drop for Children {
     }
 }
 
-/// A planned fault: SIGKILL the process of `role` once the game reaches `tick`.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
-pub struct Kill {
-    /// `world`, `coordinator`, `pursuer1`..`pursuer3` or `evader`.
-    pub role: String,
-    /// The tick at (or just after) which to kill it.
-    pub tick: u64,
-}
-
-/// What happened to one process that died during a run.
-#[derive(Debug, Clone, Serialize)]
-pub struct Fault {
-    /// Its role.
-    pub role: String,
-    /// The pid that died.
-    pub pid: u32,
-    /// The signal that ended it (9 for SIGKILL), if a signal did.
-    pub signal: Option<i32>,
-    /// Its exit code, if it exited.
-    pub code: Option<i32>,
-    /// The game tick when the supervisor noticed (from ground truth).
-    pub tick: Option<u64>,
-    /// From the kill (when the supervisor sent it) to the supervisor noticing, ms.
-    pub detection_ms: Option<f64>,
-    /// The pid of its replacement.
-    pub restarted_pid: Option<u32>,
-    /// The game tick when its replacement was started.
-    pub restart_tick: Option<u64>,
-    /// From noticing to the game's clock moving again, ms.
-    pub recovery_ms: Option<f64>,
-    /// For a world: the recording as the dead world left it, read before the restart.
-    pub recording: Option<RecordingCheck>,
-}
-
-/// A recording read back after its world died: it must read up to its last whole frame.
-#[derive(Debug, Clone, Serialize)]
-pub struct RecordingCheck {
-    /// Whole frames in it.
-    pub frames: u64,
-    /// The tick of the last whole frame.
-    pub last_tick: Option<u64>,
-    /// Bytes of a partial frame at the end (a kill mid-write), dropped on resume.
-    pub torn_bytes: u64,
-    /// Why it could not be read, if it could not: a damaged frame, a bad header.
-    pub error: Option<String>,
-}
-
-impl RecordingCheck {
-    /// Read the recording at `path`.
-    pub fn of(path: &Path) -> RecordingCheck {
-        match pegsim_world::recording::read_file(path) {
-            Ok(r) => RecordingCheck {
-                frames: r.frames.len() as u64,
-                last_tick: r.frames.last().map(|f| f.tick),
-                torn_bytes: r.torn.map_or(0, |t| t.dropped_bytes),
-                error: None,
-            },
-            Err(e) => RecordingCheck {
-                frames: 0,
-                last_tick: None,
-                torn_bytes: 0,
-                error: Some(e.to_string()),
-            },
-        }
-    }
-}
-
 /// How a child is (re)started.
 struct Recipe {
-    role: String,
+    role: ProcessRole,
     program: PathBuf,
     args: Vec<String>,
 }
 
+fn program(role: ProcessRole) -> &'static str {
+    match role {
+        ProcessRole::World => "pegsim-world",
+        ProcessRole::Coordinator => "pegsim-coordinator",
+        ProcessRole::Agent(pegsim_interfaces::AgentId::Evader) => "pegsim-evader",
+        ProcessRole::Agent(pegsim_interfaces::AgentId::Pursuer(_)) => "pegsim-pursuer",
+    }
+}
+
 fn recipes(cfg: &RunConfig, record: Option<&Path>) -> Result<Vec<Recipe>, LaunchError> {
-    let common = vec![
-        "--run-id".to_string(),
-        cfg.run_id.clone(),
-        "--wait".to_string(),
-        cfg.wait.clone(),
-        "--policy".to_string(),
-        cfg.policy.clone(),
-    ]
-    .into_iter()
-    .chain(cfg.child_args.iter().cloned())
-    .collect::<Vec<_>>();
-    let deadline = cfg.deadline_ms.to_string();
-    let mut world = common.clone();
-    world.extend([
-        "--scenario".into(),
-        cfg.scenario.clone(),
-        "--seed".into(),
-        cfg.seed.to_string(),
-    ]);
-    world.extend(["--deadline-ms".into(), deadline.clone()]);
-    if let Some(s) = &cfg.sweep {
-        world.extend(["--sweep".into(), s.clone()]);
-    }
-    if let Some(r) = record {
-        world.extend(["--record".into(), r.display().to_string()]);
-    }
-    if cfg.realtime {
-        world.extend(["--realtime".into(), "--speed".into(), cfg.speed.to_string()]);
-    }
-    let mut coordinator = common.clone();
-    coordinator.extend(["--deadline-ms".into(), deadline]);
-    let mut list = vec![
-        Recipe {
-            role: "world".into(),
-            program: binary("pegsim-world")?,
-            args: world,
-        },
-        Recipe {
-            role: "coordinator".into(),
-            program: binary("pegsim-coordinator")?,
-            args: coordinator,
-        },
-    ];
-    let mut agent = common.clone();
-    agent.extend(["--deadline-ms".into(), cfg.deadline_ms.to_string()]);
-    for id in 1..=3 {
-        let mut args = agent.clone();
-        args.extend(["--id".into(), id.to_string()]);
-        list.push(Recipe {
-            role: format!("pursuer{id}"),
-            program: binary("pegsim-pursuer")?,
-            args,
-        });
-    }
-    list.push(Recipe {
-        role: "evader".into(),
-        program: binary("pegsim-evader")?,
-        args: agent,
-    });
-    Ok(list)
+    ProcessRole::ALL
+        .into_iter()
+        .map(|role| {
+            Ok(Recipe {
+                role,
+                program: binary(program(role))?,
+                args: cfg.child_args(role, record),
+            })
+        })
+        .collect()
 }
 
 fn start(recipe: &Recipe, resume: bool) -> Result<Child, LaunchError> {
     let mut cmd = Command::new(&recipe.program);
     cmd.args(&recipe.args).stdin(Stdio::null());
-    if recipe.role == "world" {
+    if recipe.role == ProcessRole::World {
         cmd.stdout(Stdio::piped());
         if resume {
             cmd.arg("--resume");
@@ -343,9 +198,9 @@ fn start(recipe: &Recipe, resume: bool) -> Result<Child, LaunchError> {
     } else {
         cmd.stdout(Stdio::null());
     }
-    cmd.spawn().map_err(|e| LaunchError::Spawn {
-        role: recipe.role.clone(),
-        reason: e.to_string(),
+    cmd.spawn().map_err(|source| LaunchError::Spawn {
+        role: recipe.role,
+        source,
     })
 }
 
@@ -371,33 +226,46 @@ pub fn spawn(cfg: &RunConfig) -> Result<Children, LaunchError> {
     Ok(children)
 }
 
-/// What a supervised run returns.
-pub struct RunReport {
-    /// The world's summary with `processes`, `run_id` and `faults` added.
-    pub summary: serde_json::Value,
-    /// The processes as first started.
-    pub processes: Vec<ProcessInfo>,
-    /// Every process death during the game.
-    pub faults: Vec<Fault>,
+/// How long children get to end after SIGTERM before SIGKILL: when the launcher itself was
+/// signalled, everything must be gone within a second.
+const STOP_GRACE_ON_SIGNAL: Duration = Duration::from_millis(500);
+
+/// Stop every child (SIGTERM, then SIGKILL after `grace`) and remove what a killed one left of
+/// the run in iceoryx2.
+fn stop_run(children: &mut Children, run_id: &str, grace: Duration) {
+    children.stop_all(grace);
+    pegsim_transport::cleanup_run_dead_nodes(run_id);
 }
 
-/// Play one supervised game: start the six processes, restart what dies (`cfg.restart`, at
-/// most `cfg.restart_limit` times per role, after `cfg.backoff`), carry out `cfg.kills`, and
-/// return the summary of the world that finished the game.
+/// Play one supervised game: start the six processes, restart what dies (`cfg.restart`),
+/// carry out `cfg.kills`, and return the report of the world that finished the game.
+/// SIGINT/SIGTERM at any moment stop every process of the run (see [`signals`]).
 pub fn supervise(cfg: &RunConfig) -> Result<RunReport, LaunchError> {
     pegsim_transport::cleanup_abandoned_runs();
     pegsim_transport::cleanup_run_dead_nodes(&cfg.run_id);
+    let restart = matches!(cfg.restart, Restart::Always { .. });
     // A restarted world resumes from its recording, so a run that may restart always records.
-    let temp_record = (cfg.restart && cfg.record.is_none())
+    let temp_record = (restart && cfg.record.is_none())
         .then(|| std::env::temp_dir().join(format!("pegsim-{}.pgsm", cfg.run_id)));
-    if let Some(t) = &temp_record {
-        let _ = std::fs::remove_file(t);
-    }
+    let remove_temp = || {
+        if let Some(t) = &temp_record {
+            let _ = std::fs::remove_file(t);
+        }
+    };
+    remove_temp();
     let record = cfg.record.clone().or(temp_record.clone());
     let plan = recipes(cfg, record.as_deref())?;
     let mut children = Children { procs: Vec::new() };
+    let terminated = |children: &mut Children, signal: i32| {
+        stop_run(children, &cfg.run_id, STOP_GRACE_ON_SIGNAL);
+        remove_temp();
+        LaunchError::Terminated(signal)
+    };
     for r in &plan {
-        children.procs.push((r.role.clone(), start(r, false)?));
+        if let Some(sig) = signals::requested() {
+            return Err(terminated(&mut children, sig));
+        }
+        children.procs.push((r.role, start(r, false)?));
     }
     let infos = children.infos();
     let mut world_reader = read_stdout(&mut children.procs[0].1);
@@ -409,17 +277,15 @@ pub fn supervise(cfg: &RunConfig) -> Result<RunReport, LaunchError> {
             )
             .map(|s| (node, s))
         })
-        .map_err(|e| LaunchError::Spawn {
-            role: "supervisor".into(),
-            reason: e.to_string(),
-        })?;
+        .map_err(LaunchError::Monitor)?;
     let mut tick: Option<u64> = None;
     let mut kills = cfg.kills.clone();
     kills.sort_by_key(|k| k.tick);
     let mut kills = std::collections::VecDeque::from(kills);
-    let mut killed_at: std::collections::HashMap<String, Instant> =
+    let mut killed_at: std::collections::HashMap<ProcessRole, Instant> =
         std::collections::HashMap::new();
-    let mut restarts: std::collections::HashMap<String, u32> = std::collections::HashMap::new();
+    let mut restarts: std::collections::HashMap<ProcessRole, u32> =
+        std::collections::HashMap::new();
     let mut faults: Vec<Fault> = Vec::new();
     let mut awaiting_recovery: Vec<(usize, Instant, u64)> = Vec::new();
     let mut done = vec![false; children.procs.len()];
@@ -427,6 +293,11 @@ pub fn supervise(cfg: &RunConfig) -> Result<RunReport, LaunchError> {
     let mut world_done_at: Option<Instant> = None;
     let started = Instant::now();
     loop {
+        // First, so that children ended by the same Ctrl-C (a terminal signals the whole
+        // process group) are not taken for faults and restarted.
+        if let Some(sig) = signals::requested() {
+            return Err(terminated(&mut children, sig));
+        }
         follow_truth(&monitor.1, &mut tick, &mut game_over);
         if let Some(now) = tick {
             // Planned kills whose moment has come.
@@ -439,7 +310,7 @@ pub fn supervise(cfg: &RunConfig) -> Result<RunReport, LaunchError> {
                 if let Some((_, c)) = children.procs.iter_mut().find(|(r, _)| *r == k.role) {
                     if let Ok(None) = c.try_wait() {
                         let _ = c.kill();
-                        killed_at.insert(k.role.clone(), Instant::now());
+                        killed_at.insert(k.role, Instant::now());
                     }
                 }
             }
@@ -460,17 +331,17 @@ pub fn supervise(cfg: &RunConfig) -> Result<RunReport, LaunchError> {
             let Ok(Some(status)) = children.procs[i].1.try_wait() else {
                 continue;
             };
-            let role = children.procs[i].0.clone();
+            let role = children.procs[i].0;
             let pid = children.procs[i].1.id();
             // A clean exit ends a process's part once the game is over (the world's exit is
             // the end of the game); before that it is a fault like any other.
-            if status.success() && (i == 0 || game_over) {
+            if status.success() && (role == ProcessRole::World || game_over) {
                 done[i] = true;
                 continue;
             }
             use std::os::unix::process::ExitStatusExt;
             let mut fault = Fault {
-                role: role.clone(),
+                role,
                 pid,
                 signal: status.signal(),
                 code: status.code(),
@@ -483,35 +354,42 @@ pub fn supervise(cfg: &RunConfig) -> Result<RunReport, LaunchError> {
                 recovery_ms: None,
                 recording: None,
             };
-            let count = restarts.entry(role.clone()).or_insert(0);
-            if !cfg.restart || *count >= cfg.restart_limit || world_finished {
-                faults.push(fault);
-                children.stop_all(Duration::from_secs(2));
-                return Err(LaunchError::Child {
-                    role,
-                    pid,
-                    status: describe(status),
-                });
-            }
+            let count = restarts.entry(role).or_insert(0);
+            let backoff = match cfg.restart {
+                Restart::Always { limit, backoff } if *count < limit && !world_finished => backoff,
+                _ => {
+                    faults.push(fault);
+                    stop_run(&mut children, &cfg.run_id, Duration::from_secs(2));
+                    remove_temp();
+                    return Err(LaunchError::Child {
+                        role,
+                        pid,
+                        status: describe(status),
+                    });
+                }
+            };
             *count += 1;
-            if role == "world" {
+            if role == ProcessRole::World {
                 // What a reader (and the restarted world) finds: every whole frame, no gap.
                 fault.recording = record.as_deref().map(RecordingCheck::of);
                 if let Some(RecordingCheck { error: Some(e), .. }) = &fault.recording {
                     tracing::error!(error = %e, "the dead world's recording is damaged");
                 }
             }
-            std::thread::sleep(cfg.backoff);
+            tracing::warn!(%role, pid, tick = ?tick, ?backoff, "process died; restarting it after the backoff");
+            if let Some(sig) = signals::sleep_unless_stopped(backoff) {
+                return Err(terminated(&mut children, sig));
+            }
             // Under `stall` the clock ran on during the backoff.
             follow_truth(&monitor.1, &mut tick, &mut game_over);
             pegsim_transport::cleanup_run_dead_nodes(&cfg.run_id);
-            let mut child = start(&plan[i], role == "world")?;
-            if role == "world" {
+            let mut child = start(&plan[i], role == ProcessRole::World)?;
+            if role == ProcessRole::World {
                 world_reader = read_stdout(&mut child);
             }
             fault.restarted_pid = Some(child.id());
             fault.restart_tick = tick;
-            tracing::warn!(role = %role, pid, tick = ?tick, "process died; restarted");
+            tracing::warn!(%role, pid, tick = ?tick, "process died; restarted");
             children.procs[i].1 = child;
             faults.push(fault);
             awaiting_recovery.push((faults.len() - 1, Instant::now(), tick.unwrap_or(0)));
@@ -523,36 +401,31 @@ pub fn supervise(cfg: &RunConfig) -> Result<RunReport, LaunchError> {
         if done[0] {
             let since = *world_done_at.get_or_insert_with(Instant::now);
             if since.elapsed() > Duration::from_secs(3) {
-                children.stop_all(Duration::from_secs(1));
+                stop_run(&mut children, &cfg.run_id, Duration::from_secs(1));
                 break;
             }
         }
         if started.elapsed() > cfg.limit {
-            children.stop_all(Duration::from_secs(2));
+            stop_run(&mut children, &cfg.run_id, Duration::from_secs(2));
+            remove_temp();
             return Err(LaunchError::Timeout(cfg.limit));
         }
         // Polling exit status and ground truth (safe Rust has no SIGCHLD wait with a
-        // timeout): 1 ms is far below any deadline. The wait is the monitor node's, because
-        // iceoryx2 owns SIGINT/SIGTERM in a process with a node: a signal ends the run.
-        if monitor.0.wait(Duration::from_millis(1)).is_err() {
-            children.stop_all(Duration::from_secs(2));
-            return Err(LaunchError::Terminated);
+        // timeout): 1 ms is far below any deadline. The wait is the monitor node's: where the
+        // signals are not blocked (a library caller), iceoryx2 reports them here.
+        if let Err(iceoryx2::node::NodeWaitFailure::TerminationRequest) =
+            monitor.0.wait(Duration::from_millis(1))
+        {
+            signals::note(nix::sys::signal::Signal::SIGTERM as i32);
         }
     }
     drop(monitor);
-    if let Some(t) = &temp_record {
-        let _ = std::fs::remove_file(t);
-    }
+    remove_temp();
     let text = world_reader.join().unwrap_or_default();
-    let mut json: serde_json::Value = serde_json::from_str(text.trim())
-        .map_err(|e| LaunchError::Summary(format!("{e}: {text:?}")))?;
-    json["processes"] =
-        serde_json::to_value(&infos).map_err(|e| LaunchError::Summary(e.to_string()))?;
-    json["run_id"] = serde_json::json!(cfg.run_id);
-    json["faults"] =
-        serde_json::to_value(&faults).map_err(|e| LaunchError::Summary(e.to_string()))?;
+    let world = parse_world_report(&text).map_err(LaunchError::Summary)?;
     Ok(RunReport {
-        summary: json,
+        world,
+        run_id: cfg.run_id.clone(),
         processes: infos,
         faults,
     })
@@ -570,9 +443,12 @@ fn follow_truth(
     });
 }
 
-/// Play one supervised game; returns the world's summary (JSON) and the processes.
-pub fn run(cfg: &RunConfig) -> Result<(serde_json::Value, Vec<ProcessInfo>), LaunchError> {
-    supervise(cfg).map(|r| (r.summary, r.processes))
+/// Play one supervised game; returns its report and the processes as first started.
+pub fn run(cfg: &RunConfig) -> Result<(RunReport, Vec<ProcessInfo>), LaunchError> {
+    supervise(cfg).map(|r| {
+        let processes = r.processes.clone();
+        (r, processes)
+    })
 }
 
 fn describe(status: std::process::ExitStatus) -> String {

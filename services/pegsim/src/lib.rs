@@ -9,11 +9,14 @@
 pub mod batch;
 pub mod bench_throughput;
 pub mod chaos;
+pub mod config;
 pub mod export;
 pub mod gamebench;
 pub mod inproc;
 pub mod launcher;
 pub mod plot;
+pub mod report;
+pub mod signals;
 pub mod stats;
 pub mod study;
 pub mod watch;

@@ -7,6 +7,7 @@ use std::process::ExitCode;
 use anyhow::Context;
 use clap::{Parser, Subcommand, ValueEnum};
 use pegsim::batch::BatchSummary;
+use pegsim::config::{SweepArg, UsageError};
 use pegsim::export::{export, ExportFormat};
 use pegsim::inproc::{header, simulate};
 use pegsim_interfaces::scenario::{EvaderStrategy, PursuerStrategy, Scenario, ScenarioError};
@@ -48,53 +49,8 @@ enum Command {
     /// Play one game with one process per robot over iceoryx2 (world, coordinator, three
     /// pursuers, evader) and print its summary.
     Run {
-        /// When a process misses its deadline: pause (hold the clock) or stall (run on).
-        #[arg(long, default_value = "pause")]
-        policy: pegsim_transport::LossPolicy,
-        /// Restart processes that die: always or never.
-        #[arg(long, value_enum, default_value = "never")]
-        restart: RestartArg,
-        /// Most restarts per process.
-        #[arg(long, default_value_t = 5)]
-        restart_limit: u32,
-        /// Wait before restarting a process, ms.
-        #[arg(long, default_value_t = 50)]
-        backoff_ms: u64,
-        /// `paper` (built in) or a scenario TOML file.
-        #[arg(long, default_value = "paper")]
-        scenario: String,
-        /// Game seed.
-        #[arg(long, default_value_t = 1)]
-        seed: u64,
-        /// Override the scenario's sweep.
-        #[arg(long, value_enum)]
-        sweep: Option<SweepArg>,
-        /// Run id (service names start with pegsim/<run-id>/); default: a fresh one.
-        #[arg(long)]
-        run_id: Option<String>,
-        /// How long the world waits for a tick's commands, ms.
-        #[arg(long, default_value_t = 5000)]
-        deadline_ms: u64,
-        /// Wait strategy of every process: block, spin-then-block, spin-then-block:<µs>.
-        #[arg(long, default_value = "block")]
-        wait: pegsim_transport::WaitStrategy,
-        /// How the processes talk: iceoryx2 (shared memory) or uds (Unix domain sockets; no
-        /// fault tolerance).
-        #[arg(long, default_value = "iceoryx2")]
-        transport: pegsim_transport::TransportKind,
-        /// A synthetic sensor frame of this many bytes (a multiple of 8) from the world to
-        /// every agent every tick, read whole by the agent.
-        #[arg(long, default_value = "0", value_parser = pegsim_bench::cli::parse_size)]
-        sensor_bytes: usize,
-        /// Write the recording to this file (refused if it exists).
-        #[arg(long)]
-        record: Option<PathBuf>,
-        /// Pace ticks to the wall clock (for `pegsim watch`).
-        #[arg(long)]
-        realtime: bool,
-        /// With --realtime: game seconds per wall second.
-        #[arg(long, default_value_t = 1.0)]
-        speed: f64,
+        #[command(flatten)]
+        flags: pegsim::config::RunFlags,
         /// Print one JSON object instead of the human summary.
         #[arg(long)]
         json: bool,
@@ -165,12 +121,6 @@ impl StrategyArgs {
     }
 }
 
-#[derive(ValueEnum, Clone, Copy, Debug, PartialEq)]
-enum SweepArg {
-    Default,
-    Paper,
-}
-
 #[derive(Subcommand, Debug)]
 enum BenchWhat {
     /// Transport latency between two processes: iceoryx2 against Unix sockets and TCP.
@@ -182,12 +132,6 @@ enum BenchWhat {
     Game(pegsim::gamebench::GameArgs),
     /// Write the benchmark page (docs/bench.md) from transport.json and game.json.
     Page(pegsim_bench::cli::PageArgs),
-}
-
-#[derive(ValueEnum, Clone, Copy, Debug, PartialEq)]
-enum RestartArg {
-    Always,
-    Never,
 }
 
 #[derive(ValueEnum, Clone, Copy, Debug, PartialEq)]
@@ -252,22 +196,28 @@ enum FormatArg {
     Jsonl,
 }
 
-/// An error that is the user's input, not a failure: exit code 2.
-#[derive(Debug, thiserror::Error)]
-#[error("{0}")]
-struct UsageError(String);
-
 fn load_scenario(name: &str, sweep: Option<SweepArg>) -> anyhow::Result<Scenario> {
     let mut scenario =
         Scenario::resolve(name).map_err(|e: ScenarioError| UsageError(e.to_string()))?;
     if let Some(s) = sweep {
-        scenario.sweep = match s {
-            SweepArg::Default => pegsim_interfaces::scenario::SweepKind::Default,
-            SweepArg::Paper => pegsim_interfaces::scenario::SweepKind::Paper,
-        };
+        scenario.sweep = s.into();
         scenario.source.pursuers.sweep = scenario.sweep;
     }
     Ok(scenario)
+}
+
+/// Read a recording named on the command line. A file that is missing, unreadable or not a
+/// recording at all is the user's mistake (exit 2); a recording that is damaged inside (a bad
+/// header checksum, a damaged frame) is a failure of the data (exit 1), and the message says
+/// where.
+fn read_recording(file: &std::path::Path) -> anyhow::Result<pegsim_world::recording::Recording> {
+    use pegsim_world::recording::RecordingError as E;
+    read_file(file).map_err(|e| match e {
+        E::Io { .. } | E::NotARecording { .. } | E::UnsupportedVersion { .. } => {
+            anyhow::Error::new(UsageError(e.to_string()))
+        }
+        damaged => anyhow::Error::new(damaged),
+    })
 }
 
 fn run(cli: Cli) -> anyhow::Result<()> {
@@ -329,100 +279,23 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         } => {
             pegsim_bench::cli::run_page(&args)?;
         }
-        Command::Run {
-            policy,
-            restart,
-            restart_limit,
-            backoff_ms,
-            scenario,
-            seed,
-            sweep,
-            run_id,
-            deadline_ms,
-            wait,
-            transport,
-            sensor_bytes,
-            record,
-            realtime,
-            speed,
-            json,
-        } => {
-            // Validate here, so that bad input is refused before any process starts.
-            load_scenario(&scenario, sweep)?;
-            pegsim_transport::sensor::check_size(sensor_bytes as u64).map_err(UsageError)?;
-            if transport == pegsim_transport::TransportKind::Uds && restart == RestartArg::Always {
-                return Err(UsageError(
-                    "--restart always needs --transport iceoryx2: the uds transport has no fault \
-                     tolerance (a process that dies ends the run)"
-                        .into(),
-                )
-                .into());
-            }
-            if let Some(path) = &record {
-                if path.exists() {
-                    return Err(UsageError(format!(
-                        "{} exists; the recording is never overwritten",
-                        path.display()
-                    ))
-                    .into());
-                }
-            }
-            if !(speed.is_finite() && speed > 0.0) {
-                return Err(
-                    UsageError(format!("--speed must be a positive number, got {speed}")).into(),
-                );
-            }
-            let run_id = run_id.unwrap_or_else(pegsim::launcher::fresh_run_id);
-            if !pegsim_interfaces::names::valid_run_id(&run_id) {
-                return Err(UsageError(format!(
-                    "run id {run_id:?} must be 1-64 letters, digits, '-' or '_'"
-                ))
-                .into());
-            }
-            let cfg = pegsim::launcher::RunConfig {
-                run_id,
-                scenario,
-                seed,
-                sweep: sweep.map(|s| {
-                    if s == SweepArg::Paper {
-                        "paper".to_string()
-                    } else {
-                        "default".to_string()
-                    }
-                }),
-                record,
-                deadline_ms,
-                wait: wait.to_string(),
-                realtime,
-                speed,
-                limit: std::time::Duration::from_secs(3600),
-                policy: policy.to_string(),
-                restart: restart == RestartArg::Always,
-                restart_limit,
-                backoff: std::time::Duration::from_millis(backoff_ms),
-                kills: Vec::new(),
-                child_args: vec![
-                    "--transport".into(),
-                    transport.to_string(),
-                    "--sensor-bytes".into(),
-                    sensor_bytes.to_string(),
-                ],
-            };
-            let (value, processes) = pegsim::launcher::run(&cfg)?;
+        Command::Run { flags, json } => {
+            // Checked here, so that bad input is refused before any process starts.
+            let cfg = pegsim::launcher::RunConfig::from_flags(flags)?;
+            let (report, processes) = pegsim::launcher::run(&cfg)?;
             if json {
-                println!("{value}");
+                println!("{}", pegsim_world::summary::json_line(&report)?);
             } else {
-                let summary: pegsim_world::GameSummary = serde_json::from_value(value.clone())?;
-                print!("{}", summary.human());
-                if let Some(t) = value.get("tick_wall_us") {
+                print!("{}", report.world.game.human());
+                let t = &report.world.tick_wall_us;
+                if let (Some(median), Some(p99)) = (t.median, t.p99) {
                     println!(
-                        "  wall time per tick: median {} µs, p99 {} µs over {} ticks",
-                        t["median"], t["p99"], t["n"]
+                        "  wall time per tick: median {median} µs, p99 {p99} µs over {} ticks",
+                        t.n
                     );
                 }
-                if let Some(rtf) = value["latency"]["rtf_10ms"].as_f64() {
-                    println!("  real-time factor at a 10 ms step: {rtf:.0}×");
-                }
+                let rtf = report.world.latency.rtf_10ms;
+                println!("  real-time factor at a 10 ms step: {rtf:.0}×");
                 let list: Vec<String> = processes
                     .iter()
                     .map(|p| format!("{} {}", p.role, p.pid))
@@ -447,7 +320,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Batch(args) => batch(args)?,
         Command::Study(args) => pegsim::study::run(args)?,
         Command::Export { file, format, out } => {
-            let recording = read_file(&file).map_err(|e| UsageError(e.to_string()))?;
+            let recording = read_recording(&file)?;
             let format = match format {
                 FormatArg::Csv => ExportFormat::Csv,
                 FormatArg::Jsonl => ExportFormat::Jsonl,
@@ -466,7 +339,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             }
         }
         Command::Plot { file, out } => {
-            let recording = read_file(&file).map_err(|e| UsageError(e.to_string()))?;
+            let recording = read_recording(&file)?;
             let svg = pegsim::plot::trajectories_svg(&recording)
                 .map_err(|e| UsageError(e.to_string()))?;
             std::fs::write(&out, svg).with_context(|| format!("writing {}", out.display()))?;
@@ -550,6 +423,13 @@ fn batch(args: BatchArgs) -> anyhow::Result<()> {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    // Before any thread starts (see pegsim::signals): a launcher must see every SIGINT/SIGTERM.
+    if matches!(cli.command, Command::Run { .. } | Command::Chaos(_)) {
+        if let Err(e) = pegsim::signals::block_termination_signals() {
+            eprintln!("pegsim: {e}");
+            return ExitCode::FAILURE;
+        }
+    }
     tracing_subscriber::fmt()
         .with_env_filter(tracing_subscriber::EnvFilter::from_default_env())
         .with_writer(std::io::stderr)
@@ -558,11 +438,22 @@ fn main() -> ExitCode {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("pegsim: {e:#}");
-            if e.downcast_ref::<UsageError>().is_some() {
-                ExitCode::from(2)
-            } else {
-                ExitCode::FAILURE
-            }
+            exit_code(&e)
         }
+    }
+}
+
+/// The exit codes (README, "Exit codes"): 2 for the user's input (flags, scenario files, a
+/// file that is not a recording), 128 + N for a launcher stopped by signal N, 1 for every
+/// other failure (a process of the run failed, a damaged recording, an I/O error).
+fn exit_code(e: &anyhow::Error) -> ExitCode {
+    if e.downcast_ref::<UsageError>().is_some() {
+        return ExitCode::from(2);
+    }
+    match e.downcast_ref::<pegsim::launcher::LaunchError>() {
+        Some(pegsim::launcher::LaunchError::Terminated(sig)) => {
+            ExitCode::from(pegsim::signals::exit_code(*sig))
+        }
+        _ => ExitCode::FAILURE,
     }
 }

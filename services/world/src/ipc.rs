@@ -65,7 +65,7 @@ pub struct Pacing {
 
 /// A tick at which the world noticed that someone had not answered: its detection of a dead
 /// (or stuck) process.
-#[derive(Debug, Clone, serde::Serialize)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct MissedDeadline {
     /// The tick.
     pub tick: u64,

@@ -13,6 +13,7 @@ pub mod hash;
 pub mod ipc;
 pub mod kinematics;
 pub mod latency;
+pub mod limits;
 pub mod recording;
 pub mod sensing;
 pub mod service;

@@ -15,8 +15,9 @@ use pegsim_world::ipc::{IpcWorldLink, LinkError, MissedDeadline, Pacing};
 use pegsim_world::latency::LatencyReport;
 use pegsim_world::recording::{Header, Recorder, FORMAT_VERSION};
 use pegsim_world::service::{self, FrameSink, LoopError};
+use pegsim_world::summary::{json_line, TickWall, WorldReport};
 use pegsim_world::uds::UdsWorldLink;
-use pegsim_world::{GameSummary, World};
+use pegsim_world::{limits, GameSummary, World};
 
 #[derive(Parser, Debug)]
 #[command(
@@ -56,10 +57,6 @@ struct Args {
     speed: f64,
 }
 
-fn percentile(sorted: &[u64], q: f64) -> Option<u64> {
-    (!sorted.is_empty()).then(|| sorted[((sorted.len() - 1) as f64 * q).round() as usize])
-}
-
 fn run(args: Args) -> Result<(), (ExitCode, String)> {
     let usage = |m: String| (ExitCode::from(2), m);
     let fail = |m: String| (ExitCode::FAILURE, m);
@@ -80,12 +77,10 @@ fn run(args: Args) -> Result<(), (ExitCode, String)> {
             "--resume needs --transport iceoryx2: the uds transport has no fault tolerance".into(),
         ));
     }
-    if !(args.speed.is_finite() && args.speed > 0.0) {
-        return Err(usage(format!(
-            "--speed must be a positive number, got {}",
-            args.speed
-        )));
-    }
+    let speed = limits::check_speed(args.speed).map_err(usage)?;
+    let deadline = limits::check_deadline_ms(args.deadline_ms).map_err(usage)?;
+    let startup = limits::check_ms("--startup-ms", args.startup_ms, 1, limits::MAX_STARTUP_MS)
+        .map_err(usage)?;
     let header = Header {
         format_version: FORMAT_VERSION,
         scenario_toml: scenario.to_toml(),
@@ -113,7 +108,7 @@ fn run(args: Args) -> Result<(), (ExitCode, String)> {
     };
     let pacing = args.realtime.then_some(Pacing {
         dt: scenario.params.dt,
-        speed: args.speed,
+        speed,
     });
     let resuming = resumed_frames.is_some();
     let mut world = match resumed_frames {
@@ -127,8 +122,6 @@ fn run(args: Args) -> Result<(), (ExitCode, String)> {
     };
 
     let node = open_node(&args.run.run_id, "world").map_err(|e| fail(e.to_string()))?;
-    let deadline = Duration::from_millis(args.deadline_ms);
-    let startup = Duration::from_millis(args.startup_ms);
     let sink: &mut dyn FrameSink = match recorder.as_mut() {
         Some(r) => r,
         None => &mut (),
@@ -167,24 +160,19 @@ fn run(args: Args) -> Result<(), (ExitCode, String)> {
             .map_err(|e| fail(e.to_string()))?
         }
     };
-    let (mut micros, missed, latency) = outcome.map_err(|e| fail(e.to_string()))?;
+    let (micros, missed, latency) = outcome.map_err(|e| fail(e.to_string()))?;
     if let Some(r) = recorder {
         r.into_inner().map_err(|e| fail(e.to_string()))?;
     }
-    micros.sort_unstable();
-    let summary = GameSummary::from_world(&world, &args.run.transport.to_string());
-    let mut json = serde_json::to_value(&summary).map_err(|e| fail(e.to_string()))?;
-    json["tick_wall_us"] = serde_json::json!({
-        "n": micros.len(),
-        "median": percentile(&micros, 0.5),
-        "p99": percentile(&micros, 0.99),
-        "max": micros.last(),
-    });
-    json["missed_deadline_ticks"] = serde_json::json!(missed.len());
-    json["missed_deadlines"] = serde_json::to_value(&missed).map_err(|e| fail(e.to_string()))?;
-    json["wait"] = serde_json::json!(args.run.wait.to_string());
-    json["latency"] = serde_json::to_value(&latency).map_err(|e| fail(e.to_string()))?;
-    println!("{json}");
+    let report = WorldReport {
+        game: GameSummary::from_world(&world, &args.run.transport.to_string()),
+        tick_wall_us: TickWall::of(micros),
+        missed_deadline_ticks: missed.len(),
+        missed_deadlines: missed,
+        wait: args.run.wait.to_string(),
+        latency,
+    };
+    println!("{}", json_line(&report).map_err(|e| fail(e.to_string()))?);
     Ok(())
 }
 

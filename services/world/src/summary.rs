@@ -148,3 +148,59 @@ impl GameSummary {
         s
     }
 }
+
+/// Wall time per tick of a process-per-robot game, µs (`tick_wall_us`); null when no tick.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TickWall {
+    /// Ticks measured.
+    pub n: usize,
+    /// Median.
+    pub median: Option<u64>,
+    /// 99th percentile.
+    pub p99: Option<u64>,
+    /// Slowest.
+    pub max: Option<u64>,
+}
+
+impl TickWall {
+    /// Of the per-tick wall times `micros` (any order).
+    pub fn of(mut micros: Vec<u64>) -> TickWall {
+        micros.sort_unstable();
+        let at = |q: f64| {
+            (!micros.is_empty()).then(|| micros[((micros.len() - 1) as f64 * q).round() as usize])
+        };
+        TickWall {
+            n: micros.len(),
+            median: at(0.5),
+            p99: at(0.99),
+            max: micros.last().copied(),
+        }
+    }
+}
+
+/// What the world process prints when its game ends: the game's summary (the same fields as
+/// `pegsim sim --json`) and how the game went over the transport. The crate that prints it
+/// owns its shape; readers (the launcher, chaos, benchmarks) parse it into this type, so a
+/// renamed field is a compile error, not a silent `null`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct WorldReport {
+    /// The game.
+    #[serde(flatten)]
+    pub game: GameSummary,
+    /// Wall time per tick.
+    pub tick_wall_us: TickWall,
+    /// How many ticks had a missed deadline.
+    pub missed_deadline_ticks: usize,
+    /// Every missed deadline (tick, who, how long the world waited).
+    pub missed_deadlines: Vec<crate::ipc::MissedDeadline>,
+    /// The processes' wait strategy.
+    pub wait: String,
+    /// Per-hop latencies.
+    pub latency: crate::latency::LatencyReport,
+}
+
+/// One JSON object on one line, keys in alphabetical order at every level: the order the
+/// reports had when they were built as `serde_json::Value` maps, which users' tools may diff.
+pub fn json_line<T: Serialize>(report: &T) -> Result<String, serde_json::Error> {
+    serde_json::to_value(report).map(|v| v.to_string())
+}

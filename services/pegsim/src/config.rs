@@ -1,0 +1,284 @@
+//! `pegsim run`'s configuration, in two levels (as ripgrep does it): [`RunFlags`] is what clap
+//! parsed, strings and numbers as typed; [`RunConfig`] is built from it once, every value
+//! checked and typed, and is all the launcher reads. Children get their flags from the
+//! `RunConfig` (see `launcher`), never from the user's text.
+
+use std::path::PathBuf;
+use std::time::Duration;
+
+use pegsim_interfaces::names::ProcessRole;
+use pegsim_interfaces::scenario::SweepKind;
+use pegsim_transport::{LossPolicy, TransportKind, WaitStrategy};
+use pegsim_world::limits;
+
+/// Longest `--backoff-ms` (an hour).
+pub const MAX_BACKOFF_MS: u64 = 3_600_000;
+
+/// Most `--restart-limit`.
+pub const MAX_RESTART_LIMIT: u32 = 10_000;
+
+/// Input the user got wrong: exit code 2, before any process starts.
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+pub struct UsageError(pub String);
+
+/// Whether the supervisor restarts a process that dies.
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum RestartArg {
+    /// Restart it (at most `--restart-limit` times per process, after `--backoff-ms`).
+    Always,
+    /// A death ends the run.
+    Never,
+}
+
+/// The sweep a run plays, overriding the scenario's.
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SweepArg {
+    /// Lanes.
+    Default,
+    /// The paper's zig-zag.
+    Paper,
+}
+
+impl From<SweepArg> for SweepKind {
+    fn from(s: SweepArg) -> SweepKind {
+        match s {
+            SweepArg::Default => SweepKind::Default,
+            SweepArg::Paper => SweepKind::Paper,
+        }
+    }
+}
+
+/// `pegsim run` flags as parsed.
+#[derive(clap::Args, Debug, Clone)]
+pub struct RunFlags {
+    /// When a process misses its deadline: pause (hold the clock) or stall (run on).
+    #[arg(long, default_value = "pause")]
+    pub policy: LossPolicy,
+    /// Restart processes that die: always or never.
+    #[arg(long, value_enum, default_value = "never")]
+    pub restart: RestartArg,
+    /// Most restarts per process.
+    #[arg(long, default_value_t = 5)]
+    pub restart_limit: u32,
+    /// Wait before restarting a process, ms (at most an hour).
+    #[arg(long, default_value_t = 50)]
+    pub backoff_ms: u64,
+    /// `paper` (built in) or a scenario TOML file.
+    #[arg(long, default_value = "paper")]
+    pub scenario: String,
+    /// Game seed.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Override the scenario's sweep.
+    #[arg(long, value_enum)]
+    pub sweep: Option<SweepArg>,
+    /// Run id (service names start with pegsim/<run-id>/); default: a fresh one.
+    #[arg(long)]
+    pub run_id: Option<String>,
+    /// How long the world waits for a tick's commands, ms (1 ms to an hour).
+    #[arg(long, default_value_t = 5000)]
+    pub deadline_ms: u64,
+    /// Wait strategy of every process: block, spin-then-block, spin-then-block:<µs>.
+    #[arg(long, default_value = "block")]
+    pub wait: WaitStrategy,
+    /// How the processes talk: iceoryx2 (shared memory) or uds (Unix domain sockets; no
+    /// fault tolerance).
+    #[arg(long, default_value = "iceoryx2")]
+    pub transport: TransportKind,
+    /// A synthetic sensor frame of this many bytes (a multiple of 8) from the world to
+    /// every agent every tick, read whole by the agent.
+    #[arg(long, default_value = "0", value_parser = pegsim_bench::cli::parse_size)]
+    pub sensor_bytes: usize,
+    /// Write the recording to this file (refused if it exists).
+    #[arg(long)]
+    pub record: Option<PathBuf>,
+    /// Pace ticks to the wall clock (for `pegsim watch`).
+    #[arg(long)]
+    pub realtime: bool,
+    /// With --realtime: game seconds per wall second (0.001 to 10000).
+    #[arg(long, default_value_t = 1.0)]
+    pub speed: f64,
+}
+
+/// A planned fault: SIGKILL the process of `role` once the game reaches `tick`.
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct Kill {
+    /// The process.
+    pub role: ProcessRole,
+    /// The tick at (or just after) which to kill it.
+    pub tick: u64,
+}
+
+/// How a supervised run treats a process that dies.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Restart {
+    /// The run fails.
+    Never,
+    /// Start a replacement after `backoff`, at most `limit` times per role.
+    Always {
+        /// Most restarts per role.
+        limit: u32,
+        /// Wait before each restart.
+        backoff: Duration,
+    },
+}
+
+/// Everything a supervised run needs, checked.
+#[derive(Debug, Clone)]
+pub struct RunConfig {
+    /// Run id (valid in a service name).
+    pub run_id: String,
+    /// `paper` or a scenario file (it loads).
+    pub scenario: String,
+    /// Seed.
+    pub seed: u64,
+    /// Sweep override.
+    pub sweep: Option<SweepKind>,
+    /// Recording path (does not exist yet).
+    pub record: Option<PathBuf>,
+    /// Per-tick deadline.
+    pub deadline: Duration,
+    /// Wait strategy of every process.
+    pub wait: WaitStrategy,
+    /// With `Some(speed)`: pace to the wall clock at this speed-up.
+    pub realtime: Option<f64>,
+    /// Give up after this long.
+    pub limit: Duration,
+    /// Loss policy of every process.
+    pub policy: LossPolicy,
+    /// Restart processes that die.
+    pub restart: Restart,
+    /// Planned kills (fault injection).
+    pub kills: Vec<Kill>,
+    /// How the processes talk.
+    pub transport: TransportKind,
+    /// Synthetic sensor frame per agent per tick, bytes (a valid size).
+    pub sensor_bytes: u64,
+}
+
+impl RunConfig {
+    /// A run of `scenario` with `seed` and every other setting at its default (deadline 5 s,
+    /// block, pause, no restarts, iceoryx2, no frames, an hour's limit).
+    pub fn new(run_id: String, scenario: &str, seed: u64) -> RunConfig {
+        RunConfig {
+            run_id,
+            scenario: scenario.to_string(),
+            seed,
+            sweep: None,
+            record: None,
+            deadline: Duration::from_secs(5),
+            wait: WaitStrategy::default(),
+            realtime: None,
+            limit: Duration::from_secs(3600),
+            policy: LossPolicy::Pause,
+            restart: Restart::Never,
+            kills: Vec::new(),
+            transport: TransportKind::Iceoryx2,
+            sensor_bytes: 0,
+        }
+    }
+
+    /// Check every flag and build the configuration; the first problem is the error.
+    pub fn from_flags(flags: RunFlags) -> Result<RunConfig, UsageError> {
+        let usage = UsageError;
+        pegsim_interfaces::scenario::Scenario::resolve(&flags.scenario)
+            .map_err(|e| usage(e.to_string()))?;
+        let deadline = limits::check_deadline_ms(flags.deadline_ms).map_err(usage)?;
+        let backoff =
+            limits::check_ms("--backoff-ms", flags.backoff_ms, 0, MAX_BACKOFF_MS).map_err(usage)?;
+        if flags.restart_limit > MAX_RESTART_LIMIT {
+            return Err(usage(format!(
+                "--restart-limit must be at most {MAX_RESTART_LIMIT}, got {}",
+                flags.restart_limit
+            )));
+        }
+        let sensor_bytes = flags.sensor_bytes as u64;
+        pegsim_transport::sensor::check_size(sensor_bytes).map_err(usage)?;
+        // Checked with or without --realtime: a bad value is a mistake either way.
+        let speed = limits::check_speed(flags.speed).map_err(usage)?;
+        let restart = match flags.restart {
+            RestartArg::Never => Restart::Never,
+            RestartArg::Always if flags.transport == TransportKind::Uds => {
+                return Err(usage(
+                    "--restart always needs --transport iceoryx2: the uds transport has no \
+                     fault tolerance (a process that dies ends the run)"
+                        .into(),
+                ))
+            }
+            RestartArg::Always => Restart::Always {
+                limit: flags.restart_limit,
+                backoff,
+            },
+        };
+        if let Some(path) = &flags.record {
+            if path.exists() {
+                return Err(usage(format!(
+                    "{} exists; the recording is never overwritten",
+                    path.display()
+                )));
+            }
+        }
+        let run_id = flags.run_id.unwrap_or_else(crate::launcher::fresh_run_id);
+        if !pegsim_interfaces::names::valid_run_id(&run_id) {
+            return Err(usage(format!(
+                "run id {run_id:?} must be 1-64 letters, digits, '-' or '_'"
+            )));
+        }
+        Ok(RunConfig {
+            sweep: flags.sweep.map(SweepKind::from),
+            record: flags.record,
+            deadline,
+            wait: flags.wait,
+            realtime: flags.realtime.then_some(speed),
+            policy: flags.policy,
+            restart,
+            transport: flags.transport,
+            sensor_bytes,
+            ..RunConfig::new(run_id, &flags.scenario, flags.seed)
+        })
+    }
+
+    /// The flags of the process of `role`, from this configuration; `record` is where the
+    /// world records (the run's own file, or a temporary one when it may restart).
+    pub fn child_args(&self, role: ProcessRole, record: Option<&std::path::Path>) -> Vec<String> {
+        let mut args: Vec<String> = vec![
+            "--run-id".into(),
+            self.run_id.clone(),
+            "--wait".into(),
+            self.wait.to_string(),
+            "--policy".into(),
+            self.policy.to_string(),
+            "--transport".into(),
+            self.transport.to_string(),
+            "--sensor-bytes".into(),
+            self.sensor_bytes.to_string(),
+            "--deadline-ms".into(),
+            self.deadline.as_millis().to_string(),
+        ];
+        match role {
+            ProcessRole::World => {
+                args.extend([
+                    "--scenario".into(),
+                    self.scenario.clone(),
+                    "--seed".into(),
+                    self.seed.to_string(),
+                ]);
+                if let Some(s) = self.sweep {
+                    args.extend(["--sweep".into(), s.as_str().into()]);
+                }
+                if let Some(r) = record {
+                    args.extend(["--record".into(), r.display().to_string()]);
+                }
+                if let Some(speed) = self.realtime {
+                    args.extend(["--realtime".into(), "--speed".into(), speed.to_string()]);
+                }
+            }
+            ProcessRole::Coordinator | ProcessRole::Agent(pegsim_interfaces::AgentId::Evader) => {}
+            ProcessRole::Agent(pegsim_interfaces::AgentId::Pursuer(n)) => {
+                args.extend(["--id".into(), n.to_string()]);
+            }
+        }
+        args
+    }
+}
