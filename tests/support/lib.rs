@@ -202,6 +202,8 @@ pub fn run_node_names(run_id: &str) -> BTreeSet<String> {
 /// only to its own children).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Signal {
+    /// SIGINT (Ctrl-C): pegsim's processes end cleanly on it.
+    Int,
     /// SIGTERM: pegsim's processes end cleanly on it.
     Term,
     /// SIGKILL: no clean-up at all.
@@ -211,6 +213,7 @@ pub enum Signal {
 impl Signal {
     fn name(self) -> &'static str {
         match self {
+            Signal::Int => "INT",
             Signal::Term => "TERM",
             Signal::Kill => "KILL",
         }
@@ -219,6 +222,7 @@ impl Signal {
     /// The signal's number on Linux.
     pub fn number(self) -> i32 {
         match self {
+            Signal::Int => 2,
             Signal::Term => 15,
             Signal::Kill => 9,
         }
