@@ -70,7 +70,7 @@ fn sigterm_while_the_children_start() {
             Ok(())
         }
     });
-    signal_and_check(&mut run, Signal::Term, &[id.clone()], "starting");
+    signal_and_check(&mut run, Signal::Term, std::slice::from_ref(&id), "starting");
 }
 
 #[test]
@@ -78,7 +78,7 @@ fn sigint_while_playing() {
     let id = unique_run_id("sig-play");
     let mut run = Run::launch(&id, &["--realtime", "--speed", "1"]);
     TruthMonitor::open(&id).wait_tick(10, GAME);
-    signal_and_check(&mut run, Signal::Int, &[id.clone()], "playing");
+    signal_and_check(&mut run, Signal::Int, std::slice::from_ref(&id), "playing");
 }
 
 #[test]
@@ -109,7 +109,7 @@ fn sigint_during_a_long_restart_backoff() {
             Err(format!("children {c:?}"))
         }
     });
-    signal_and_check(&mut run, Signal::Int, &[id.clone()], "backing off");
+    signal_and_check(&mut run, Signal::Int, std::slice::from_ref(&id), "backing off");
 }
 
 #[test]
@@ -138,7 +138,7 @@ fn sigterm_while_a_killed_world_is_restarted() {
             other => Err(format!("world {other:?}")),
         }
     });
-    signal_and_check(&mut run, Signal::Term, &[id.clone()], "restarting");
+    signal_and_check(&mut run, Signal::Term, std::slice::from_ref(&id), "restarting");
 }
 
 #[test]
