@@ -70,7 +70,12 @@ fn sigterm_while_the_children_start() {
             Ok(())
         }
     });
-    signal_and_check(&mut run, Signal::Term, std::slice::from_ref(&id), "starting");
+    signal_and_check(
+        &mut run,
+        Signal::Term,
+        std::slice::from_ref(&id),
+        "starting",
+    );
 }
 
 #[test]
@@ -109,7 +114,12 @@ fn sigint_during_a_long_restart_backoff() {
             Err(format!("children {c:?}"))
         }
     });
-    signal_and_check(&mut run, Signal::Int, std::slice::from_ref(&id), "backing off");
+    signal_and_check(
+        &mut run,
+        Signal::Int,
+        std::slice::from_ref(&id),
+        "backing off",
+    );
 }
 
 #[test]
@@ -138,7 +148,12 @@ fn sigterm_while_a_killed_world_is_restarted() {
             other => Err(format!("world {other:?}")),
         }
     });
-    signal_and_check(&mut run, Signal::Term, std::slice::from_ref(&id), "restarting");
+    signal_and_check(
+        &mut run,
+        Signal::Term,
+        std::slice::from_ref(&id),
+        "restarting",
+    );
 }
 
 #[test]

@@ -41,8 +41,21 @@ pub enum CodecError {
     },
 }
 
-fn config() -> bincode::config::Configuration {
-    bincode::config::standard()
+/// Most bytes one decode may claim for its strings and collections. Without a limit, a length
+/// prefix from damaged bytes made bincode allocate it up front: `capacity overflow` panics, or
+/// an abort for a huge but valid size (found by `services/world/tests/fuzz.rs`). The largest
+/// legitimate value is a recording frame (at most 16 MiB); the limit does not change the
+/// encoding.
+pub const DECODE_LIMIT_BYTES: usize = 64 * 1024 * 1024;
+
+type Config = bincode::config::Configuration<
+    bincode::config::LittleEndian,
+    bincode::config::Varint,
+    bincode::config::Limit<DECODE_LIMIT_BYTES>,
+>;
+
+fn config() -> Config {
+    bincode::config::standard().with_limit::<DECODE_LIMIT_BYTES>()
 }
 
 /// Encode a value into bytes.
@@ -213,6 +226,14 @@ mod tests {
             std::error::Error::source(&err).is_some(),
             "bincode's error is kept as the source"
         );
+        // A string claiming 2^60 bytes: refused by the limit before anything is allocated
+        // (it panicked with `capacity overflow`).
+        let mut huge = vec![253u8];
+        huge.extend((1u64 << 60).to_le_bytes());
+        assert!(matches!(
+            decode::<String>(&huge),
+            Err(CodecError::Decode(_))
+        ));
         let mut long = encode(&7u32).expect("encode");
         long.extend([0, 0]);
         assert!(matches!(
