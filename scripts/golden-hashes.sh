@@ -5,6 +5,6 @@
 # digest goes into docs/results.md's "made with" line when the page is regenerated.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-PEGSIM_WRITE_GOLDEN=1 cargo test --release -p pegsim --test golden golden_hashes_replay -- --exact
+PEGSIM_WRITE_GOLDEN=1 cargo test -p pegsim --test golden golden_hashes_replay -- --exact
 git --no-pager diff --stat -- tests/golden/hashes.json || true
 echo "golden set: $(grep -o '"set": "[0-9a-f]*"' tests/golden/hashes.json)"
