@@ -99,6 +99,46 @@ pub struct RunFlags {
     /// With --realtime: game seconds per wall second (0.001 to 10000).
     #[arg(long, default_value_t = 1.0)]
     pub speed: f64,
+    /// Play a role with your own program instead of pegsim's: ROLE=COMMAND, e.g.
+    /// `evader='python3 examples/python/evader.py'` (any role but the world; repeatable).
+    /// The command runs under `sh -c` with the role's flags appended and PEGSIM_* variables
+    /// in its environment (docs/protocol.md), supervised and restarted like pegsim's own.
+    #[arg(long = "agent", value_name = "ROLE=COMMAND")]
+    pub agents: Vec<String>,
+}
+
+/// A role played by the user's own program (`--agent ROLE=COMMAND`).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct UserAgent {
+    /// The role it plays (never the world).
+    pub role: ProcessRole,
+    /// The shell command, as the user wrote it.
+    pub command: String,
+}
+
+impl std::str::FromStr for UserAgent {
+    type Err = String;
+    fn from_str(spec: &str) -> Result<UserAgent, String> {
+        let (role, command) = spec
+            .split_once('=')
+            .ok_or_else(|| format!("--agent must be ROLE=COMMAND, got {spec:?}"))?;
+        let role: ProcessRole = role.trim().parse()?;
+        if role == ProcessRole::World {
+            return Err(
+                "--agent cannot replace the world: it owns ground truth and the \
+                        referee; any other role can be yours"
+                    .into(),
+            );
+        }
+        let command = command.trim();
+        if command.is_empty() {
+            return Err(format!("--agent {role}=: the command is empty"));
+        }
+        Ok(UserAgent {
+            role,
+            command: command.to_string(),
+        })
+    }
 }
 
 /// A planned fault: SIGKILL the process of `role` once the game reaches `tick`.
@@ -155,6 +195,8 @@ pub struct RunConfig {
     pub transport: TransportKind,
     /// Synthetic sensor frame per agent per tick, bytes (a valid size).
     pub sensor_bytes: u64,
+    /// Roles played by the user's own programs.
+    pub user_agents: Vec<UserAgent>,
 }
 
 impl RunConfig {
@@ -176,6 +218,7 @@ impl RunConfig {
             kills: Vec::new(),
             transport: TransportKind::Iceoryx2,
             sensor_bytes: 0,
+            user_agents: Vec::new(),
         }
     }
 
@@ -219,6 +262,20 @@ impl RunConfig {
                 )));
             }
         }
+        let mut user_agents: Vec<UserAgent> = Vec::new();
+        for spec in &flags.agents {
+            let agent: UserAgent = spec.parse().map_err(usage)?;
+            if user_agents.iter().any(|a| a.role == agent.role) {
+                return Err(usage(format!("--agent {} given twice", agent.role)));
+            }
+            user_agents.push(agent);
+        }
+        if !user_agents.is_empty() && flags.transport != TransportKind::Iceoryx2 {
+            return Err(usage(format!(
+                "--agent needs --transport iceoryx2 (the protocol of docs/protocol.md), got {}",
+                flags.transport
+            )));
+        }
         let run_id = flags.run_id.unwrap_or_else(crate::launcher::fresh_run_id);
         if !pegsim_interfaces::names::valid_run_id(&run_id) {
             return Err(usage(format!(
@@ -235,6 +292,7 @@ impl RunConfig {
             restart,
             transport: flags.transport,
             sensor_bytes,
+            user_agents,
             ..RunConfig::new(run_id, &flags.scenario, flags.seed)
         })
     }

@@ -49,6 +49,28 @@ pub enum LaunchError {
         /// How it ended.
         status: String,
     },
+    /// A role played by the user's command (`--agent`) ended before the game did.
+    #[error("{role}, played by your command `{command}` (pid {pid}), {status} before the game ended; its stderr above says why (docs/protocol.md says what an agent must do)")]
+    UserAgent {
+        /// Its role.
+        role: ProcessRole,
+        /// The user's command.
+        command: String,
+        /// Its pid.
+        pid: u32,
+        /// How it ended.
+        status: String,
+    },
+    /// The world gave up before tick 0 in a run with user agents: one never said hello.
+    #[error("world (pid {pid}) {status} before the game started: every process must say hello within the start-up time, and the world's message above names who did not; roles played by your commands: {user_roles} (docs/protocol.md, \"Hello\")")]
+    WorldNeverStarted {
+        /// The world's pid.
+        pid: u32,
+        /// How it ended.
+        status: String,
+        /// The user's roles and commands.
+        user_roles: String,
+    },
     /// The world printed no summary, or not one this build reads.
     #[error("the world's summary could not be read: {0}")]
     Summary(String),
@@ -114,6 +136,7 @@ impl Children {
             .map(|(role, c)| ProcessInfo {
                 role: *role,
                 pid: c.id(),
+                command: None,
             })
             .collect()
     }
@@ -163,6 +186,10 @@ struct Recipe {
     role: ProcessRole,
     program: PathBuf,
     args: Vec<String>,
+    /// Extra environment (a user's agent gets the run's facts as PEGSIM_* variables).
+    env: Vec<(String, String)>,
+    /// The user's command, when the role is played by one (`--agent`).
+    user_command: Option<String>,
 }
 
 fn program(role: ProcessRole) -> &'static str {
@@ -177,19 +204,58 @@ fn program(role: ProcessRole) -> &'static str {
 fn recipes(cfg: &RunConfig, record: Option<&Path>) -> Result<Vec<Recipe>, LaunchError> {
     ProcessRole::ALL
         .into_iter()
-        .map(|role| {
-            Ok(Recipe {
-                role,
-                program: binary(program(role))?,
-                args: cfg.child_args(role, record),
-            })
-        })
+        .map(
+            |role| match cfg.user_agents.iter().find(|a| a.role == role) {
+                Some(user) => Ok(user_recipe(cfg, role, &user.command)),
+                None => Ok(Recipe {
+                    role,
+                    program: binary(program(role))?,
+                    args: cfg.child_args(role, record),
+                    env: Vec::new(),
+                    user_command: None,
+                }),
+            },
+        )
         .collect()
+}
+
+/// A role played by the user's command: `sh -c 'exec COMMAND "$@"'` with the role's usual
+/// flags as its arguments (so a program may parse them, or ignore them and read the PEGSIM_*
+/// variables instead; docs/protocol.md lists both).
+fn user_recipe(cfg: &RunConfig, role: ProcessRole, command: &str) -> Recipe {
+    let mut args = vec![
+        "-c".to_string(),
+        format!("exec {command} \"$@\""),
+        format!("pegsim-agent-{role}"),
+    ];
+    args.extend(cfg.child_args(role, None));
+    let env = vec![
+        ("PEGSIM_RUN_ID".to_string(), cfg.run_id.clone()),
+        ("PEGSIM_ROLE".to_string(), role.as_str().to_string()),
+        ("PEGSIM_NODE_ROLE".to_string(), role.node_role()),
+        (
+            "PEGSIM_DEADLINE_MS".to_string(),
+            cfg.deadline.as_millis().to_string(),
+        ),
+        (
+            "PEGSIM_PROTOCOL_VERSION".to_string(),
+            pegsim_interfaces::PROTOCOL_VERSION.to_string(),
+        ),
+    ];
+    Recipe {
+        role,
+        program: PathBuf::from("/bin/sh"),
+        args,
+        env,
+        user_command: Some(command.to_string()),
+    }
 }
 
 fn start(recipe: &Recipe, resume: bool) -> Result<Child, LaunchError> {
     let mut cmd = Command::new(&recipe.program);
-    cmd.args(&recipe.args).stdin(Stdio::null());
+    cmd.args(&recipe.args)
+        .envs(recipe.env.iter().map(|(k, v)| (k, v)))
+        .stdin(Stdio::null());
     if recipe.role == ProcessRole::World {
         cmd.stdout(Stdio::piped());
         if resume {
@@ -267,7 +333,10 @@ pub fn supervise(cfg: &RunConfig) -> Result<RunReport, LaunchError> {
         }
         children.procs.push((r.role, start(r, false)?));
     }
-    let infos = children.infos();
+    let mut infos = children.infos();
+    for (info, recipe) in infos.iter_mut().zip(&plan) {
+        info.command = recipe.user_command.clone();
+    }
     let mut world_reader = read_stdout(&mut children.procs[0].1);
     let monitor = pegsim_transport::open_node(&cfg.run_id, "supervisor")
         .and_then(|node| {
@@ -361,10 +430,33 @@ pub fn supervise(cfg: &RunConfig) -> Result<RunReport, LaunchError> {
                     faults.push(fault);
                     stop_run(&mut children, &cfg.run_id, Duration::from_secs(2));
                     remove_temp();
-                    return Err(LaunchError::Child {
-                        role,
-                        pid,
-                        status: describe(status),
+                    return Err(match &plan[i].user_command {
+                        Some(command) => LaunchError::UserAgent {
+                            role,
+                            command: command.clone(),
+                            pid,
+                            status: describe(status),
+                        },
+                        None if role == ProcessRole::World
+                            && tick.is_none()
+                            && !cfg.user_agents.is_empty() =>
+                        {
+                            LaunchError::WorldNeverStarted {
+                                pid,
+                                status: describe(status),
+                                user_roles: cfg
+                                    .user_agents
+                                    .iter()
+                                    .map(|a| format!("{} (`{}`)", a.role, a.command))
+                                    .collect::<Vec<_>>()
+                                    .join(", "),
+                            }
+                        }
+                        None => LaunchError::Child {
+                            role,
+                            pid,
+                            status: describe(status),
+                        },
                     });
                 }
             };

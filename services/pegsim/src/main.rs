@@ -298,7 +298,10 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 println!("  real-time factor at a 10 ms step: {rtf:.0}×");
                 let list: Vec<String> = processes
                     .iter()
-                    .map(|p| format!("{} {}", p.role, p.pid))
+                    .map(|p| match &p.command {
+                        Some(c) => format!("{} {} (your `{c}`)", p.role, p.pid),
+                        None => format!("{} {}", p.role, p.pid),
+                    })
                     .collect();
                 println!("  run {}: {}", cfg.run_id, list.join(", "));
             }

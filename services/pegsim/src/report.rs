@@ -15,6 +15,9 @@ pub struct ProcessInfo {
     pub role: ProcessRole,
     /// Its pid.
     pub pid: u32,
+    /// The user's command playing this role (`--agent ROLE=COMMAND`); absent for pegsim's own.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub command: Option<String>,
 }
 
 /// A recording read back after its world died: it must read up to its last whole frame.
