@@ -1,0 +1,33 @@
+"""pegsim_agent: play a role of a pegsim game from Python (docs/protocol.md).
+
+`Agent` runs the lockstep protocol over iceoryx2; `messages` holds the ctypes mirrors of the
+messages. Start an agent with `pegsim run --agent ROLE='python3 my_agent.py'`.
+"""
+
+from .agent import Agent, ProtocolError, ROLES
+from .messages import (
+    HELLO_TICK,
+    NO_HIT,
+    N_BEAMS,
+    PROTOCOL_VERSION,
+    SIZES,
+    Observation,
+    TeamMessage,
+    TeamState,
+    WheelCommand,
+)
+
+__all__ = [
+    "Agent",
+    "ProtocolError",
+    "ROLES",
+    "HELLO_TICK",
+    "NO_HIT",
+    "N_BEAMS",
+    "PROTOCOL_VERSION",
+    "SIZES",
+    "Observation",
+    "TeamMessage",
+    "TeamState",
+    "WheelCommand",
+]

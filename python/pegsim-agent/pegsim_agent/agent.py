@@ -1,0 +1,278 @@
+"""The agent side of pegsim's lockstep tick, in Python, over iceoryx2 (docs/protocol.md).
+
+    from pegsim_agent import Agent
+
+    with Agent.from_environment() as agent:          # PEGSIM_RUN_ID, PEGSIM_ROLE, ...
+        for obs in agent.observations():              # observation k, in order; ends on game over
+            agent.command(left, right)                # command k (memory echoed by default)
+
+What the loop does for you, as pegsim's own agents do (`transport/src/agent.rs`):
+- opens the node `pegsim-<run>-<role>` with pegsim's iceoryx2 settings (no automatic removal of
+  other processes' dead nodes) and the services of its role, and nothing else;
+- says hello (a command with tick HELLO_TICK) every 50 ms until the first observation comes;
+- waits on its wake-up event with a deadline, drains the observation service, hands out the
+  newest observation of a tick it has not answered (a restarted world may send the tick in
+  flight again: it is answered again);
+- fills in the protocol fields of each command (version, agent, tick, the benchmark stamps)
+  and echoes the memory block unless you give one;
+- a pursuer also sends its team message each tick (the coordinator waits for it);
+- ends cleanly on game over, on SIGINT/SIGTERM (through iceoryx2's node wait), when the
+  launcher that started it is gone, or when no observation comes for `idle_s`.
+"""
+
+import ctypes
+import os
+import time
+
+import iceoryx2 as iox2
+
+from .messages import (
+    HELLO_TICK,
+    PROTOCOL_VERSION,
+    Observation,
+    TeamMessage,
+    TeamState,
+    WheelCommand,
+)
+
+EVENT_DATA = 1
+HELLO_EVERY_S = 0.05
+# A guard against a lost wake-up, not what moves the game: every wait ends on the world's
+# notification; this bounds how long a lost one costs.
+POLL_S = 0.01
+
+# Roles as the launcher names them -> (robot index, node/service role).
+ROLES = {
+    "evader": (0, "evader"),
+    "pursuer1": (1, "p1"),
+    "pursuer2": (2, "p2"),
+    "pursuer3": (3, "p3"),
+}
+
+
+class ProtocolError(RuntimeError):
+    """The run speaks another protocol than this package (version, sizes)."""
+
+
+def _config():
+    """pegsim's iceoryx2 configuration: iceoryx2's defaults, except that nobody removes every
+    dead node of the domain on creation, destruction or open (pegsim removes dead nodes on
+    purpose, per run; see transport/src/lib.rs)."""
+    config = iox2.config.default()
+    config.global_cfg.node.cleanup_dead_nodes_on_creation = False
+    config.global_cfg.node.cleanup_dead_nodes_on_destruction = False
+    config.global_cfg.service.cleanup_dead_nodes_on_open = False
+    return config
+
+
+def _now_ns():
+    return time.clock_gettime_ns(time.CLOCK_MONOTONIC)
+
+
+class Agent:
+    """One agent of a live run. Use as a context manager, or call `close()`."""
+
+    def __init__(self, run_id, role, deadline_ms=5000, idle_s=None):
+        if role not in ROLES:
+            raise ValueError(f"role must be one of {sorted(ROLES)}, got {role!r}")
+        expected = os.environ.get("PEGSIM_PROTOCOL_VERSION")
+        if expected is not None and int(expected) != PROTOCOL_VERSION:
+            raise ProtocolError(
+                f"this run speaks protocol version {expected}, pegsim_agent speaks "
+                f"{PROTOCOL_VERSION}: install the pegsim_agent of the same pegsim build"
+            )
+        self.run_id = run_id
+        self.role = role
+        self.index, self.node_role = ROLES[role]
+        self.pursuer = self.index != 0
+        self.deadline_ms = deadline_ms
+        self.idle_s = idle_s if idle_s is not None else max(30.0, 4 * deadline_ms / 1000)
+        self.exit_reason = None
+        self._parent = os.getppid()
+        self._obs = None
+        self._answered_tick = None
+        self._closed = False
+        prefix = f"pegsim/{run_id}"
+        self.node = (
+            iox2.NodeBuilder.new()
+            .name(iox2.NodeName.new(f"pegsim-{run_id}-{self.node_role}"))
+            .config(_config())
+            .signal_handling_mode(iox2.SignalHandlingMode.HandleTerminationRequests)
+            .create(iox2.ServiceType.Ipc)
+        )
+        self._obs_in = self._pubsub(f"{prefix}/obs/{self.node_role}", Observation).subscriber_builder().create()
+        self._cmd_out = self._pubsub(f"{prefix}/cmd/{self.node_role}", WheelCommand).publisher_builder().create()
+        self._wake_world = self._event(f"{prefix}/wake/world").notifier_builder().create()
+        if self.pursuer:
+            self._team_up = self._pubsub(f"{prefix}/team/up", TeamMessage).publisher_builder().create()
+            self._team_down = self._pubsub(f"{prefix}/team/down", TeamState).subscriber_builder().create()
+            self._wake_coordinator = self._event(f"{prefix}/wake/coordinator").notifier_builder().create()
+        self._wake = self._event(f"{prefix}/wake/{self.node_role}").listener_builder().create()
+
+    @classmethod
+    def from_environment(cls, **kwargs):
+        """The agent `pegsim run --agent ROLE=COMMAND` started: run id, role and deadline from
+        the PEGSIM_* variables the launcher sets."""
+        try:
+            run_id = os.environ["PEGSIM_RUN_ID"]
+            role = os.environ["PEGSIM_ROLE"]
+        except KeyError as missing:
+            raise RuntimeError(
+                f"{missing} is not set: start this agent with pegsim run --agent ROLE=COMMAND, "
+                "or pass run_id and role to Agent(...)"
+            ) from None
+        deadline_ms = int(os.environ.get("PEGSIM_DEADLINE_MS", "5000"))
+        return cls(run_id, role, deadline_ms=deadline_ms, **kwargs)
+
+    # -- services, with the settings pegsim's own processes use (transport/src/lib.rs) --
+
+    def _pubsub(self, name, payload):
+        return (
+            self.node.service_builder(iox2.ServiceName.new(name))
+            .publish_subscribe(payload)
+            .max_publishers(4)
+            .max_subscribers(8)
+            .max_nodes(16)
+            .history_size(0)
+            .subscriber_max_buffer_size(8)
+            .enable_safe_overflow(True)
+            .open_or_create()
+        )
+
+    def _event(self, name):
+        return (
+            self.node.service_builder(iox2.ServiceName.new(name))
+            .event()
+            .max_notifiers(8)
+            .max_listeners(4)
+            .max_nodes(16)
+            .open_or_create()
+        )
+
+    # -- the loop --
+
+    def _send_hello(self):
+        hello = WheelCommand(version=PROTOCOL_VERSION, agent=self.index, tick=HELLO_TICK)
+        self._cmd_out.send_copy(hello)
+        self._wake_world.notify_with_custom_event_id(iox2.EventId.new(EVENT_DATA))
+        if self.pursuer:
+            msg = TeamMessage(version=PROTOCOL_VERSION, from_=self.index, tick=HELLO_TICK)
+            self._team_up.send_copy(msg)
+            self._wake_coordinator.notify_with_custom_event_id(iox2.EventId.new(EVENT_DATA))
+
+    def _drain(self):
+        """Take every observation waiting; keep the newest one that is to be answered."""
+        while True:
+            sample = self._obs_in.receive()
+            if sample is None:
+                break
+            obs = Observation.from_buffer_copy(sample.payload().contents)
+            sample.delete()
+            if obs.version != PROTOCOL_VERSION:
+                raise ProtocolError(
+                    f"observation of protocol version {obs.version}; pegsim_agent speaks "
+                    f"{PROTOCOL_VERSION}"
+                )
+            fresh = self._answered_tick is None or obs.tick >= self._answered_tick
+            if fresh or obs.game_over == 1:
+                self._obs = (obs, _now_ns())
+        if self.pursuer:
+            while True:
+                sample = self._team_down.receive()
+                if sample is None:
+                    break
+                sample.delete()
+
+    def _stopped(self):
+        """SIGINT/SIGTERM (iceoryx2 turns them into a wait failure), or the launcher gone."""
+        try:
+            self.node.wait(iox2.Duration.from_millis(0))
+        except iox2.NodeWaitFailure:
+            self.exit_reason = "terminated"
+            return True
+        if os.getppid() != self._parent:
+            self.exit_reason = "orphaned"
+            return True
+        return False
+
+    def observations(self):
+        """Observation k of every tick until the game ends (or the agent is stopped). Answer each
+        with `command(...)` before asking for the next."""
+        greeted = False
+        last_hello = None
+        idle_until = time.monotonic() + self.idle_s
+        while True:
+            if self._stopped():
+                return
+            if not greeted and (last_hello is None or time.monotonic() - last_hello >= HELLO_EVERY_S):
+                last_hello = time.monotonic()
+                self._send_hello()
+            self._wake.timed_wait(iox2.Duration.from_secs_f64(POLL_S))
+            self._drain()
+            if self._obs is None:
+                if time.monotonic() > idle_until:
+                    self.exit_reason = "idle"
+                    return
+                continue
+            greeted = True
+            obs, received_ns = self._obs
+            self._obs = None
+            if obs.game_over == 1:
+                self.exit_reason = "game over"
+                return
+            self._current = (obs, received_ns)
+            yield obs
+            idle_until = time.monotonic() + self.idle_s
+
+    def command(self, left, right, memory=None, team_payload=None, phase=0, role=0):
+        """Command for the observation last handed out: wheel speeds in m/s (the world clamps
+        them to the top speed and refuses NaN). `memory` (up to 1024 bytes) comes back in the
+        next observation; by default the one received is echoed. A pursuer's team message
+        carries `team_payload` (up to 768 bytes) to the other pursuers."""
+        obs, received_ns = self._current
+        cmd = WheelCommand(
+            version=PROTOCOL_VERSION,
+            agent=self.index,
+            phase=phase,
+            role=role,
+            tick=obs.tick,
+            left=float(left),
+            right=float(right),
+        )
+        block = bytes(obs.memory) if memory is None else bytes(memory)
+        if len(block) > ctypes.sizeof(cmd.memory):
+            raise ValueError(f"memory is {len(block)} bytes, at most {ctypes.sizeof(cmd.memory)}")
+        ctypes.memmove(cmd.memory, block, len(block))
+        cmd.obs_received_ns = received_ns
+        cmd.sensor_done_ns = received_ns
+        cmd.cpu_ns = time.clock_gettime_ns(time.CLOCK_PROCESS_CPUTIME_ID)
+        cmd.sent_ns = _now_ns()
+        self._cmd_out.send_copy(cmd)
+        self._wake_world.notify_with_custom_event_id(iox2.EventId.new(EVENT_DATA))
+        if self.pursuer:
+            msg = TeamMessage(version=PROTOCOL_VERSION, from_=self.index, tick=obs.tick, pose=obs.pose)
+            payload = bytes(team_payload or b"")
+            if len(payload) > ctypes.sizeof(msg.payload):
+                raise ValueError(f"team payload is {len(payload)} bytes, at most {ctypes.sizeof(msg.payload)}")
+            ctypes.memmove(msg.payload, payload, len(payload))
+            msg.sent_ns = _now_ns()
+            self._team_up.send_copy(msg)
+            self._wake_coordinator.notify_with_custom_event_id(iox2.EventId.new(EVENT_DATA))
+        self._answered_tick = obs.tick
+
+    def close(self):
+        if not self._closed:
+            self._closed = True
+            for port in ("_wake", "_obs_in", "_cmd_out", "_wake_world", "_team_up", "_team_down", "_wake_coordinator"):
+                p = getattr(self, port, None)
+                if p is not None:
+                    p.delete()
+            # The node goes with its last reference (it has no delete()).
+            self.node = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+        return False

@@ -1,0 +1,114 @@
+//! A robot process of the user's own, in Python: `pegsim run --agent evader='python3
+//! examples/python/evader.py'` plays a whole game over iceoryx2 with the `pegsim_agent`
+//! package (python/pegsim-agent), deterministically, and a Python agent that sends commands for
+//! the wrong tick or opens its service with the wrong message size is refused without
+//! disturbing the game. The Python side runs in the project's own virtual environment
+//! (scripts/python-env.sh, from PyPI's iceoryx2 0.10.0).
+
+use std::path::PathBuf;
+use std::process::Command;
+
+use pegsim_e2e::{assert_run_gone, assert_same_game, unique_run_id, Run, GAME};
+use pegsim_interfaces::{GroundTruth, Observation, TeamMessage, TeamState, WheelCommand};
+
+fn repo() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// The project's Python (built on first use; later calls return at once).
+fn python() -> PathBuf {
+    let out = Command::new(repo().join("scripts/python-env.sh"))
+        .output()
+        .expect("scripts/python-env.sh");
+    assert!(
+        out.status.success(),
+        "scripts/python-env.sh failed:\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    PathBuf::from(String::from_utf8_lossy(&out.stdout).trim())
+}
+
+fn evader_command(script: &str) -> String {
+    format!(
+        "evader={} {}",
+        python().display(),
+        repo().join(script).display()
+    )
+}
+
+fn play(seed: u64, agent: &str, test: &str) -> (serde_json::Value, String) {
+    let run_id = unique_run_id(test);
+    let mut run = Run::launch(&run_id, &["--seed", &seed.to_string(), "--agent", agent]);
+    let report = run.finish_json(GAME);
+    let stderr = run.launcher().stderr();
+    drop(run);
+    assert_run_gone(&run_id, test);
+    (report, stderr)
+}
+
+#[test]
+fn the_python_mirrors_have_the_rust_sizes_and_protocol_version() {
+    let out = Command::new(python())
+        .args([
+            "-c",
+            "import json, pegsim_agent as p; print(json.dumps({'sizes': p.SIZES, 'version': p.PROTOCOL_VERSION}))",
+        ])
+        .output()
+        .expect("python");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let got: serde_json::Value = serde_json::from_slice(&out.stdout).expect("one JSON object");
+    assert_eq!(got["version"], pegsim_interfaces::PROTOCOL_VERSION);
+    for (name, size) in [
+        ("Observation", std::mem::size_of::<Observation>()),
+        ("WheelCommand", std::mem::size_of::<WheelCommand>()),
+        ("TeamMessage", std::mem::size_of::<TeamMessage>()),
+        ("TeamState", std::mem::size_of::<TeamState>()),
+    ] {
+        assert_eq!(got["sizes"][name], size, "{name}: {got}");
+    }
+    // Ground truth is not an agent's message; it is only here so that a change to it is not
+    // mistaken for one of these.
+    assert_ne!(std::mem::size_of::<GroundTruth>(), 0);
+}
+
+#[test]
+fn a_python_evader_plays_a_whole_game_and_the_same_seed_gives_the_same_game() {
+    let agent = evader_command("examples/python/evader.py");
+    let (first, err) = play(2, &agent, "py-evader-a");
+    let outcome = first["outcome"].as_str().unwrap_or("?");
+    assert!(
+        ["captured", "escaped", "timeout"].contains(&outcome),
+        "{first}"
+    );
+    assert!(first["ticks"].as_u64().unwrap_or(0) > 100, "{first}");
+    assert_eq!(first["refused_commands"], 0, "{first}");
+    assert!(
+        first["distances_m"]["evader"].as_f64().unwrap_or(0.0) > 0.5,
+        "the Python evader moved in pursuit: {first}"
+    );
+    assert!(
+        err.contains("evader: game over"),
+        "the agent ended on game over: {err}"
+    );
+    let (second, _) = play(2, &agent, "py-evader-b");
+    assert_same_game("the Python evader twice, seed 2", &second, &first);
+}
+
+#[test]
+fn a_python_agent_that_sends_wrong_ticks_and_sizes_is_refused_not_crashed_on() {
+    let good = play(5, &evader_command("examples/python/evader.py"), "py-good").0;
+    let (bad, err) = play(5, &evader_command("tests/python/bad_evader.py"), "py-bad");
+    assert!(
+        err.contains("wrong-size payload refused"),
+        "iceoryx2 refused the wrong-size port: {err}"
+    );
+    // Every bogus command (for tick k+1000, with the wheels reversed) was dropped by the world's
+    // link before the referee saw it: had one been applied, the evader would have driven
+    // backwards and the game would differ. (Counting them in the summary is #14's
+    // `foreign_samples`.)
+    assert_same_game("bad evader vs good evader, seed 5", &bad, &good);
+}
