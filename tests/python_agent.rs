@@ -112,3 +112,59 @@ fn a_python_agent_that_sends_wrong_ticks_and_sizes_is_refused_not_crashed_on() {
     // `foreign_samples`.)
     assert_same_game("bad evader vs good evader, seed 5", &bad, &good);
 }
+
+/// The pid of the launcher's child that runs `script`.
+fn python_child(launcher: u32, script: &str) -> Result<u32, String> {
+    pegsim_e2e::children_of(launcher)
+        .into_iter()
+        .find(|&pid| {
+            pegsim_e2e::proc_cmdline(pid)
+                .is_some_and(|args| args.iter().any(|a| a.ends_with(script)))
+        })
+        .ok_or_else(|| format!("no child of {launcher} runs {script}"))
+}
+
+#[test]
+fn a_python_evader_killed_under_pause_is_restarted_and_the_game_is_unchanged() {
+    let agent = evader_command("examples/python/evader.py");
+    let (fault_free, _) = play(6, &agent, "py-kill-ref");
+    let run_id = unique_run_id("py-kill");
+    // Paced at 10× so that the kill lands mid-game whatever the machine's speed.
+    let mut run = Run::launch(
+        &run_id,
+        &[
+            "--seed",
+            "6",
+            "--agent",
+            &agent,
+            "--restart",
+            "always",
+            "--backoff-ms",
+            "20",
+            "--realtime",
+            "--speed",
+            "10",
+        ],
+    );
+    let launcher = run.launcher().pid();
+    let mut truth = pegsim_e2e::TruthMonitor::open(&run_id);
+    truth.wait_tick(300, GAME);
+    let first = pegsim_e2e::poll_until(GAME, "the Python evader", || {
+        python_child(launcher, "evader.py")
+    });
+    pegsim_e2e::send_signal(&[i64::from(first)], pegsim_e2e::Signal::Kill).expect("SIGKILL");
+    let report = run.finish_json(GAME);
+    drop(truth);
+    drop(run);
+    assert_same_game(
+        "Python evader killed at tick ≥ 300 under pause",
+        &report,
+        &fault_free,
+    );
+    let faults = report["faults"].as_array().expect("faults");
+    assert_eq!(faults.len(), 1, "one fault: {faults:?}");
+    assert_eq!(faults[0]["role"], "evader", "{faults:?}");
+    assert_eq!(faults[0]["pid"], first, "{faults:?}");
+    assert!(faults[0]["restarted_pid"].as_u64().is_some(), "{faults:?}");
+    assert_run_gone(&run_id, "after the Python evader's restart");
+}

@@ -65,6 +65,18 @@ def _config():
     return config
 
 
+def _remove_dead_predecessor(node_name, config):
+    """A process that replaces a killed one removes what its dead predecessor (same node name)
+    left in iceoryx2, and nothing else: other runs' and other roles' dead nodes are their own
+    supervisors' to see and report (as pegsim's own processes do, transport::open_node)."""
+    for state in iox2.Node.list(iox2.ServiceType.Ipc, config):
+        if not isinstance(state, iox2.NodeState.Dead):
+            continue
+        details = state._0.details
+        if details is not None and details.name.as_str() == node_name:
+            state._0.try_remove_stale_resources()
+
+
 def _now_ns():
     return time.clock_gettime_ns(time.CLOCK_MONOTONIC)
 
@@ -93,10 +105,13 @@ class Agent:
         self._answered_tick = None
         self._closed = False
         prefix = f"pegsim/{run_id}"
+        node_name = f"pegsim-{run_id}-{self.node_role}"
+        config = _config()
+        _remove_dead_predecessor(node_name, config)
         self.node = (
             iox2.NodeBuilder.new()
-            .name(iox2.NodeName.new(f"pegsim-{run_id}-{self.node_role}"))
-            .config(_config())
+            .name(iox2.NodeName.new(node_name))
+            .config(config)
             .signal_handling_mode(iox2.SignalHandlingMode.HandleTerminationRequests)
             .create(iox2.ServiceType.Ipc)
         )
