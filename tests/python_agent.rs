@@ -168,3 +168,26 @@ fn a_python_evader_killed_under_pause_is_restarted_and_the_game_is_unchanged() {
     assert!(faults[0]["restarted_pid"].as_u64().is_some(), "{faults:?}");
     assert_run_gone(&run_id, "after the Python evader's restart");
 }
+
+#[test]
+fn a_python_pursuer_plays_beside_pegsims_own() {
+    let agent = format!(
+        "pursuer2={} {}",
+        python().display(),
+        repo().join("examples/python/pursuer.py").display()
+    );
+    let (report, err) = play(2, &agent, "py-pursuer");
+    assert!(err.contains("pursuer2: game over"), "{err}");
+    assert!(report["ticks"].as_u64().unwrap_or(0) > 100, "{report}");
+    assert!(
+        report["distances_m"]["pursuers"][1].as_f64().unwrap_or(0.0) > 0.5,
+        "the Python pursuer (P2) drove in pursuit: {report}"
+    );
+    let procs = report["processes"].as_array().expect("processes");
+    assert!(
+        procs
+            .iter()
+            .any(|p| p["role"] == "pursuer2" && p["command"].as_str().is_some()),
+        "{procs:?}"
+    );
+}
