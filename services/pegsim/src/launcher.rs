@@ -228,7 +228,7 @@ pub fn spawn(cfg: &RunConfig) -> Result<Children, LaunchError> {
 
 /// How long children get to end after SIGTERM before SIGKILL: when the launcher itself was
 /// signalled, everything must be gone within a second.
-const STOP_GRACE_ON_SIGNAL: Duration = Duration::from_millis(500);
+const STOP_GRACE_ON_SIGNAL: Duration = Duration::from_millis(250);
 
 /// Stop every child (SIGTERM, then SIGKILL after `grace`) and remove what a killed one left of
 /// the run in iceoryx2.
@@ -257,8 +257,10 @@ pub fn supervise(cfg: &RunConfig) -> Result<RunReport, LaunchError> {
     let plan = recipes(cfg, record.as_deref())?;
     let mut children = Children { procs: Vec::new() };
     let terminated = |children: &mut Children, signal: i32| {
+        let since = Instant::now();
         stop_run(children, &cfg.run_id, STOP_GRACE_ON_SIGNAL);
         remove_temp();
+        tracing::info!(signal, took = ?since.elapsed(), "stopped every process of the run");
         LaunchError::Terminated(signal)
     };
     for r in &plan {
