@@ -21,6 +21,11 @@
 //! package under test only): `cargo test --workspace` builds them, or `cargo build --workspace
 //! --bins` before `cargo test -p pegsim-e2e`. A missing binary is a test failure that says so.
 //!
+//! The modules, one concern each (everything is re-exported here): `binaries` (binaries, run
+//! ids, node names), `procfs` (signals, `/proc`), `child` ([`ChildGuard`]), `run` ([`Run`],
+//! [`Direct`]), `json` (the CLI's JSON, [`key_paths`]), `waiting` ([`poll_until`]), `iceoryx`
+//! (nodes, services, [`TruthMonitor`]).
+//!
 //! Every wait has a deadline, and a deadline failure says what it waited for and what it saw
 //! last. Nothing here sleeps to synchronise: processes are waited for by blocking on their
 //! exit; only [`poll_until`] re-checks a condition at a short interval, and it ends as soon as
