@@ -12,8 +12,9 @@ set +e
 out=$(PEGSIM_FUZZ_CASES="$CASES" cargo test --release -p pegsim-world --test fuzz -- --nocapture --test-threads 1 2>&1)
 rc=$?
 set -e
-echo "$out" | grep -E '^fuzz ' || true
-failed=$(echo "$out" | grep -cE '^fuzz .*a panic within' || true)
+# libtest prints "test NAME ... " and the test's own line may follow on the same line.
+echo "$out" | grep -oE 'fuzz [a-z]+: .*' || true
+failed=$(echo "$out" | grep -cE 'fuzz [a-z]+: a panic within' || true)
 echo "parsers with a panic: $failed; $(( $(date +%s) - start )) s"
 if [ "$rc" -ne 0 ]; then
   echo "$out" | grep -E 'panicked|minimal failing input' | head -20
