@@ -10,12 +10,14 @@
 
 pub mod controller;
 pub mod polygon;
+pub mod scenario;
 pub mod walls;
 
 /// A vector or point in the room frame, metres.
 pub type Vec2 = nalgebra::Vector2<f64>;
 
 pub use polygon::Polygon;
+pub use scenario::LoadScenario;
 
 /// Build a [`Vec2`] from a wire array.
 pub fn v2(p: [f64; 2]) -> Vec2 {

@@ -2,8 +2,9 @@
 //!
 //! A scenario file is TOML with `deny_unknown_fields` everywhere; only `[environment]` is
 //! required, every other table defaults to the paper's values (STRATEGY.md section 1). A file is
-//! parsed into [`ScenarioFile`] (the raw schema) and validated once into [`Scenario`]; every
-//! rejection names the field and the reason.
+//! parsed here into [`ScenarioFile`] (the raw schema), and validated once into [`Scenario`] by
+//! `pegsim_geometry::scenario` (where the geometry is; this crate holds data and parsing only);
+//! every rejection names the field and the reason.
 //!
 //! ```
 //! let text = r#"
@@ -11,9 +12,9 @@
 //! vertices = [[0,0],[4,0],[4,3],[0,3]]
 //! gate = [[1,0],[2,0]]
 //! "#;
-//! let scenario = pegsim_interfaces::scenario::Scenario::from_toml(text).unwrap();
-//! assert_eq!(scenario.vertices.len(), 4);
-//! assert_eq!(scenario.theta1, std::f64::consts::PI); // a gate mid-edge
+//! let file = pegsim_interfaces::scenario::ScenarioFile::from_toml(text).unwrap();
+//! assert_eq!(file.environment.vertices.len(), 4);
+//! assert_eq!(file.robots.sensing_range, 1.0); // the paper's default
 //! ```
 
 use serde::{Deserialize, Serialize};
@@ -41,6 +42,26 @@ pub struct ScenarioFile {
     /// The pursuers' strategy variant.
     #[serde(default)]
     pub pursuers: PursuersSpec,
+}
+
+impl ScenarioFile {
+    /// Parse TOML text (syntax, keys and types; the values are validated by
+    /// `pegsim_geometry::scenario`).
+    pub fn from_toml(text: &str) -> Result<ScenarioFile, ScenarioError> {
+        toml::from_str(text).map_err(|e| ScenarioError::Parse(e.to_string().trim().to_string()))
+    }
+
+    /// Read and parse a file; a parse error names the path.
+    pub fn load(path: &std::path::Path) -> Result<ScenarioFile, ScenarioError> {
+        let text = std::fs::read_to_string(path).map_err(|e| ScenarioError::Io {
+            path: path.display().to_string(),
+            reason: e.to_string(),
+        })?;
+        ScenarioFile::from_toml(&text).map_err(|e| match e {
+            ScenarioError::Parse(m) => ScenarioError::Parse(format!("{}: {m}", path.display())),
+            other => other,
+        })
+    }
 }
 
 /// `[environment]`: a convex polygon, counter-clockwise, and a gate on one of its edges.
@@ -374,6 +395,8 @@ pub struct Scenario {
     pub theta1: f64,
     /// θ2.
     pub theta2: f64,
+    /// The pursuers' start poses `[x, y, heading]` (Eq. 2, 3), computed by validation.
+    pub pursuer_start_poses: [[f64; 3]; 3],
     /// Robot parameters and control step.
     pub params: RobotParams,
     /// Timeout in game seconds.
@@ -386,7 +409,10 @@ pub struct Scenario {
     pub pursuer_strategy: PursuerStrategy,
     /// The evader's strategy.
     pub evader_strategy: EvaderStrategy,
-    /// The raw file this came from, for recordings and replays.
+    /// What validation moved into place (a gate end or vertex within 1 mm of where it must
+    /// lie), each naming the field and the distance; empty for an exact file.
+    pub warnings: Vec<String>,
+    /// The file this came from (with anything snapped in place), for recordings and replays.
     pub source: ScenarioFile,
 }
 
@@ -414,197 +440,10 @@ pub enum ScenarioError {
     },
 }
 
-fn invalid(field: &str, reason: impl Into<String>) -> ScenarioError {
-    ScenarioError::Invalid {
-        field: field.to_string(),
-        reason: reason.into(),
-    }
-}
-
-fn sub(a: [f64; 2], b: [f64; 2]) -> [f64; 2] {
-    [a[0] - b[0], a[1] - b[1]]
-}
-fn cross(a: [f64; 2], b: [f64; 2]) -> f64 {
-    a[0] * b[1] - a[1] * b[0]
-}
-fn dot(a: [f64; 2], b: [f64; 2]) -> f64 {
-    a[0] * b[0] + a[1] * b[1]
-}
-fn norm(a: [f64; 2]) -> f64 {
-    dot(a, a).sqrt()
-}
-
-fn positive(field: &str, value: f64) -> Result<f64, ScenarioError> {
-    if !value.is_finite() {
-        return Err(invalid(
-            field,
-            format!("must be a finite number, got {value}"),
-        ));
-    }
-    if value <= 0.0 {
-        return Err(invalid(field, format!("must be positive, got {value}")));
-    }
-    Ok(value)
-}
-
-/// Angle of `v` measured from `axis`, in [0, 2π).
-fn angle_from(axis: [f64; 2], v: [f64; 2]) -> f64 {
-    let a = cross(axis, v).atan2(dot(axis, v));
-    if a < 0.0 {
-        a + std::f64::consts::TAU
-    } else {
-        a
-    }
-}
-
 impl Scenario {
-    /// The built-in scenario `paper` (STRATEGY.md section 1).
-    pub fn paper() -> Scenario {
-        Scenario::from_toml(PAPER_TOML).expect("the built-in paper scenario is valid")
-    }
-
-    /// Parse and validate TOML text.
-    pub fn from_toml(text: &str) -> Result<Scenario, ScenarioError> {
-        let file: ScenarioFile = toml::from_str(text)
-            .map_err(|e| ScenarioError::Parse(e.to_string().trim().to_string()))?;
-        Scenario::from_file(file)
-    }
-
-    /// Read, parse and validate a file.
-    pub fn load(path: &std::path::Path) -> Result<Scenario, ScenarioError> {
-        let text = std::fs::read_to_string(path).map_err(|e| ScenarioError::Io {
-            path: path.display().to_string(),
-            reason: e.to_string(),
-        })?;
-        Scenario::from_toml(&text).map_err(|e| match e {
-            ScenarioError::Parse(m) => ScenarioError::Parse(format!("{}: {m}", path.display())),
-            other => other,
-        })
-    }
-
-    /// `paper` for the built-in scenario, otherwise a path to a TOML file.
-    pub fn resolve(name_or_path: &str) -> Result<Scenario, ScenarioError> {
-        if name_or_path == "paper" {
-            Ok(Scenario::paper())
-        } else {
-            Scenario::load(std::path::Path::new(name_or_path))
-        }
-    }
-
-    /// The scenario as TOML text (round-trips through [`Scenario::from_toml`]).
+    /// The scenario as TOML text (parses back into the same [`ScenarioFile`]).
     pub fn to_toml(&self) -> String {
         toml::to_string(&self.source).unwrap_or_default()
-    }
-
-    /// Validate a raw file.
-    pub fn from_file(file: ScenarioFile) -> Result<Scenario, ScenarioError> {
-        let robots = &file.robots;
-        let radius = positive("robots.radius", robots.radius)?;
-        let axle = positive("robots.axle", robots.axle)?;
-        let max_speed = positive("robots.max_speed", robots.max_speed)?;
-        let sensing_range = positive("robots.sensing_range", robots.sensing_range)?;
-        if sensing_range <= 2.0 * radius {
-            return Err(invalid(
-                "robots.sensing_range",
-                format!("must exceed the robot's diameter 2r = {}", 2.0 * radius),
-            ));
-        }
-        let game = &file.game;
-        let dt = positive("game.dt", game.dt)?;
-        let timeout = positive("game.timeout", game.timeout)?;
-        if timeout / dt > 1.0e8 {
-            return Err(invalid(
-                "game.timeout",
-                "more than 10^8 ticks; raise game.dt or lower the timeout",
-            ));
-        }
-        if !game.capture_epsilon.is_finite() || game.capture_epsilon < 0.0 {
-            return Err(invalid(
-                "game.capture_epsilon",
-                format!("must be a finite number ≥ 0, got {}", game.capture_epsilon),
-            ));
-        }
-
-        let vertices = file.environment.vertices.clone();
-        validate_polygon(&vertices)?;
-        let (gate, gate_edge) =
-            validate_gate(&vertices, file.environment.gate, radius, sensing_range)?;
-        let (theta1, theta2) = gate_angles(&vertices, gate, gate_edge);
-        for (k, start) in pursuer_starts(gate, theta1, theta2, radius)
-            .iter()
-            .enumerate()
-        {
-            let clearance = min_wall_distance(&vertices, [start[0], start[1]]);
-            if clearance < radius - 1e-9 {
-                return Err(invalid(
-                    "environment.gate",
-                    format!(
-                        "pursuer P{} would start at ({:.3}, {:.3}), {:.3} m from a wall, closer than r = {radius}: \
-                         the gate is too short or its corner too sharp",
-                        k + 1,
-                        start[0],
-                        start[1],
-                        clearance
-                    ),
-                ));
-            }
-        }
-
-        let evader_start = match &file.evader.start {
-            StartSpec::Word(w) if w == "random" => EvaderStart::Random,
-            StartSpec::Word(w) => {
-                return Err(invalid(
-                    "evader.start",
-                    format!("must be \"random\" or {{ x, y, heading }}, got \"{w}\""),
-                ))
-            }
-            StartSpec::Fixed(f) => {
-                if !(f.x.is_finite() && f.y.is_finite() && f.heading.is_finite()) {
-                    return Err(invalid(
-                        "evader.start",
-                        "x, y and heading must be finite numbers",
-                    ));
-                }
-                let p = [f.x, f.y];
-                let clearance = min_wall_distance(&vertices, p);
-                if clearance < radius {
-                    return Err(invalid(
-                        "evader.start",
-                        format!(
-                            "({}, {}) is not inside the room at least r = {radius} from every wall",
-                            f.x, f.y
-                        ),
-                    ));
-                }
-                EvaderStart::Fixed {
-                    position: p,
-                    heading: f.heading,
-                }
-            }
-        };
-
-        Ok(Scenario {
-            name: file.name.clone().unwrap_or_else(|| "custom".to_string()),
-            vertices,
-            gate,
-            gate_edge,
-            theta1,
-            theta2,
-            params: RobotParams {
-                radius,
-                axle,
-                max_speed,
-                sensing_range,
-                dt,
-                capture_epsilon: game.capture_epsilon,
-            },
-            timeout,
-            evader_start,
-            sweep: file.pursuers.sweep,
-            pursuer_strategy: file.pursuers.strategy,
-            evader_strategy: file.evader.strategy,
-            source: file,
-        })
     }
 
     /// Set the sweep (the validated field and the raw source, which recordings and batch
@@ -628,216 +467,13 @@ impl Scenario {
 
     /// The pursuers' start poses `[x, y, heading]` (Eq. 2, 3).
     pub fn pursuer_starts(&self) -> [[f64; 3]; 3] {
-        pursuer_starts(self.gate, self.theta1, self.theta2, self.params.radius)
+        self.pursuer_start_poses
     }
 
     /// Number of ticks after which the game times out.
     pub fn max_ticks(&self) -> u64 {
         (self.timeout / self.params.dt).round() as u64
     }
-}
-
-/// The pursuers' start poses `[x, y, heading]` (Eq. 2, 3): P_i at (2i−1)/6 of the way from O1
-/// to O2, moved r inwards so that its body stands on the gate, heading θ1 − (2i−1)(θ1−θ2)/6
-/// from the gate axis (room-frame heading in (−π, π]).
-pub fn pursuer_starts(gate: [[f64; 2]; 2], theta1: f64, theta2: f64, radius: f64) -> [[f64; 3]; 3] {
-    let along = sub(gate[1], gate[0]);
-    let len = norm(along);
-    let axis = [along[0] / len, along[1] / len];
-    let inward = [-axis[1], axis[0]];
-    let axis_angle = axis[1].atan2(axis[0]);
-    let mut starts = [[0.0; 3]; 3];
-    for (k, start) in starts.iter_mut().enumerate() {
-        let f = (2.0 * (k + 1) as f64 - 1.0) / 6.0;
-        let heading = axis_angle + theta1 - (2.0 * (k + 1) as f64 - 1.0) * (theta1 - theta2) / 6.0;
-        *start = [
-            gate[0][0] + along[0] * f + inward[0] * radius,
-            gate[0][1] + along[1] * f + inward[1] * radius,
-            heading.sin().atan2(heading.cos()),
-        ];
-    }
-    starts
-}
-
-/// Signed distance from `p` to the line of edge i (positive inside a counter-clockwise polygon),
-/// minimised over the edges: the clearance from the walls (negative outside).
-pub fn min_wall_distance(vertices: &[[f64; 2]], p: [f64; 2]) -> f64 {
-    let n = vertices.len();
-    (0..n)
-        .map(|i| {
-            let a = vertices[i];
-            let b = vertices[(i + 1) % n];
-            let e = sub(b, a);
-            cross(e, sub(p, a)) / norm(e)
-        })
-        .fold(f64::INFINITY, f64::min)
-}
-
-fn validate_polygon(vertices: &[[f64; 2]]) -> Result<(), ScenarioError> {
-    const FIELD: &str = "environment.vertices";
-    if vertices.len() < 3 {
-        return Err(invalid(
-            FIELD,
-            format!("need at least 3 vertices, got {}", vertices.len()),
-        ));
-    }
-    if vertices.len() > crate::truth::MAX_TRUTH_VERTICES {
-        return Err(invalid(
-            FIELD,
-            format!(
-                "at most {} vertices, got {}",
-                crate::truth::MAX_TRUTH_VERTICES,
-                vertices.len()
-            ),
-        ));
-    }
-    for (i, v) in vertices.iter().enumerate() {
-        if !(v[0].is_finite() && v[1].is_finite()) {
-            return Err(invalid(
-                FIELD,
-                format!("vertex {i} is not a finite point: {v:?}"),
-            ));
-        }
-    }
-    let n = vertices.len();
-    let mut area2 = 0.0;
-    for i in 0..n {
-        let a = vertices[i];
-        let b = vertices[(i + 1) % n];
-        if norm(sub(b, a)) < 1e-9 {
-            return Err(invalid(
-                FIELD,
-                format!("vertices {i} and {} coincide", (i + 1) % n),
-            ));
-        }
-        area2 += cross(a, b);
-    }
-    if area2 <= 0.0 {
-        return Err(invalid(
-            FIELD,
-            "vertices run clockwise (or enclose no area); list them counter-clockwise",
-        ));
-    }
-    for i in 0..n {
-        let prev = vertices[(i + n - 1) % n];
-        let here = vertices[i];
-        let next = vertices[(i + 1) % n];
-        let turn = cross(sub(here, prev), sub(next, here))
-            / (norm(sub(here, prev)) * norm(sub(next, here)));
-        if turn <= 1e-9 {
-            return Err(invalid(
-                FIELD,
-                format!("the room is not strictly convex: the boundary turns clockwise or runs straight at vertex {i} {here:?}"),
-            ));
-        }
-    }
-    // A convex polygon whose every turn is left can still wind around twice.
-    let mut total = 0.0;
-    for i in 0..n {
-        let prev = vertices[(i + n - 1) % n];
-        let here = vertices[i];
-        let next = vertices[(i + 1) % n];
-        total += angle_from(sub(here, prev), sub(next, here));
-    }
-    if (total - std::f64::consts::TAU).abs() > 1e-6 {
-        return Err(invalid(
-            FIELD,
-            "the boundary winds around more than once: not a simple convex polygon",
-        ));
-    }
-    Ok(())
-}
-
-fn validate_gate(
-    vertices: &[[f64; 2]],
-    gate: [[f64; 2]; 2],
-    radius: f64,
-    sensing_range: f64,
-) -> Result<([[f64; 2]; 2], usize), ScenarioError> {
-    const FIELD: &str = "environment.gate";
-    if !gate.iter().all(|p| p[0].is_finite() && p[1].is_finite()) {
-        return Err(invalid(
-            FIELD,
-            format!("ends must be finite points, got {gate:?}"),
-        ));
-    }
-    let length = norm(sub(gate[1], gate[0]));
-    if length < 1e-9 {
-        return Err(invalid(FIELD, "the two ends coincide"));
-    }
-    if length <= 2.0 * radius {
-        return Err(invalid(
-            FIELD,
-            format!(
-                "length {length} m is no wider than a robot (2r = {} m): nobody could pass",
-                2.0 * radius
-            ),
-        ));
-    }
-    if length > 6.0 * sensing_range + 1e-12 {
-        return Err(invalid(
-            FIELD,
-            format!(
-                "length {length} m exceeds 6D = {} m (paper Sec. 2)",
-                6.0 * sensing_range
-            ),
-        ));
-    }
-    let n = vertices.len();
-    let tol = edge_tolerance(vertices);
-    for i in 0..n {
-        let a = vertices[i];
-        let b = vertices[(i + 1) % n];
-        let e = sub(b, a);
-        let len = norm(e);
-        let on_edge = |p: [f64; 2]| {
-            let t = dot(sub(p, a), e) / (len * len);
-            (cross(e, sub(p, a)) / len).abs() <= tol && t >= -tol / len && t <= 1.0 + tol / len
-        };
-        if on_edge(gate[0]) && on_edge(gate[1]) {
-            // Order the ends the boundary's way (counter-clockwise): O1 nearer vertex i.
-            let t0 = dot(sub(gate[0], a), e);
-            let t1 = dot(sub(gate[1], a), e);
-            let ordered = if t0 <= t1 { gate } else { [gate[1], gate[0]] };
-            return Ok((ordered, i));
-        }
-    }
-    Err(invalid(
-        FIELD,
-        format!("the ends {gate:?} do not lie on one edge of the room"),
-    ))
-}
-
-/// How far a point may lie off an edge and still count as on it: relative to the room's size,
-/// not to its distance from the origin (a room in UTM coordinates is no less exact).
-fn edge_tolerance(vertices: &[[f64; 2]]) -> f64 {
-    let n = vertices.len();
-    let longest = (0..n)
-        .map(|i| norm(sub(vertices[(i + 1) % n], vertices[i])))
-        .fold(0.0, f64::max);
-    1e-9 * longest.max(1e-3)
-}
-
-/// θ1, θ2 of STRATEGY.md section 1: the directions in which the boundary leaves each gate end,
-/// measured from the axis O1→O2.
-fn gate_angles(vertices: &[[f64; 2]], gate: [[f64; 2]; 2], edge: usize) -> (f64, f64) {
-    let n = vertices.len();
-    let axis = sub(gate[1], gate[0]);
-    let a = vertices[edge];
-    let b = vertices[(edge + 1) % n];
-    let tol = edge_tolerance(vertices);
-    let close = |p: [f64; 2], q: [f64; 2]| norm(sub(p, q)) <= tol;
-    let theta1 = if close(gate[0], a) {
-        angle_from(axis, sub(vertices[(edge + n - 1) % n], a))
-    } else {
-        std::f64::consts::PI
-    };
-    let theta2 = if close(gate[1], b) {
-        angle_from(axis, sub(vertices[(edge + 2) % n], b))
-    } else {
-        0.0
-    };
-    (theta1, theta2)
 }
 
 /// The built-in `paper` scenario: the paper's Sec. 5 room, gate at a corner on the 6.5 m edge.
@@ -870,36 +506,15 @@ mod tests {
     use super::*;
 
     #[test]
-    fn paper_scenario_has_the_papers_gate_angles() {
-        let s = Scenario::paper();
-        assert!((s.theta1 - std::f64::consts::FRAC_PI_2).abs() < 1e-12);
-        assert!(s.theta2.abs() < 1e-12);
-        assert_eq!(s.gate_edge, 0);
-        assert_eq!(s.max_ticks(), 12_000);
-    }
-
-    #[test]
-    fn reversed_gate_is_ordered_counter_clockwise() {
-        let text = PAPER_TOML.replace(
-            "gate = [[0.0, 0.0], [1.0, 0.0]]",
-            "gate = [[1.0, 0.0], [0.0, 0.0]]",
-        );
-        let s = Scenario::from_toml(&text).expect("valid");
-        assert_eq!(s.gate, [[0.0, 0.0], [1.0, 0.0]]);
-    }
-
-    #[test]
-    fn default_strategies_are_left_out_of_the_written_toml() {
-        let s = Scenario::paper();
-        assert_eq!(s.pursuer_strategy, PursuerStrategy::Paper);
-        assert_eq!(s.evader_strategy, EvaderStrategy::Paper);
-        assert!(!s.to_toml().contains("strategy"), "{}", s.to_toml());
-        let mut t = s.clone();
-        t.set_pursuer_strategy(PursuerStrategy::GateGuard);
-        t.set_evader_strategy(EvaderStrategy::RandomWalk);
-        let again = Scenario::from_toml(&t.to_toml()).expect("round trip");
-        assert_eq!(again.pursuer_strategy, PursuerStrategy::GateGuard);
-        assert_eq!(again.evader_strategy, EvaderStrategy::RandomWalk);
+    fn paper_file_parses_with_the_papers_values() {
+        let file = ScenarioFile::from_toml(PAPER_TOML).expect("parses");
+        assert_eq!(file.environment.gate, [[0.0, 0.0], [1.0, 0.0]]);
+        assert_eq!(file.game.dt, 0.01);
+        assert_eq!(file.pursuers.strategy, PursuerStrategy::Paper);
+        assert_eq!(file.evader.strategy, EvaderStrategy::Paper);
+        let text = toml::to_string(&file).expect("writes");
+        assert!(!text.contains("strategy"), "{text}");
+        assert_eq!(ScenarioFile::from_toml(&text).expect("round trip"), file);
     }
 
     #[test]
@@ -919,12 +534,5 @@ mod tests {
             err.contains("\"zigzag\"") && err.contains("\"gate-guard\""),
             "{err}"
         );
-    }
-
-    #[test]
-    fn toml_round_trip() {
-        let s = Scenario::paper();
-        let again = Scenario::from_toml(&s.to_toml()).expect("round trip");
-        assert_eq!(s, again);
     }
 }

@@ -1,6 +1,7 @@
 //! Scenario files as a user writes them, under `tests/scenarios/`.
 //!
-//! Every file in `valid/` must load, and must survive `to_toml` → `from_toml` unchanged. Every file
+//! Every file in `valid/` must load, and must survive `to_toml` → `from_toml` unchanged (a file
+//! with something snapped into place comes back the same, less the warnings). Every file
 //! in `invalid/` must be refused; its first line is `# expect: <fragment>`, and the error's
 //! `Display` must contain that fragment. When the fragment is one of the dotted field names that
 //! validation reports, the error must be `ScenarioError::Invalid` for exactly that field;
@@ -13,6 +14,7 @@
 use std::f64::consts::{FRAC_PI_2, PI};
 use std::path::{Path, PathBuf};
 
+use pegsim_geometry::LoadScenario;
 use pegsim_interfaces::scenario::{
     EvaderStart, EvaderStrategy, PursuerStrategy, Scenario, ScenarioError, SweepKind,
 };
@@ -53,7 +55,8 @@ const REQUIRED_INVALID: &[&str] = &[
     "wrong_type",
     "two_vertices",
     "duplicate_vertex",
-    "collinear_vertices",
+    "vertex_2mm_inside",
+    "gate_end_2mm_off",
     "evader_start_outside",
     "evader_start_word",
     "unknown_sweep",
@@ -79,6 +82,10 @@ const REQUIRED_VALID: &[&str] = &[
     "far_from_origin",
     "strategies_baselines",
     "strategy_improved",
+    "hexagon_four_decimals",
+    "rotated_room_four_decimals",
+    "collinear_vertex_dropped",
+    "gate_end_near_corner",
 ];
 
 const TOL: f64 = 1e-12;
@@ -185,16 +192,21 @@ fn every_valid_file_loads_and_round_trips() {
             )),
             Err(e) => failures.push(format!("{shown}: from_toml refuses what load accepts: {e}")),
         }
+        // What was snapped is in the source: it replays the same, without a warning.
+        let quiet = Scenario {
+            warnings: Vec::new(),
+            ..scenario.clone()
+        };
         let text = scenario.to_toml();
         match Scenario::from_toml(&text) {
-            Ok(again) if again == scenario => {}
+            Ok(again) if again == quiet => {}
             Ok(again) => failures.push(format!(
                 "{shown}: round trip changed it:\n{scenario:?}\n{again:?}"
             )),
             Err(e) => failures.push(format!("{shown}: to_toml output is refused: {e}\n{text}")),
         }
         match Scenario::from_file(scenario.source.clone()) {
-            Ok(again) if again == scenario => {}
+            Ok(again) if again == quiet => {}
             other => failures.push(format!("{shown}: from_file(source) gives {other:?}")),
         }
         // Invariants of a validated scenario.
@@ -539,4 +551,120 @@ fn strategies_are_read_from_the_file_and_default_to_the_papers() {
     let s = load_valid("paper");
     assert_eq!(s.pursuer_strategy, PursuerStrategy::Paper);
     assert_eq!(s.evader_strategy, EvaderStrategy::Paper);
+}
+
+/// The gate ends lie on their edge's line to rounding.
+fn assert_gate_on_its_edge(s: &Scenario) {
+    let n = s.vertices.len();
+    let a = s.vertices[s.gate_edge];
+    let b = s.vertices[(s.gate_edge + 1) % n];
+    for p in s.gate {
+        let off = ((b[0] - a[0]) * (p[1] - a[1]) - (b[1] - a[1]) * (p[0] - a[0]))
+            / (b[0] - a[0]).hypot(b[1] - a[1]);
+        assert!(
+            off.abs() < 1e-12,
+            "gate end {p:?} is {off} m off edge {}",
+            s.gate_edge
+        );
+    }
+}
+
+#[test]
+fn hexagon_typed_to_four_decimals_is_accepted_with_its_gate_moved_onto_the_edge() {
+    let s = load_valid("hexagon_four_decimals");
+    assert_eq!(s.vertices.len(), 6);
+    assert_eq!(s.gate_edge, 0);
+    assert_gate_on_its_edge(&s);
+    assert_eq!(s.warnings.len(), 2, "{:?}", s.warnings);
+    assert!(
+        s.warnings[0].contains("environment.gate: end 0")
+            && s.warnings[0].contains("0.012 mm off edge 0"),
+        "{}",
+        s.warnings[0]
+    );
+    assert!(
+        s.warnings[1].contains("0.025 mm off edge 0"),
+        "{}",
+        s.warnings[1]
+    );
+    assert_eq!((s.theta1, s.theta2), (PI, 0.0), "a gate mid-edge");
+}
+
+#[test]
+fn rotated_room_typed_to_four_decimals_is_accepted_with_its_gate_moved_onto_the_wall() {
+    let s = load_valid("rotated_room_four_decimals");
+    assert_eq!(s.gate_edge, 0);
+    assert_gate_on_its_edge(&s);
+    assert_eq!(s.warnings.len(), 2, "{:?}", s.warnings);
+    assert!(s.warnings[0].contains("0.010 mm"), "{}", s.warnings[0]);
+    assert!(s.warnings[1].contains("0.030 mm"), "{}", s.warnings[1]);
+    // The pursuers start on the gate, inside the room.
+    for start in s.pursuer_starts() {
+        assert!(
+            pegsim_geometry::scenario::min_wall_distance(&s.vertices, [start[0], start[1]])
+                >= s.params.radius - 1e-9
+        );
+    }
+}
+
+#[test]
+fn a_straight_through_vertex_is_dropped_with_a_warning() {
+    let s = load_valid("collinear_vertex_dropped");
+    assert_eq!(
+        s.vertices,
+        vec![[0.0, 0.0], [6.5, 0.0], [6.5, 5.5], [0.0, 5.5]]
+    );
+    assert_eq!(s.warnings.len(), 1, "{:?}", s.warnings);
+    assert!(
+        s.warnings[0].starts_with("environment.vertices: vertex 1 [3.0, 0.0] lies 0.000 mm"),
+        "{}",
+        s.warnings[0]
+    );
+    assert_eq!(s.theta1, FRAC_PI_2, "the gate's corner is the paper's");
+}
+
+#[test]
+fn a_gate_end_near_a_corner_is_moved_onto_the_corner() {
+    let s = load_valid("gate_end_near_corner");
+    assert_eq!(s.gate, [[0.0, 0.0], [1.0, 0.0]]);
+    assert_close("theta1", s.theta1, FRAC_PI_2);
+    assert!(
+        s.warnings[0].contains("0.300 mm off edge 0"),
+        "{:?}",
+        s.warnings
+    );
+}
+
+#[test]
+fn further_than_a_millimetre_is_refused_saying_by_how_much() {
+    let refusal = |name: &str| match Scenario::load(&case_path("invalid", name)) {
+        Err(e) => e.to_string(),
+        Ok(s) => panic!("{name} accepted: {s:?}"),
+    };
+    let vertex = refusal("vertex_2mm_inside");
+    assert!(
+        vertex.contains("vertex 1 [3.0, 0.002], 2.000 mm inside"),
+        "{vertex}"
+    );
+    let gate = refusal("gate_end_2mm_off");
+    assert!(
+        gate.contains("do not lie on one edge of the room: the nearest, edge 0, is 2.000 mm away"),
+        "{gate}"
+    );
+    let far = refusal("gate_off_edge_far_from_origin");
+    assert!(far.contains("4.000 mm away"), "{far}");
+}
+
+#[test]
+fn exact_files_carry_no_warnings() {
+    for name in [
+        "paper",
+        "hexagon",
+        "triangle",
+        "far_from_origin",
+        "gate_o2_corner",
+    ] {
+        let s = load_valid(name);
+        assert!(s.warnings.is_empty(), "{name}: {:?}", s.warnings);
+    }
 }

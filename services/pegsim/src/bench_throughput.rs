@@ -14,6 +14,7 @@
 //!   therefore the parts' shares of the wall time applied to the thread's CPU time per tick
 //!   (preemption removed pro rata), and the raw wall time per tick is reported beside them.
 
+use pegsim_geometry::LoadScenario;
 use std::time::Instant;
 
 use pegsim_coordinator::Coordinator;

@@ -3,6 +3,7 @@
 //! and recovery time), the outcome, the trajectory hash, whether it equals the fault-free game
 //! (under `pause` it must), and whether anything of the run was left behind.
 
+use pegsim_geometry::LoadScenario;
 use pegsim_interfaces::scenario::Scenario;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;

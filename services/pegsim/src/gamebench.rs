@@ -12,6 +12,7 @@
 //! the report says whether they do. Results go to `--out`: `game.json`, `game-tick.svg` (tick
 //! latency against sensor frame size) and `game-tick-cdf-<size>.svg` (CDF of the tick).
 
+use pegsim_geometry::LoadScenario;
 use std::path::PathBuf;
 
 use pegsim_bench::game::{

@@ -1,6 +1,7 @@
 //! `pegsim`: the command-line tool. Parses arguments into a validated command, runs it, and
 //! prints the error chain (exit code 2 for bad input, 1 for failures).
 
+use pegsim_geometry::LoadScenario;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -38,7 +39,8 @@ enum Command {
         sweep: Option<SweepArg>,
         #[command(flatten)]
         strategies: StrategyArgs,
-        /// Write the recording to this file (refused if it exists).
+        /// Write the recording to this file (refused if it exists); FILE.mcap writes MCAP for
+        /// Foxglove instead of pegsim's own format.
         #[arg(long)]
         record: Option<PathBuf>,
         /// Print one JSON object instead of the human summary.
@@ -86,12 +88,17 @@ enum Command {
         /// every agent every tick, read whole by the agent.
         #[arg(long, default_value = "0", value_parser = pegsim_bench::cli::parse_size)]
         sensor_bytes: usize,
-        /// Write the recording to this file (refused if it exists).
+        /// Write the recording to this file (refused if it exists); FILE.mcap writes MCAP for
+        /// Foxglove instead of pegsim's own format.
         #[arg(long)]
         record: Option<PathBuf>,
         /// Pace ticks to the wall clock (for `pegsim watch`).
         #[arg(long)]
         realtime: bool,
+        /// Serve the game live to Foxglove/Lichtblick over the Foxglove WebSocket protocol on
+        /// ADDR (default 127.0.0.1:8765); add --realtime to make it watchable.
+        #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = "127.0.0.1:8765")]
+        foxglove: Option<std::net::SocketAddr>,
         /// With --realtime: game seconds per wall second.
         #[arg(long, default_value_t = 1.0)]
         speed: f64,
@@ -119,7 +126,8 @@ enum Command {
     /// shards).
     #[command(args_conflicts_with_subcommands = true)]
     Batch(BatchArgs),
-    /// Write a recording's per-tick ground truth as CSV or JSON lines.
+    /// Write a recording's per-tick ground truth as CSV or JSON lines, or the whole game as
+    /// an MCAP file for Foxglove.
     Export {
         /// The recording.
         file: PathBuf,
@@ -250,6 +258,8 @@ enum BatchAction {
 enum FormatArg {
     Csv,
     Jsonl,
+    /// MCAP for Foxglove/Lichtblick: room, robots, /tf, trajectories, events, game state.
+    Mcap,
 }
 
 /// An error that is the user's input, not a failure: exit code 2.
@@ -267,6 +277,10 @@ fn load_scenario(name: &str, sweep: Option<SweepArg>) -> anyhow::Result<Scenario
         };
         scenario.source.pursuers.sweep = scenario.sweep;
     }
+    // Coordinates within 1 mm of where they must lie were moved there: say so, once.
+    for warning in &scenario.warnings {
+        eprintln!("pegsim: warning: scenario {name}: {warning}");
+    }
     Ok(scenario)
 }
 
@@ -283,6 +297,23 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             let mut scenario = load_scenario(&scenario, sweep)?;
             strategies.apply(&mut scenario);
             let summary = match record {
+                Some(path) if pegsim::mcap_export::is_mcap_path(&path) => {
+                    if path.exists() {
+                        return Err(UsageError(format!(
+                            "{} exists; the recording is never overwritten",
+                            path.display()
+                        ))
+                        .into());
+                    }
+                    let mut recorder = Recorder::new(Vec::new(), &header(&scenario, seed))
+                        .map_err(|e| UsageError(e.to_string()))?;
+                    let summary = simulate(scenario, seed, &mut recorder)?;
+                    let bytes = recorder.into_inner().context("finishing the recording")?;
+                    let recording = pegsim_world::recording::read_bytes(&bytes)
+                        .context("reading back the recording")?;
+                    pegsim::mcap_export::export_to(&recording, Some(&path))?;
+                    summary
+                }
                 Some(path) => {
                     let mut recorder = Recorder::create(&path, &header(&scenario, seed))
                         .map_err(|e| UsageError(e.to_string()))?;
@@ -344,11 +375,12 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             sensor_bytes,
             record,
             realtime,
+            foxglove,
             speed,
             json,
         } => {
             // Validate here, so that bad input is refused before any process starts.
-            load_scenario(&scenario, sweep)?;
+            let loaded = load_scenario(&scenario, sweep)?;
             pegsim_transport::sensor::check_size(sensor_bytes as u64).map_err(UsageError)?;
             if transport == pegsim_transport::TransportKind::Uds && restart == RestartArg::Always {
                 return Err(UsageError(
@@ -358,6 +390,22 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 )
                 .into());
             }
+            // `--record FILE.mcap`: the world records natively beside it; converted at the end.
+            let mcap_record = record
+                .as_ref()
+                .filter(|p| pegsim::mcap_export::is_mcap_path(p))
+                .cloned();
+            let record = match &mcap_record {
+                Some(path) if path.exists() => {
+                    return Err(UsageError(format!(
+                        "{} exists; the recording is never overwritten",
+                        path.display()
+                    ))
+                    .into())
+                }
+                Some(path) => Some(pegsim::mcap_export::native_path_for(path)),
+                None => record,
+            };
             if let Some(path) = &record {
                 if path.exists() {
                     return Err(UsageError(format!(
@@ -408,7 +456,28 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                     sensor_bytes.to_string(),
                 ],
             };
-            let (value, processes) = pegsim::launcher::run(&cfg)?;
+            let live = match foxglove {
+                Some(addr) => Some(
+                    pegsim::live::start(&cfg.run_id, &loaded, addr)
+                        .map_err(|e| UsageError(e.to_string()))?,
+                ),
+                None => None,
+            };
+            if let Some(view) = &live {
+                eprintln!("pegsim: serving Foxglove on ws://{}", view.addr());
+            }
+            let result = pegsim::launcher::run(&cfg);
+            if let Some(view) = live {
+                let stats = view.stop()?;
+                eprintln!(
+                    "pegsim: Foxglove view sent {} of {} ticks read, to at most {} client(s)",
+                    stats.ticks_sent, stats.samples, stats.max_clients
+                );
+            }
+            let (value, processes) = result?;
+            if let (Some(mcap), Some(native)) = (&mcap_record, &cfg.record) {
+                pegsim::mcap_export::convert_native(native, mcap)?;
+            }
             if json {
                 println!("{value}");
             } else {
@@ -451,6 +520,17 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             let format = match format {
                 FormatArg::Csv => ExportFormat::Csv,
                 FormatArg::Jsonl => ExportFormat::Jsonl,
+                FormatArg::Mcap => {
+                    return pegsim::mcap_export::export_to(&recording, out.as_deref()).map_err(
+                        |e| match e.downcast::<pegsim::mcap_export::McapExportError>() {
+                            Ok(e @ pegsim::mcap_export::McapExportError::InvalidScenario(_)) => {
+                                UsageError(e.to_string()).into()
+                            }
+                            Ok(other) => other.into(),
+                            Err(other) => other,
+                        },
+                    )
+                }
             };
             match out {
                 Some(path) => {

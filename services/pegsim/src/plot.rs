@@ -16,6 +16,7 @@
 //! The last pose drawn is the last recorded one (tick `end − 1`): a frame holds the state at its
 //! tick, and the pose the game ended at is not recorded. It is at most one step (a few mm) away.
 
+use pegsim_geometry::LoadScenario;
 use std::fmt::Write as _;
 
 use pegsim_interfaces::scenario::{Scenario, ScenarioError};

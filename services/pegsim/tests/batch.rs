@@ -1,6 +1,7 @@
 //! Batches: reproducible summaries, shards that merge into exactly the whole, and merges that
 //! refuse what is missing or broken.
 
+use pegsim_geometry::LoadScenario;
 use std::path::PathBuf;
 
 use pegsim::batch::{self, BatchSpec, BatchSummary, Shard, BATCH_FORMAT};

@@ -8,6 +8,7 @@
 //! evader standing there, to check that equivalence.
 
 use pegsim_coordinator::Coordinator;
+use pegsim_geometry::LoadScenario;
 use pegsim_interfaces::scenario::{FixedStart, Scenario, StartSpec};
 use pegsim_interfaces::{
     AgentId, Outcome, SeenRobot, TeamState, WheelCommand, N_PURSUERS, N_ROBOTS, PROTOCOL_VERSION,

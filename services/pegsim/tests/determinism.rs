@@ -2,6 +2,7 @@
 //! the recording holds exactly the game that was played.
 
 use pegsim::inproc::{header, simulate};
+use pegsim_geometry::LoadScenario;
 use pegsim_interfaces::scenario::{Scenario, SweepKind};
 use pegsim_world::recording::{read_bytes, Recorder};
 use pegsim_world::Frame;

@@ -4,6 +4,7 @@
 
 use pegsim::export::{export, ExportFormat};
 use pegsim::plot::{trajectories_svg, PlotError};
+use pegsim_geometry::LoadScenario;
 use pegsim_interfaces::scenario::Scenario;
 use pegsim_interfaces::{Phase, N_ROBOTS};
 use pegsim_world::recording::{Recorder, Recording};

@@ -3,6 +3,7 @@
 //! from its last whole frame with nothing lost before it and nothing duplicated.
 
 use pegsim::inproc::{header, play_tick, InMemoryTransport};
+use pegsim_geometry::LoadScenario;
 use pegsim_interfaces::scenario::Scenario;
 use pegsim_interfaces::AgentId;
 use pegsim_world::recording::{read_file, Recorder};

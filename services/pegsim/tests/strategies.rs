@@ -4,6 +4,7 @@
 #![allow(clippy::unwrap_used)]
 
 use pegsim::inproc::simulate;
+use pegsim_geometry::LoadScenario;
 use pegsim_geometry::{closest_on_segment, v2};
 use pegsim_interfaces::scenario::{
     EvaderStrategy, FixedStart, PursuerStrategy, Scenario, StartSpec,

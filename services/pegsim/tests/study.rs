@@ -4,6 +4,7 @@
 
 #![allow(clippy::unwrap_used)]
 
+use pegsim_geometry::LoadScenario;
 use std::path::PathBuf;
 
 use clap::Parser;

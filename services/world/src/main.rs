@@ -3,6 +3,7 @@
 //! lockstep, records it, and prints the game's summary as one JSON object on stdout when the
 //! game ends, with the per-hop latencies of its ticks (`latency`).
 
+use pegsim_geometry::LoadScenario;
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Duration;

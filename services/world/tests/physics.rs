@@ -4,6 +4,7 @@
 //! bookkeeping adds up. A twin world stepped without frames (`World::advance`, as batches
 //! play) and observing into a reused buffer (`World::observe_into`) plays the same game.
 
+use pegsim_geometry::LoadScenario;
 use pegsim_geometry::{v2, wrap_angle, Vec2};
 use pegsim_interfaces::scenario::{Scenario, ScenarioError, PAPER_TOML};
 use pegsim_interfaces::{

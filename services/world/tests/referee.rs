@@ -1,6 +1,7 @@
 //! The referee: capture (Eq. 1), escape through the gate, timeout; nothing happens after the
 //! end; detection and the paper's sufficient condition are booked at the right tick.
 
+use pegsim_geometry::LoadScenario;
 use std::f64::consts::{FRAC_PI_2, PI};
 
 use pegsim_geometry::{angle_of, v2, wrap_angle, Vec2};

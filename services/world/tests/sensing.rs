@@ -3,6 +3,7 @@
 //! the part of the gate within D; the gate's a-priori knowledge for pursuers only; the memory
 //! block of the agent's last accepted command.
 
+use pegsim_geometry::LoadScenario;
 use std::f64::consts::{FRAC_PI_2, FRAC_PI_4, FRAC_PI_8, PI, TAU};
 
 use pegsim_geometry::{closest_on_segment, cross, unit, v2, Vec2};

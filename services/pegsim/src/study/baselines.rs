@@ -8,6 +8,7 @@
 //! `pegsim batch --scenario paper --pursuers P --evader E --sweep S --runs N --seed S0` plays
 //! exactly its games.
 
+use pegsim_geometry::LoadScenario;
 use pegsim_interfaces::scenario::{EvaderStrategy, PursuerStrategy, Scenario, SweepKind};
 
 use super::svg::{self, Anchor, Axes, Svg};

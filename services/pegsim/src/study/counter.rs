@@ -5,6 +5,7 @@
 //! evader's side choice and the agents' random choices come from the seed; the start no longer
 //! does). Replay: `pegsim sim --scenario FILE --seed SEED`.
 
+use pegsim_geometry::LoadScenario;
 use pegsim_interfaces::scenario::{FixedStart, Scenario, ScenarioError, StartSpec};
 use pegsim_world::GameSummary;
 

@@ -308,6 +308,7 @@ fn report(scenario: &Scenario, runs: u64, common: &Common, rows: &[DegradedRow])
 #[cfg(test)]
 mod tests {
     use super::*;
+    use pegsim_geometry::LoadScenario;
 
     fn paper() -> Scenario {
         Scenario::resolve("paper").expect("the built-in scenario")

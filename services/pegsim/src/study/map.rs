@@ -6,7 +6,9 @@
 //! start are skipped (the world refuses such starts). Game `((iy·nx + ix)·K + k)·runs + j`
 //! plays seed `batch::game_seed(seed, that index)`; both sweeps play the same seeds.
 
-use pegsim_interfaces::scenario::{min_wall_distance, FixedStart, Scenario, StartSpec, SweepKind};
+use pegsim_geometry::scenario::min_wall_distance;
+use pegsim_geometry::LoadScenario;
+use pegsim_interfaces::scenario::{FixedStart, Scenario, StartSpec, SweepKind};
 use pegsim_world::GameSummary;
 
 use super::svg::{self, Anchor, Svg};

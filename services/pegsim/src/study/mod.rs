@@ -25,6 +25,7 @@ pub mod rooms;
 pub mod svg;
 pub mod table1;
 
+use pegsim_geometry::LoadScenario;
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};

@@ -10,6 +10,7 @@
 //! so every value plays the same game seeds.
 
 use clap::ValueEnum;
+use pegsim_geometry::LoadScenario;
 use pegsim_interfaces::scenario::{Scenario, ScenarioError};
 use pegsim_world::GameSummary;
 

@@ -8,6 +8,7 @@
 //! drawn again from the same stream, so a seed always gives the same room and every room
 //! returned validates.
 
+use pegsim_geometry::LoadScenario;
 use pegsim_interfaces::scenario::{Scenario, ScenarioError};
 use pegsim_world::GameSummary;
 

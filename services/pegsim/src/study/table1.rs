@@ -6,6 +6,7 @@
 //! paper-literal sweep lands inside the paper's range by either. The games are exactly those of
 //! `pegsim batch --scenario paper --runs N --seed S --sweep both`.
 
+use pegsim_geometry::LoadScenario;
 use pegsim_interfaces::scenario::{Scenario, SweepKind};
 use pegsim_world::recording::Recording;
 use pegsim_world::{Frame, GameSummary};
