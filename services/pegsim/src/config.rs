@@ -90,9 +90,14 @@ pub struct RunFlags {
     /// every agent every tick, read whole by the agent.
     #[arg(long, default_value = "0", value_parser = pegsim_bench::cli::parse_size)]
     pub sensor_bytes: usize,
-    /// Write the recording to this file (refused if it exists).
+    /// Write the recording to this file (refused if it exists); FILE.mcap writes MCAP for
+    /// Foxglove instead of pegsim's own format.
     #[arg(long)]
     pub record: Option<PathBuf>,
+    /// Serve the game live to Foxglove/Lichtblick over the Foxglove WebSocket protocol on
+    /// ADDR (default 127.0.0.1:8765); add --realtime to make it watchable.
+    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = "127.0.0.1:8765")]
+    pub foxglove: Option<std::net::SocketAddr>,
     /// Pace ticks to the wall clock (for `pegsim watch`).
     #[arg(long)]
     pub realtime: bool,
@@ -225,8 +230,10 @@ impl RunConfig {
     /// Check every flag and build the configuration; the first problem is the error.
     pub fn from_flags(flags: RunFlags) -> Result<RunConfig, UsageError> {
         let usage = UsageError;
-        pegsim_interfaces::scenario::Scenario::resolve(&flags.scenario)
-            .map_err(|e| usage(e.to_string()))?;
+        <pegsim_interfaces::scenario::Scenario as pegsim_geometry::LoadScenario>::resolve(
+            &flags.scenario,
+        )
+        .map_err(|e| usage(e.to_string()))?;
         let deadline = limits::check_deadline_ms(flags.deadline_ms).map_err(usage)?;
         let backoff =
             limits::check_ms("--backoff-ms", flags.backoff_ms, 0, MAX_BACKOFF_MS).map_err(usage)?;

@@ -1,6 +1,7 @@
 //! `pegsim`: the command-line tool. Parses arguments into a validated command, runs it, and
 //! prints the error chain (exit code 2 for bad input, 1 for failures).
 
+use pegsim_geometry::LoadScenario;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -39,7 +40,8 @@ enum Command {
         sweep: Option<SweepArg>,
         #[command(flatten)]
         strategies: StrategyArgs,
-        /// Write the recording to this file (refused if it exists).
+        /// Write the recording to this file (refused if it exists); FILE.mcap writes MCAP for
+        /// Foxglove instead of pegsim's own format.
         #[arg(long)]
         record: Option<PathBuf>,
         /// Print one JSON object instead of the human summary.
@@ -75,7 +77,8 @@ enum Command {
     /// shards).
     #[command(args_conflicts_with_subcommands = true)]
     Batch(BatchArgs),
-    /// Write a recording's per-tick ground truth as CSV or JSON lines.
+    /// Write a recording's per-tick ground truth as CSV or JSON lines, or the whole game as
+    /// an MCAP file for Foxglove.
     Export {
         /// The recording.
         file: PathBuf,
@@ -194,6 +197,8 @@ enum BatchAction {
 enum FormatArg {
     Csv,
     Jsonl,
+    /// MCAP for Foxglove/Lichtblick: room, robots, /tf, trajectories, events, game state.
+    Mcap,
 }
 
 fn load_scenario(name: &str, sweep: Option<SweepArg>) -> anyhow::Result<Scenario> {
@@ -202,6 +207,10 @@ fn load_scenario(name: &str, sweep: Option<SweepArg>) -> anyhow::Result<Scenario
     if let Some(s) = sweep {
         scenario.sweep = s.into();
         scenario.source.pursuers.sweep = scenario.sweep;
+    }
+    // Coordinates within 1 mm of where they must lie were moved there: say so, once.
+    for warning in &scenario.warnings {
+        eprintln!("pegsim: warning: scenario {name}: {warning}");
     }
     Ok(scenario)
 }
@@ -233,6 +242,23 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             let mut scenario = load_scenario(&scenario, sweep)?;
             strategies.apply(&mut scenario);
             let summary = match record {
+                Some(path) if pegsim::mcap_export::is_mcap_path(&path) => {
+                    if path.exists() {
+                        return Err(UsageError(format!(
+                            "{} exists; the recording is never overwritten",
+                            path.display()
+                        ))
+                        .into());
+                    }
+                    let mut recorder = Recorder::new(Vec::new(), &header(&scenario, seed))
+                        .map_err(|e| UsageError(e.to_string()))?;
+                    let summary = simulate(scenario, seed, &mut recorder)?;
+                    let bytes = recorder.into_inner().context("finishing the recording")?;
+                    let recording = pegsim_world::recording::read_bytes(&bytes)
+                        .context("reading back the recording")?;
+                    pegsim::mcap_export::export_to(&recording, Some(&path))?;
+                    summary
+                }
                 Some(path) => {
                     let mut recorder = Recorder::create(&path, &header(&scenario, seed))
                         .map_err(|e| UsageError(e.to_string()))?;
@@ -281,8 +307,42 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         }
         Command::Run { flags, json } => {
             // Checked here, so that bad input is refused before any process starts.
-            let cfg = pegsim::launcher::RunConfig::from_flags(flags)?;
-            let (report, processes) = pegsim::launcher::run(&cfg)?;
+            let foxglove = flags.foxglove;
+            let mut cfg = pegsim::launcher::RunConfig::from_flags(flags)?;
+            // `--record FILE.mcap`: the world records natively beside it; converted at the end.
+            let mcap_record = cfg
+                .record
+                .as_ref()
+                .filter(|p| pegsim::mcap_export::is_mcap_path(p))
+                .cloned();
+            if let Some(path) = &mcap_record {
+                cfg.record = Some(pegsim::mcap_export::native_path_for(path));
+            }
+            let live = match foxglove {
+                Some(addr) => {
+                    let loaded = load_scenario(&cfg.scenario, None)?;
+                    Some(
+                        pegsim::live::start(&cfg.run_id, &loaded, addr)
+                            .map_err(|e| UsageError(e.to_string()))?,
+                    )
+                }
+                None => None,
+            };
+            if let Some(view) = &live {
+                eprintln!("pegsim: serving Foxglove on ws://{}", view.addr());
+            }
+            let result = pegsim::launcher::run(&cfg);
+            if let Some(view) = live {
+                let stats = view.stop()?;
+                eprintln!(
+                    "pegsim: Foxglove view sent {} of {} ticks read, to at most {} client(s)",
+                    stats.ticks_sent, stats.samples, stats.max_clients
+                );
+            }
+            let (report, processes) = result?;
+            if let (Some(mcap), Some(native)) = (&mcap_record, &cfg.record) {
+                pegsim::mcap_export::convert_native(native, mcap)?;
+            }
             if json {
                 println!("{}", pegsim_world::summary::json_line(&report)?);
             } else {
@@ -327,6 +387,17 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             let format = match format {
                 FormatArg::Csv => ExportFormat::Csv,
                 FormatArg::Jsonl => ExportFormat::Jsonl,
+                FormatArg::Mcap => {
+                    return pegsim::mcap_export::export_to(&recording, out.as_deref()).map_err(
+                        |e| match e.downcast::<pegsim::mcap_export::McapExportError>() {
+                            Ok(e @ pegsim::mcap_export::McapExportError::InvalidScenario(_)) => {
+                                UsageError(e.to_string()).into()
+                            }
+                            Ok(other) => other.into(),
+                            Err(other) => other,
+                        },
+                    )
+                }
             };
             match out {
                 Some(path) => {

@@ -19,6 +19,7 @@
 // Drawing only: nothing here feeds a game, so std math is fine (see clippy.toml).
 #![allow(clippy::disallowed_methods)]
 
+use pegsim_geometry::LoadScenario;
 use std::fmt::Write as _;
 
 use pegsim_interfaces::scenario::{Scenario, ScenarioError};

@@ -11,6 +11,7 @@
 #![allow(clippy::disallowed_methods)]
 
 use pegsim_coordinator::Coordinator;
+use pegsim_geometry::LoadScenario;
 use pegsim_interfaces::scenario::{FixedStart, Scenario, StartSpec};
 use pegsim_interfaces::{
     AgentId, Outcome, SeenRobot, TeamState, WheelCommand, N_PURSUERS, N_ROBOTS, PROTOCOL_VERSION,

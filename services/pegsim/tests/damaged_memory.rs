@@ -4,6 +4,7 @@
 //! enclosing step; such a memory is now refused and the pursuer starts afresh.
 
 use pegsim::inproc::{play_tick, InMemoryTransport};
+use pegsim_geometry::LoadScenario;
 use pegsim_interfaces::codec::{decode_block, encode_block};
 use pegsim_interfaces::scenario::Scenario;
 use pegsim_interfaces::{Outcome, TeamMessage, WheelCommand, N_PURSUERS};

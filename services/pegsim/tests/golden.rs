@@ -9,6 +9,7 @@
 //! review diff shows which games moved. The file's `set` is a digest of all its hashes: the
 //! results page names the set it was made with.
 
+use pegsim_geometry::LoadScenario;
 use std::fmt::Write as _;
 use std::path::PathBuf;
 

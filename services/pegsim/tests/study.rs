@@ -6,6 +6,7 @@
 #![allow(clippy::disallowed_methods)]
 #![allow(clippy::unwrap_used)]
 
+use pegsim_geometry::LoadScenario;
 use std::path::PathBuf;
 
 use clap::Parser;

@@ -9,6 +9,7 @@
 //! The suite runs a bounded number of inputs per parser (`PEGSIM_FUZZ_CASES`, default 20 000:
 //! a few seconds); `scripts/fuzz.sh` runs 10^6 per parser and reports the figures.
 
+use pegsim_geometry::LoadScenario;
 use std::path::{Path, PathBuf};
 
 use pegsim_interfaces::codec::{decode, decode_block};

@@ -7,6 +7,7 @@
 // Expected values and test inputs: std math is fine here; the game itself uses pegsim-math.
 #![allow(clippy::disallowed_methods)]
 
+use pegsim_geometry::LoadScenario;
 use pegsim_geometry::{v2, wrap_angle, Vec2};
 use pegsim_interfaces::scenario::{Scenario, ScenarioError, PAPER_TOML};
 use pegsim_interfaces::{

@@ -4,6 +4,7 @@
 // Expected values and test inputs: std math is fine here; the game itself uses pegsim-math.
 #![allow(clippy::disallowed_methods)]
 
+use pegsim_geometry::LoadScenario;
 use std::f64::consts::{FRAC_PI_2, PI};
 
 use pegsim_geometry::{angle_of, v2, wrap_angle, Vec2};
