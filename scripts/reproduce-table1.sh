@@ -5,8 +5,14 @@
 #
 # Environment: SEED (default 1), JOBS (default: all cores), and the sizes TABLE1_RUNS (1000 games
 # per sweep), MAP_CELLS (13x11), MAP_HEADINGS (4), MAP_RUNS (1), PARAMS_RUNS (100), ROOMS (20),
-# ROOMS_RUNS (25), DEGRADED_RUNS (200 per row), BASELINES_RUNS (200 per pairing). With the
-# defaults it plays about 17,000 games: several minutes on two cores.
+# ROOMS_RUNS (25), DEGRADED_RUNS (200 per row), BASELINES_RUNS (200 per pairing), ABLATION_RUNS
+# (500 per reading), ADVERSARY_RUNS (1000 held-out games per pairing). With the defaults it plays
+# about 29,000 games: tens of minutes on two cores.
+#
+# STUDIES (default: all) names the studies to run, e.g. STUDIES="ablation adversary"; PEGSIM
+# (default: a fresh release build) the binary to run them with — the debug build plays the same
+# games. The adversaries' parameters are not searched here (that is
+# `pegsim study adversary --search`, whose files are committed under services/evader/adversaries/).
 set -euo pipefail
 
 cd "$(dirname "$0")/.."
@@ -15,9 +21,13 @@ SEED="${SEED:-1}"
 JOBS_FLAG=()
 if [[ -n "${JOBS:-}" ]]; then JOBS_FLAG=(--jobs "$JOBS"); fi
 
-cargo build --release -p pegsim
-PEGSIM=target/release/pegsim
+if [[ -z "${PEGSIM:-}" ]]; then
+    cargo build --release -p pegsim
+    PEGSIM=target/release/pegsim
+fi
+STUDIES="${STUDIES:-table1 map params rooms degraded baselines ablation adversary}"
 mkdir -p "$OUT"
+wanted() { [[ " $STUDIES " == *" $1 "* ]]; }
 
 run() {
     echo "+ $*" >&2
@@ -26,13 +36,15 @@ run() {
     echo "  ($((SECONDS - start)) s)" >&2
 }
 
-run "$PEGSIM" study table1 --runs "${TABLE1_RUNS:-1000}" --seed "$SEED" --out "$OUT" "${JOBS_FLAG[@]}"
-run "$PEGSIM" study map --cells "${MAP_CELLS:-13x11}" --headings "${MAP_HEADINGS:-4}" \
+wanted table1 && run "$PEGSIM" study table1 --runs "${TABLE1_RUNS:-1000}" --seed "$SEED" --out "$OUT" "${JOBS_FLAG[@]}"
+wanted map && run "$PEGSIM" study map --cells "${MAP_CELLS:-13x11}" --headings "${MAP_HEADINGS:-4}" \
     --runs "${MAP_RUNS:-1}" --seed "$SEED" --out "$OUT" "${JOBS_FLAG[@]}"
-run "$PEGSIM" study params --which all --runs "${PARAMS_RUNS:-100}" --seed "$SEED" --out "$OUT" "${JOBS_FLAG[@]}"
-run "$PEGSIM" study rooms --rooms "${ROOMS:-20}" --runs "${ROOMS_RUNS:-25}" --seed "$SEED" --out "$OUT" "${JOBS_FLAG[@]}"
-run "$PEGSIM" study degraded --runs "${DEGRADED_RUNS:-200}" --seed "$SEED" --out "$OUT" "${JOBS_FLAG[@]}"
-run "$PEGSIM" study baselines --runs "${BASELINES_RUNS:-200}" --seed "$SEED" --out "$OUT" "${JOBS_FLAG[@]}"
+wanted params && run "$PEGSIM" study params --which all --runs "${PARAMS_RUNS:-100}" --seed "$SEED" --out "$OUT" "${JOBS_FLAG[@]}"
+wanted rooms && run "$PEGSIM" study rooms --rooms "${ROOMS:-20}" --runs "${ROOMS_RUNS:-25}" --seed "$SEED" --out "$OUT" "${JOBS_FLAG[@]}"
+wanted degraded && run "$PEGSIM" study degraded --runs "${DEGRADED_RUNS:-200}" --seed "$SEED" --out "$OUT" "${JOBS_FLAG[@]}"
+wanted baselines && run "$PEGSIM" study baselines --runs "${BASELINES_RUNS:-200}" --seed "$SEED" --out "$OUT" "${JOBS_FLAG[@]}"
+wanted ablation && run "$PEGSIM" study ablation --runs "${ABLATION_RUNS:-500}" --seed "$SEED" --out "$OUT" "${JOBS_FLAG[@]}"
+wanted adversary && run "$PEGSIM" study adversary --runs "${ADVERSARY_RUNS:-1000}" --seed "$SEED" --out "$OUT" "${JOBS_FLAG[@]}"
 
 # Illustrations: every counterexample found, and two games of the table1 batch (seed 1) that show
 # where the strategy loses: game 827 of the default sweep (the evader slips past the lanes unseen
@@ -56,6 +68,6 @@ if [[ "$SEED" == 1 ]]; then
     plot_game paper-unseen-escape --sweep paper --seed 14494543592376242072
 fi
 
-echo "tables: $OUT/table1.md $OUT/map.md $OUT/params.md $OUT/rooms.md $OUT/degraded.md $OUT/baselines.md" >&2
+echo "tables: $(for s in $STUDIES; do printf '%s ' "$OUT/$s.md"; done)" >&2
 n=$(find "$OUT/counterexamples" -name '*.toml' 2>/dev/null | wc -l)
 echo "counterexamples to the sufficient condition: $n (under $OUT/counterexamples/)" >&2

@@ -314,6 +314,12 @@ strategy_enum! {
         GateGuard = 3 => "gate-guard",
         /// Baseline: straight at the evader when seen or last seen, otherwise the sweep.
         Greedy = 4 => "greedy",
+        /// A reading of the paper's pursuit (ablation): every pursuer at most as fast as the
+        /// evader (|V_p| = |V_e|) in the pursuit and capture phases.
+        PaperMatched = 5 => "paper-matched",
+        /// A reading of the paper's pursuit (ablation): |V_p| = |V_e| in the capture phase only
+        /// (Algorithm 4.4, steps 2-3, as printed).
+        PaperMatchedCapture = 6 => "paper-matched-capture",
     }
 }
 
@@ -328,6 +334,18 @@ strategy_enum! {
         /// Baseline: knows the gate from the start (the world grants it) and heads for it,
         /// avoiding pursuers.
         GateAware = 2 => "gate-aware",
+        /// A reading of Sec. 3 (ablation): Algorithm 3.1's printed Turn formula, literally.
+        PaperLiteralTurn = 3 => "paper-literal-turn",
+        /// A reading of Sec. 3 (ablation): fleeing into a wall, the wall stops it (no sliding).
+        PaperNoSlide = 4 => "paper-no-slide",
+        /// The strongest gate-aware evader found against the paper-literal pursuers.
+        AdversaryPaper = 10 => "adversary-paper",
+        /// The strongest gate-aware evader found against `paper` with the default sweep.
+        AdversaryDefault = 11 => "adversary-default",
+        /// The strongest gate-aware evader found against `improved`.
+        AdversaryImproved = 12 => "adversary-improved",
+        /// The strongest gate-aware evader found against `voronoi`.
+        AdversaryVoronoi = 13 => "adversary-voronoi",
     }
 }
 
@@ -341,7 +359,14 @@ impl PursuerStrategy {
 impl EvaderStrategy {
     /// Whether the world tells the evader where the gate is.
     pub fn knows_gate(self) -> bool {
-        self == EvaderStrategy::GateAware
+        matches!(
+            self,
+            EvaderStrategy::GateAware
+                | EvaderStrategy::AdversaryPaper
+                | EvaderStrategy::AdversaryDefault
+                | EvaderStrategy::AdversaryImproved
+                | EvaderStrategy::AdversaryVoronoi
+        )
     }
 }
 

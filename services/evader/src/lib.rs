@@ -13,10 +13,17 @@
 //!
 //! The scenario may name a baseline evader instead (the observation's `strategy` code):
 //! [`random_walk`] (a seeded random walk that ignores pursuers and gate) or [`gate_aware`]
-//! (told by the world where the gate is, it heads for it while avoiding the pursuers it sees).
+//! (told by the world where the gate is, it heads for it while avoiding the pursuers it sees),
+//! another reading of Section 3 ([`readings`]), or one of the [`adversary`] evaders found by
+//! `pegsim study adversary` (gate-aware too, their parameters under `adversaries/`).
 
 #![warn(missing_docs)]
 #![forbid(unsafe_code)]
+
+pub mod adversary;
+pub mod readings;
+
+pub use readings::Reading;
 
 use pegsim_geometry::controller::wheel_speeds;
 use pegsim_geometry::walls::{beam_hits, bound_velocity, lines_from_beams};
@@ -28,6 +35,10 @@ use serde::{Deserialize, Serialize};
 
 /// Standoff kept from the wall while circumnavigating, as a fraction of D.
 pub const STANDOFF: f64 = 0.5;
+
+/// How far (m) the evader's centre may lie beside the passable part of the gate before it
+/// slides along the gate line instead of heading out.
+pub const GATE_SLIDE_TOLERANCE: f64 = 0.02;
 
 /// The evader's memory, carried in its command's memory block.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -95,14 +106,43 @@ pub fn avoidance_heading(evader: Vec2, pursuers: &[(Vec2, f64)]) -> Option<f64> 
     }
 }
 
+/// How far off a wall a velocity bounded by it points, as a fraction of its speed (≈ 6°).
+pub const OFF_WALL: f64 = 0.1;
+
+/// Rule 4 for the evader: the part of `wanted` into a wall within `margin` is dropped, and
+/// what is left turned a little off the wall. The world stops a step that ends closer than r
+/// to a wall (no sliding), and the wheel controller approaches a heading along the wall from
+/// one side only: an evader aiming exactly along a wall it touches converges on that heading
+/// from the wall's side and never moves again (the evader at 0.00 m/s of docs/results.md).
+pub fn slide(
+    wanted: Vec2,
+    here: Vec2,
+    walls: &[pegsim_geometry::walls::WallLine],
+    margin: f64,
+) -> Vec2 {
+    let mut v = bound_velocity(wanted, here, walls, margin);
+    let speed = v.norm();
+    for wall in walls {
+        if wall.distance(here) < margin {
+            v += v2(wall.normal) * (OFF_WALL * speed);
+        }
+    }
+    if v.norm() > 1e-12 {
+        v * (speed / v.norm())
+    } else {
+        v
+    }
+}
+
 /// Below this fraction of the wanted speed left by the walls, the evader counts as pinned.
 pub const PINNED: f64 = 0.3;
 
 /// Pinned at a wall: run along the nearest one, away from the nearest pursuer (rule 4);
 /// `fallback` when no wall is known.
-fn along_wall_away(
+pub(crate) fn along_wall_away(
     here: Vec2,
     walls: &[pegsim_geometry::walls::WallLine],
+    margin: f64,
     pursuers: &[(Vec2, f64)],
     speed: f64,
     fallback: Vec2,
@@ -125,7 +165,18 @@ fn along_wall_away(
     } else {
         -tangent
     };
-    t * speed
+    // In a corner the tangent away from the pursuer runs into the other wall, and an evader
+    // driving into a wall stands still until caught: then take the way the walls leave open.
+    let away = slide(t * speed, here, walls, margin);
+    if away.norm() >= PINNED * speed {
+        return away.normalize() * speed;
+    }
+    let back = slide(-t * speed, here, walls, margin);
+    if back.norm() > away.norm() {
+        back.normalize() * speed
+    } else {
+        away
+    }
 }
 
 /// The seen pursuers: position and heading.
@@ -179,7 +230,43 @@ pub fn random_walk(obs: &Observation, memory: &mut EvaderMemory) -> Vec2 {
         memory.walk_until = obs.tick + (leg / params.dt).round().max(1.0) as u64;
         wanted = unit(memory.walk_heading) * speed;
     }
-    bound_velocity(wanted, here, &walls, margin)
+    slide(wanted, here, &walls, margin)
+}
+
+/// The gate as the world grants it to a gate-aware evader: its ends, its direction O1→O2, and
+/// the outward normal (the room lies to the left of O1→O2).
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct KnownGate {
+    pub o1: Vec2,
+    pub o2: Vec2,
+    pub u: Vec2,
+    pub len: f64,
+    pub outward: Vec2,
+}
+
+impl KnownGate {
+    /// `None` for a degenerate gate (the caller stops).
+    pub fn of(obs: &Observation) -> Option<KnownGate> {
+        let (o1, o2) = (v2(obs.gate.o1), v2(obs.gate.o2));
+        let along = o2 - o1;
+        let len = along.norm();
+        (len >= 1e-12).then(|| {
+            let u = along / len;
+            KnownGate {
+                o1,
+                o2,
+                u,
+                len,
+                outward: Vec2::new(u.y, -u.x),
+            }
+        })
+    }
+
+    /// The point of the opening nearest `here`, the ends moved `inset` inwards.
+    pub fn opening(&self, here: Vec2, inset: f64) -> Vec2 {
+        let fit = inset.min(self.len / 2.0);
+        closest_on_segment(here, self.o1 + self.u * fit, self.o2 - self.u * fit)
+    }
 }
 
 /// How strongly a seen pursuer pushes the gate-aware evader away, against the gate's pull of 1.
@@ -196,18 +283,11 @@ pub fn gate_aware(obs: &Observation) -> Vec2 {
     if obs.gate.known != 1 {
         return unit(obs.pose.heading) * speed;
     }
-    let (o1, o2) = (v2(obs.gate.o1), v2(obs.gate.o2));
-    let along = o2 - o1;
-    let len = along.norm();
-    if len < 1e-12 {
+    let Some(gate) = KnownGate::of(obs) else {
         return Vec2::zeros();
-    }
-    let u = along / len;
-    // Room to the left of O1→O2: outward is to the right.
-    let outward = Vec2::new(u.y, -u.x);
-    let fit = (params.radius * 1.5).min(len / 2.0);
-    let target =
-        closest_on_segment(here, o1 + u * fit, o2 - u * fit) + outward * params.radius * 2.0;
+    };
+    let (o1, o2, outward) = (gate.o1, gate.o2, gate.outward);
+    let target = gate.opening(here, params.radius * 1.5) + outward * params.radius * 2.0;
     let pull = target - here;
     let mut wanted = if pull.norm() > 1e-9 {
         pull.normalize()
@@ -234,15 +314,24 @@ pub fn gate_aware(obs: &Observation) -> Vec2 {
     if near_gate {
         return wanted;
     }
-    let bounded = bound_velocity(wanted, here, &walls, margin);
+    let bounded = slide(wanted, here, &walls, margin);
     if bounded.norm() > PINNED * speed || pursuers.is_empty() {
         return bounded;
     }
-    along_wall_away(here, &walls, &pursuers, speed, bounded)
+    along_wall_away(here, &walls, margin, &pursuers, speed, bounded)
 }
 
-/// The wanted velocity and the case that chose it.
+/// The wanted velocity and the case that chose it (the `paper` reading).
 pub fn wanted_velocity(obs: &Observation, memory: &mut EvaderMemory) -> (Vec2, Case) {
+    wanted_velocity_as(obs, memory, Reading::PAPER)
+}
+
+/// [`wanted_velocity`] under one reading of Section 3 (docs/strategy-notes.md, "Ablation").
+pub fn wanted_velocity_as(
+    obs: &Observation,
+    memory: &mut EvaderMemory,
+    reading: Reading,
+) -> (Vec2, Case) {
     let params = &obs.params;
     let speed = params.max_speed;
     let d = params.sensing_range;
@@ -259,14 +348,13 @@ pub fn wanted_velocity(obs: &Observation, memory: &mut EvaderMemory) -> (Vec2, C
         let len = along.norm();
         let d_edge = params.sensing_range * (1.0 - 1e-9);
         let true_end = |p: Vec2| (p - here).norm() < d_edge;
+        // The world lets the centre through at least r from both ends; aim a little further
+        // in, so that the last step is not refused on the boundary.
+        let inset = params.radius + GATE_SLIDE_TOLERANCE;
         let target = if len > 1e-12 {
             let u = along / len;
-            let lo = if true_end(a) { params.radius } else { 0.0 };
-            let hi = if true_end(b) {
-                len - params.radius
-            } else {
-                len
-            };
+            let lo = if true_end(a) { inset } else { 0.0 };
+            let hi = if true_end(b) { len - inset } else { len };
             if lo <= hi {
                 closest_on_segment(here, a + u * lo, a + u * hi)
             } else if !true_end(a) {
@@ -286,7 +374,18 @@ pub fn wanted_velocity(obs: &Observation, memory: &mut EvaderMemory) -> (Vec2, C
         } else {
             Vec2::zeros()
         };
-        let aim = target + outward * params.radius * 2.0;
+        // Beside the opening (its centre's projection outside the passable part), driving
+        // straight at the aim point pushes the body into the wall next to the gate, where
+        // the world stops it dead: the gate-end stall of docs/results.md (7 of 1000 games
+        // stuck 36-40 s). Slide along the gate line to the opening first, then go out.
+        let offset = here - target;
+        let depth = -offset.dot(&outward);
+        let beside = (offset + outward * depth).norm();
+        let aim = if beside > GATE_SLIDE_TOLERANCE && depth < 2.0 * params.radius + 0.05 {
+            target - outward * depth.max(params.radius)
+        } else {
+            target + outward * params.radius * 2.0
+        };
         memory.following_wall = false;
         let to_aim = aim - here;
         if to_aim.norm() > 1e-9 {
@@ -297,15 +396,23 @@ pub fn wanted_velocity(obs: &Observation, memory: &mut EvaderMemory) -> (Vec2, C
     let walls = lines_from_beams(obs);
     let margin = params.radius + 0.05;
     let pursuers = seen_pursuers(obs);
-    if let Some(heading) = avoidance_heading(here, &pursuers) {
+    let heading = if reading.literal_turn {
+        readings::literal_turn_heading(here, &pursuers)
+    } else {
+        avoidance_heading(here, &pursuers)
+    };
+    if let Some(heading) = heading {
         memory.following_wall = false;
         let wanted = unit(heading) * speed;
-        let bounded = bound_velocity(wanted, here, &walls, margin);
+        if !reading.slide_at_walls {
+            return (wanted, Case::Avoid);
+        }
+        let bounded = slide(wanted, here, &walls, margin);
         if bounded.norm() > PINNED * speed {
             return (bounded.normalize() * speed, Case::Avoid);
         }
         return (
-            along_wall_away(here, &walls, &pursuers, speed, wanted),
+            along_wall_away(here, &walls, margin, &pursuers, speed, wanted),
             Case::Avoid,
         );
     }
@@ -333,11 +440,35 @@ pub fn wanted_velocity(obs: &Observation, memory: &mut EvaderMemory) -> (Vec2, C
                 };
                 let correction = ((STANDOFF * d - dist) * 2.0).clamp(-1.0, 1.0);
                 let wanted = (tangent + n * correction).normalize() * speed;
-                return (bound_velocity(wanted, here, &walls, margin), Case::Boundary);
+                return (slide(wanted, here, &walls, margin), Case::Boundary);
             }
         }
     }
     (unit(obs.pose.heading) * speed, Case::Straight)
+}
+
+/// The memory the world echoed, or a fresh one.
+fn read_memory(obs: &Observation) -> EvaderMemory {
+    match decode_block::<EvaderMemory>(&obs.memory) {
+        Ok(Some(m)) => m,
+        Ok(None) => initial_memory(obs),
+        Err(e) => {
+            tracing::warn!(tick = obs.tick, error = %e, "evader memory unreadable; starting afresh");
+            initial_memory(obs)
+        }
+    }
+}
+
+/// One step of an adversary evader with these parameters, whatever the observation's strategy
+/// code says (the adversary search plays candidates that have no name yet).
+pub fn decide_adversary_into(
+    obs: &Observation,
+    params: &adversary::Params,
+    cmd: &mut WheelCommand,
+) {
+    let memory = read_memory(obs);
+    let wanted = adversary::velocity(obs, params);
+    write_command(obs, wanted, &memory, cmd);
 }
 
 /// One control step: observation in, wheel command (with the new memory) out.
@@ -350,19 +481,25 @@ pub fn decide(obs: &Observation) -> WheelCommand {
 /// [`decide`] written over `cmd`, every field of it (the in-process mode keeps one command
 /// per agent instead of moving a 1 kB struct each tick).
 pub fn decide_into(obs: &Observation, cmd: &mut WheelCommand) {
-    let mut memory = match decode_block::<EvaderMemory>(&obs.memory) {
-        Ok(Some(m)) => m,
-        Ok(None) => initial_memory(obs),
-        Err(e) => {
-            tracing::warn!(tick = obs.tick, error = %e, "evader memory unreadable; starting afresh");
-            initial_memory(obs)
-        }
-    };
+    let mut memory = read_memory(obs);
     let wanted = match EvaderStrategy::from_code(obs.strategy) {
         EvaderStrategy::Paper => wanted_velocity(obs, &mut memory).0,
+        EvaderStrategy::PaperLiteralTurn => {
+            wanted_velocity_as(obs, &mut memory, Reading::LITERAL_TURN).0
+        }
+        EvaderStrategy::PaperNoSlide => wanted_velocity_as(obs, &mut memory, Reading::NO_SLIDE).0,
         EvaderStrategy::RandomWalk => random_walk(obs, &mut memory),
         EvaderStrategy::GateAware => gate_aware(obs),
+        adversary => match adversary::Params::of(adversary) {
+            Some(params) => adversary::velocity(obs, &params),
+            None => wanted_velocity(obs, &mut memory).0,
+        },
     };
+    write_command(obs, wanted, &memory, cmd);
+}
+
+/// The command for a wanted velocity, every field of `cmd` written.
+fn write_command(obs: &Observation, wanted: Vec2, memory: &EvaderMemory, cmd: &mut WheelCommand) {
     let [left, right] = wheel_speeds(wanted, obs.pose.heading, &obs.params);
     cmd.version = PROTOCOL_VERSION;
     cmd.agent = 0;
@@ -372,7 +509,7 @@ pub fn decide_into(obs: &Observation, cmd: &mut WheelCommand) {
     cmd.tick = obs.tick;
     cmd.left = left;
     cmd.right = right;
-    if let Err(e) = encode_block(&memory, &mut cmd.memory) {
+    if let Err(e) = encode_block(memory, &mut cmd.memory) {
         tracing::error!(error = %e, "evader memory does not fit its block");
     }
 }
@@ -380,6 +517,21 @@ pub fn decide_into(obs: &Observation, cmd: &mut WheelCommand) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn sliding_along_a_wall_points_a_little_off_it() {
+        // Floor wall y = 0, the evader touching it (centre at r = 0.1), asked to go down-right.
+        let wall = pegsim_geometry::walls::WallLine {
+            normal: [0.0, 1.0],
+            offset: 0.0,
+        };
+        let v = slide(Vec2::new(0.3, -0.4), Vec2::new(2.0, 0.1), &[wall], 0.15);
+        assert!(v.y > 0.0, "off the wall, not along it: {v:?}");
+        assert!(v.x > 0.0 && (v.norm() - 0.3).abs() < 1e-12, "{v:?}");
+        // Away from every wall nothing changes.
+        let free = slide(Vec2::new(0.3, -0.4), Vec2::new(2.0, 1.0), &[wall], 0.15);
+        assert_eq!(free, Vec2::new(0.3, -0.4));
+    }
 
     #[test]
     fn one_pursuer_seen_takes_its_heading() {

@@ -1,4 +1,8 @@
-//! pegsim: the command-line tool's library — the in-process mode, summaries, exports, plots.
+//! pegsim: the command-line tool's library — the launcher and supervisor, fault drills,
+//! exports, the live view and the game benchmark. The lab (in-process mode, batches,
+//! statistics, studies, plots) is its own crate, `pegsim-lab`, re-exported here under its old
+//! paths (`pegsim::batch`, `pegsim::study`, …) so that the binary and the tests keep calling it
+//! as before.
 //!
 //! The binary (`main.rs`) parses arguments into these calls; everything here is usable from
 //! tests without a process.
@@ -6,17 +10,12 @@
 #![warn(missing_docs)]
 #![forbid(unsafe_code)]
 
-pub mod batch;
-pub mod bench_throughput;
 pub mod chaos;
 pub mod export;
 pub mod gamebench;
-pub mod inproc;
 pub mod launcher;
-pub mod plot;
-pub mod stats;
-pub mod study;
 pub mod watch;
 
-pub use inproc::{play, simulate, GameError};
+pub use pegsim_lab::{batch, bench_throughput, inproc, plot, stats, study};
+pub use pegsim_lab::{play, simulate, GameError};
 pub use pegsim_world::GameSummary;

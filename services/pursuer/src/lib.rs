@@ -396,13 +396,28 @@ fn paper_velocity(ctx: &Ctx, mem: &mut PursuerMemory, own: Option<Sighting>) -> 
     let estimate = mem
         .track
         .estimate(obs.tick, obs.params.dt, obs.params.max_speed);
-    let improved = PursuerStrategy::from_code(obs.strategy) == PursuerStrategy::Improved;
-    match (mem.view.phase, estimate) {
+    let strategy = PursuerStrategy::from_code(obs.strategy);
+    let improved = strategy == PursuerStrategy::Improved;
+    let wanted = match (mem.view.phase, estimate) {
         (Phase::Sweep, _) | (_, None) => sweep_velocity(ctx, mem),
         (_, Some(e)) if improved => improved::velocity(ctx, mem, role, &e),
         (Phase::Pursuit, Some(e)) => pursuit_velocity(ctx, mem, role, &e),
         (Phase::Capture, Some(e)) => capture_velocity(ctx, mem, &e),
+    };
+    match (strategy, mem.view.phase, estimate) {
+        (PursuerStrategy::PaperMatched, Phase::Pursuit | Phase::Capture, Some(e))
+        | (PursuerStrategy::PaperMatchedCapture, Phase::Capture, Some(e)) => {
+            matched_speed(wanted, &e)
+        }
+        _ => wanted,
     }
+}
+
+/// The speed-matching reading of Sec. 4.2-4.4 (`paper-matched`, `paper-matched-capture`):
+/// "moves to the point (x_r, y_r) by satisfying |V_p| = |V_e|" — the pursuer is no faster than
+/// the evader's estimated speed (its direction is the strategy's).
+fn matched_speed(wanted: Vec2, e: &EvaderEstimate) -> Vec2 {
+    pursuit::limit(wanted, e.velocity.norm())
 }
 
 /// A baseline strategy: no roles; the phase reported is the sweep until the team has seen the
@@ -485,7 +500,10 @@ pub fn decide_into(obs: &Observation, team: &Team, cmd: &mut WheelCommand, msg: 
     let margin = obs.params.radius + WALL_MARGIN;
     let strategy = PursuerStrategy::from_code(obs.strategy);
     let wanted = match strategy {
-        PursuerStrategy::Paper | PursuerStrategy::Improved => paper_velocity(&ctx, &mut mem, own),
+        PursuerStrategy::Paper
+        | PursuerStrategy::Improved
+        | PursuerStrategy::PaperMatched
+        | PursuerStrategy::PaperMatchedCapture => paper_velocity(&ctx, &mut mem, own),
         PursuerStrategy::Voronoi | PursuerStrategy::GateGuard | PursuerStrategy::Greedy => {
             baseline_velocity(strategy, &ctx, &mut mem)
         }

@@ -10,12 +10,17 @@
 //! - [`rooms`]: random convex rooms from a seeded generator;
 //! - [`counter`]: counterexamples to the sufficient condition;
 //! - [`degraded`]: capture with one or two pursuers lost at detection (under `stall`);
-//! - [`baselines`]: every pursuer strategy against every evader strategy.
+//! - [`baselines`]: every pursuer strategy against every evader strategy;
+//! - [`ablation`]: one row per reading of the paper that decides how long the evader survives;
+//! - [`adversary`]: the strongest evader against each pursuer strategy (CMA-ES search, held-out
+//!   evaluation).
 //!
 //! Games are seeded from `--seed` through [`crate::batch::game_seed`], so every figure is
 //! reproducible; where a study is "N seeds of one scenario" it runs [`crate::batch::run`], and
 //! `pegsim batch` with the same scenario, seed and runs plays exactly the same games.
 
+pub mod ablation;
+pub mod adversary;
 pub mod baselines;
 pub mod counter;
 pub mod degraded;
@@ -103,6 +108,33 @@ pub enum StudyWhat {
     /// Every pursuer strategy (paper, improved, voronoi, gate-guard, greedy) against every
     /// evader (paper, random-walk, gate-aware) on the paper scenario.
     Baselines,
+    /// One row per reading of the paper's evader and pursuit (speed law, walls, several
+    /// pursuers, speed matching, capture test), paper-literal pursuers, with the games where
+    /// the evader stood still over 2 s.
+    Ablation,
+    /// The strongest (gate-aware, rule-abiding) evader against paper, default, improved and
+    /// voronoi pursuers on held-out seeds; `--search` finds them first (CMA-ES, training
+    /// seeds) and writes their parameter files.
+    Adversary {
+        /// Search (CMA-ES) instead of evaluating the named adversaries.
+        #[arg(long)]
+        search: bool,
+        /// Only these targets (repeatable; default all four).
+        #[arg(long, value_enum)]
+        against: Vec<adversary::Target>,
+        /// CMA-ES generations per target.
+        #[arg(long, default_value_t = 8)]
+        generations: usize,
+        /// CMA-ES population.
+        #[arg(long, default_value_t = 8)]
+        population: usize,
+        /// Training games per candidate.
+        #[arg(long, default_value_t = 40)]
+        train_runs: u64,
+        /// Base seed of the training games (the held-out games use --seed).
+        #[arg(long, default_value_t = adversary::DEFAULT_TRAIN_SEED)]
+        train_seed: u64,
+    },
 }
 
 /// Sweeps to play.
@@ -271,6 +303,46 @@ pub fn run(args: StudyArgs) -> anyhow::Result<()> {
         )?,
         StudyWhat::Baselines => {
             baselines::study(args.runs.unwrap_or(baselines::DEFAULT_RUNS), &common)?
+        }
+        StudyWhat::Ablation => {
+            ablation::study(args.runs.unwrap_or(ablation::DEFAULT_RUNS), &common)?
+        }
+        StudyWhat::Adversary {
+            search,
+            against,
+            generations,
+            population,
+            train_runs,
+            train_seed,
+        } => {
+            let targets = if against.is_empty() {
+                adversary::Target::ALL.to_vec()
+            } else {
+                against
+            };
+            if train_seed == args.seed {
+                anyhow::bail!(
+                    "--train-seed {train_seed} equals --seed: the held-out games would be the training games"
+                );
+            }
+            if search {
+                adversary::search_study(
+                    &adversary::SearchConfig {
+                        targets,
+                        generations,
+                        population,
+                        train_runs,
+                        train_seed,
+                    },
+                    &common,
+                )?
+            } else {
+                adversary::study(
+                    args.runs.unwrap_or(adversary::DEFAULT_RUNS),
+                    &targets,
+                    &common,
+                )?
+            }
         }
         StudyWhat::Rooms { rooms } => rooms::study(
             &rooms::RoomsConfig {
@@ -490,31 +562,6 @@ impl Figures {
         }
     }
 
-    /// CSV cells of the outcome counts and the capture rate, in the order of
-    /// [`Figures::OUTCOME_COLUMNS`].
-    pub fn outcome_cells(&self) -> Vec<String> {
-        vec![
-            self.runs.to_string(),
-            self.captured.to_string(),
-            self.escaped.to_string(),
-            self.timeout.to_string(),
-            csv_opt(self.capture_rate),
-            csv_opt(self.capture_rate_ci95.map(|c| c[0])),
-            csv_opt(self.capture_rate_ci95.map(|c| c[1])),
-        ]
-    }
-
-    /// The CSV columns of [`Figures::outcome_cells`].
-    pub const OUTCOME_COLUMNS: [&'static str; 7] = [
-        "games",
-        "captured",
-        "escaped",
-        "timeout",
-        "capture_rate",
-        "ci95_lo",
-        "ci95_hi",
-    ];
-
     /// "97.0 % [95.8, 97.9]".
     pub fn rate_cell(&self) -> String {
         match (self.capture_rate, self.capture_rate_ci95) {
@@ -523,6 +570,115 @@ impl Figures {
             }
             _ => "–".into(),
         }
+    }
+}
+
+/// A column of a study's CSV that comes straight from a group's [`Figures`]: every study
+/// names its columns once, and the header and the cells are made from the same list.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Col {
+    /// `games`.
+    Games,
+    /// `captured`.
+    Captured,
+    /// `escaped`.
+    Escaped,
+    /// `timeout`.
+    Timeout,
+    /// `escaped_unseen`.
+    EscapedUnseen,
+    /// `capture_rate`.
+    CaptureRate,
+    /// `ci95_lo`.
+    Ci95Lo,
+    /// `ci95_hi`.
+    Ci95Hi,
+    /// `interception_median_s`.
+    InterceptionMedian,
+    /// `interception_p10_s`.
+    InterceptionP10,
+    /// `interception_p90_s`.
+    InterceptionP90,
+    /// `game_time_median_s`.
+    GameTimeMedian,
+    /// `game_time_p10_s`.
+    GameTimeP10,
+    /// `game_time_p90_s`.
+    GameTimeP90,
+    /// `held`.
+    Held,
+    /// `held_escaped`.
+    HeldEscaped,
+}
+
+impl Col {
+    /// The CSV header of the column.
+    pub fn name(self) -> &'static str {
+        match self {
+            Col::Games => "games",
+            Col::Captured => "captured",
+            Col::Escaped => "escaped",
+            Col::Timeout => "timeout",
+            Col::EscapedUnseen => "escaped_unseen",
+            Col::CaptureRate => "capture_rate",
+            Col::Ci95Lo => "ci95_lo",
+            Col::Ci95Hi => "ci95_hi",
+            Col::InterceptionMedian => "interception_median_s",
+            Col::InterceptionP10 => "interception_p10_s",
+            Col::InterceptionP90 => "interception_p90_s",
+            Col::GameTimeMedian => "game_time_median_s",
+            Col::GameTimeP10 => "game_time_p10_s",
+            Col::GameTimeP90 => "game_time_p90_s",
+            Col::Held => "held",
+            Col::HeldEscaped => "held_escaped",
+        }
+    }
+
+    /// The headers of `cols`.
+    pub fn names(cols: &[Col]) -> Vec<&'static str> {
+        cols.iter().map(|c| c.name()).collect()
+    }
+
+    /// [`Col::OUTCOMES`] followed by `more`.
+    pub fn with_outcomes(more: &[Col]) -> Vec<Col> {
+        [Col::OUTCOMES.as_slice(), more].concat()
+    }
+
+    /// The outcome counts and the capture rate with its interval.
+    pub const OUTCOMES: [Col; 7] = [
+        Col::Games,
+        Col::Captured,
+        Col::Escaped,
+        Col::Timeout,
+        Col::CaptureRate,
+        Col::Ci95Lo,
+        Col::Ci95Hi,
+    ];
+}
+
+impl Figures {
+    /// The cells of `cols`, in order.
+    pub fn cells(&self, cols: &[Col]) -> Vec<String> {
+        cols.iter()
+            .map(|c| match c {
+                Col::Games => self.runs.to_string(),
+                Col::Captured => self.captured.to_string(),
+                Col::Escaped => self.escaped.to_string(),
+                Col::Timeout => self.timeout.to_string(),
+                Col::EscapedUnseen => self.escaped_unseen.to_string(),
+                Col::CaptureRate => csv_opt(self.capture_rate),
+                Col::Ci95Lo => csv_opt(self.capture_rate_ci95.map(|c| c[0])),
+                Col::Ci95Hi => csv_opt(self.capture_rate_ci95.map(|c| c[1])),
+                Col::InterceptionMedian => csv_opt(self.interception_time_s.median),
+                Col::InterceptionP10 => csv_opt(self.interception_time_s.p10),
+                Col::InterceptionP90 => csv_opt(self.interception_time_s.p90),
+                Col::GameTimeMedian => csv_opt(self.game_time_s.median),
+                Col::GameTimeP10 => csv_opt(self.game_time_s.p10),
+                Col::GameTimeP90 => csv_opt(self.game_time_s.p90),
+                Col::Held => self.held.to_string(),
+                Col::HeldEscaped => self.held_escaped.to_string(),
+            })
+            .collect()
     }
 }
 

@@ -11,8 +11,20 @@
 use pegsim_interfaces::scenario::{EvaderStrategy, PursuerStrategy, Scenario, SweepKind};
 
 use super::svg::{self, Anchor, Axes, Svg};
-use super::{csv_opt, md_table, median_cell, provenance, Common, Figures, Report};
+use super::{md_table, median_cell, provenance, Col, Common, Figures, Report};
 use crate::batch::{self, BatchSpec, Shard, BATCH_FORMAT};
+
+/// The figures' columns of `baselines.csv`, after the pairing's own.
+fn columns() -> Vec<Col> {
+    Col::with_outcomes(&[
+        Col::InterceptionMedian,
+        Col::InterceptionP10,
+        Col::InterceptionP90,
+        Col::GameTimeMedian,
+        Col::GameTimeP10,
+        Col::GameTimeP90,
+    ])
+}
 
 /// Games per pairing by default.
 pub const DEFAULT_RUNS: u64 = 200;
@@ -159,15 +171,7 @@ fn report(results: &[PairingResult], runs: u64, common: &Common) -> Report {
             p.sweep.map_or(String::new(), |s| s.as_str().to_string()),
             p.evader.to_string(),
         ];
-        cells.extend(f.outcome_cells());
-        cells.extend([
-            csv_opt(f.interception_time_s.median),
-            csv_opt(f.interception_time_s.p10),
-            csv_opt(f.interception_time_s.p90),
-            csv_opt(f.game_time_s.median),
-            csv_opt(f.game_time_s.p10),
-            csv_opt(f.game_time_s.p90),
-        ]);
+        cells.extend(f.cells(&columns()));
         csv_rows.push(cells);
     }
     md += &md_table(
@@ -192,15 +196,7 @@ fn report(results: &[PairingResult], runs: u64, common: &Common) -> Report {
         common,
     );
     let mut header = vec!["pursuers", "sweep", "evader"];
-    header.extend(Figures::OUTCOME_COLUMNS);
-    header.extend([
-        "interception_median_s",
-        "interception_p10_s",
-        "interception_p90_s",
-        "game_time_median_s",
-        "game_time_p10_s",
-        "game_time_p90_s",
-    ]);
+    header.extend(Col::names(&columns()));
     let csv = super::csv(&header, &csv_rows);
     let files = vec![
         ("baselines.md".to_string(), md.clone()),
@@ -232,6 +228,22 @@ fn report(results: &[PairingResult], runs: u64, common: &Common) -> Report {
 /// rate with its Wilson interval, and median interception time with p10–p90, one colour per
 /// evader.
 pub fn plot(results: &[PairingResult]) -> String {
+    let names: Vec<&str> = EVADERS.iter().map(|e| e.as_str()).collect();
+    plot_with(
+        results,
+        &names,
+        &|e| EVADERS.iter().position(|&x| x == e).unwrap_or(0),
+        "Paper scenario: pursuer strategies against evader strategies",
+    )
+}
+
+/// [`plot`] with its own legend: `slot` gives an evader's colour (its index in `legend`).
+pub fn plot_with(
+    results: &[PairingResult],
+    legend: &[&str],
+    slot: &dyn Fn(EvaderStrategy) -> usize,
+    title: &str,
+) -> String {
     let mut columns: Vec<String> = Vec::new();
     for r in results {
         let label = r.pairing.pursuers_label();
@@ -242,16 +254,11 @@ pub fn plot(results: &[PairingResult]) -> String {
     let (width, panel_h, left, top, gap) = (820.0, 230.0, 80.0, 60.0, 110.0);
     let height = top + 2.0 * (panel_h + gap);
     let mut doc = Svg::new(width, height);
-    doc.text(
-        [width / 2.0, 22.0],
-        15.0,
-        Anchor::Middle,
-        "Paper scenario: pursuer strategies against evader strategies",
-    );
-    let entries: Vec<(&str, &str)> = EVADERS
+    doc.text([width / 2.0, 22.0], 15.0, Anchor::Middle, title);
+    let entries: Vec<(&str, &str)> = legend
         .iter()
         .enumerate()
-        .map(|(k, e)| (svg::PALETTE[k % svg::PALETTE.len()], e.as_str()))
+        .map(|(k, e)| (svg::PALETTE[k % svg::PALETTE.len()], *e))
         .collect();
     svg::legend(&mut doc, [left, 42.0], &entries);
     let time_hi = results
@@ -313,12 +320,10 @@ pub fn plot(results: &[PairingResult]) -> String {
             else {
                 continue;
             };
-            let e = EVADERS
-                .iter()
-                .position(|&e| e == r.pairing.evader)
-                .unwrap_or(0);
+            let e = slot(r.pairing.evader);
             let colour = svg::PALETTE[e % svg::PALETTE.len()];
-            let x = axes.px(c as f64 + 0.5 + (e as f64 - 1.0) * 0.18);
+            let centre = (legend.len().max(1) - 1) as f64 / 2.0;
+            let x = axes.px(c as f64 + 0.5 + (e as f64 - centre) * 0.18);
             let f = &r.figures;
             let point = if k == 0 {
                 match (f.capture_rate, f.capture_rate_ci95) {

@@ -53,6 +53,9 @@ pub struct InMemoryTransport {
     pub truth: GroundTruth,
     /// The coordinator's core.
     pub coordinator: Coordinator,
+    /// Play this adversary evader instead of the one the observation names (the adversary
+    /// search's candidates, which have no strategy code); `None` in every ordinary game.
+    pub evader_params: Option<pegsim_evader::adversary::Params>,
 }
 
 impl WorldLink for InMemoryTransport {
@@ -72,7 +75,16 @@ impl WorldLink for InMemoryTransport {
         // Agents read observation k (pursuers also team state k−1) and answer.
         // Commands and messages are written in place (1 kB and 0.8 kB structs, every tick).
         let [evader, pursuers @ ..] = &mut self.commands;
-        pegsim_evader::decide_into(&self.observations[0], evader.get_or_insert_default());
+        match &self.evader_params {
+            None => {
+                pegsim_evader::decide_into(&self.observations[0], evader.get_or_insert_default())
+            }
+            Some(params) => pegsim_evader::decide_adversary_into(
+                &self.observations[0],
+                params,
+                evader.get_or_insert_default(),
+            ),
+        }
         let team = Team::decode(&self.team_down);
         for (p, (cmd, msg)) in pursuers.iter_mut().zip(&mut self.team_up).enumerate() {
             decide_into(
@@ -113,6 +125,23 @@ pub fn play(scenario: Scenario, seed: u64, sink: &mut dyn FrameSink) -> Result<W
     let mut bus = InMemoryTransport::default();
     service::run(&mut world, &mut bus, sink)?;
     Ok(world)
+}
+
+/// Play a game with a candidate adversary evader (its parameters, not a named strategy) and
+/// summarise it. The scenario should name an adversary strategy, so that the world grants the
+/// evader the gate's position as it does for the named ones.
+pub fn simulate_adversary(
+    scenario: Scenario,
+    seed: u64,
+    params: pegsim_evader::adversary::Params,
+) -> Result<GameSummary, GameError> {
+    let mut world = World::new(scenario, seed)?;
+    let mut bus = InMemoryTransport {
+        evader_params: Some(params),
+        ..InMemoryTransport::default()
+    };
+    service::run(&mut world, &mut bus, &mut ())?;
+    Ok(GameSummary::from_world(&world, "in-process"))
 }
 
 /// Play a game and summarise it.

@@ -12,8 +12,24 @@ use pegsim_interfaces::scenario::{Scenario, ScenarioError};
 use pegsim_world::GameSummary;
 
 use super::svg::{self, Anchor, Panel, Series, Svg};
-use super::{counter, fmt_opt, md_table, median_cell, provenance, Common, Figures, Report};
+use super::{counter, fmt_opt, md_table, median_cell, provenance, Col, Common, Figures, Report};
 use crate::batch::{self, BatchSpec, Shard, BATCH_FORMAT};
+
+/// The figures' columns of `rooms.csv`, after the room's own.
+const ROOMS_COLUMNS: [Col; 12] = [
+    Col::Games,
+    Col::Captured,
+    Col::Escaped,
+    Col::Timeout,
+    Col::EscapedUnseen,
+    Col::CaptureRate,
+    Col::Ci95Lo,
+    Col::Ci95Hi,
+    Col::InterceptionMedian,
+    Col::GameTimeMedian,
+    Col::Held,
+    Col::HeldEscaped,
+];
 
 /// Games per room and sweep by default.
 pub const DEFAULT_RUNS: u64 = 25;
@@ -323,26 +339,16 @@ pub fn study(cfg: &RoomsConfig, common: &Common) -> anyhow::Result<Report> {
                 median_cell(&f.interception_time_s),
                 format!("{} ({} captured)", f.held, f.held_captured),
             ]);
-            csv_rows.push(vec![
+            let mut row = vec![
                 r.index.to_string(),
                 r.seed.to_string(),
                 n.to_string(),
                 format!("{:.3}", r.area),
                 format!("{edge_len:.3}"),
                 sweep.clone(),
-                f.runs.to_string(),
-                f.captured.to_string(),
-                f.escaped.to_string(),
-                f.timeout.to_string(),
-                f.escaped_unseen.to_string(),
-                super::csv_opt(f.capture_rate),
-                super::csv_opt(f.capture_rate_ci95.map(|c| c[0])),
-                super::csv_opt(f.capture_rate_ci95.map(|c| c[1])),
-                super::csv_opt(f.interception_time_s.median),
-                super::csv_opt(f.game_time_s.median),
-                f.held.to_string(),
-                f.held_escaped.to_string(),
-            ]);
+            ];
+            row.extend(f.cells(&ROOMS_COLUMNS));
+            csv_rows.push(row);
         }
     }
     md += &md_table(
@@ -443,19 +449,10 @@ pub fn study(cfg: &RoomsConfig, common: &Common) -> anyhow::Result<Report> {
             "area_m2",
             "gate_edge_m",
             "sweep",
-            "games",
-            "captured",
-            "escaped",
-            "timeout",
-            "escaped_unseen",
-            "capture_rate",
-            "ci95_lo",
-            "ci95_hi",
-            "interception_median_s",
-            "game_time_median_s",
-            "held",
-            "held_escaped",
-        ],
+        ]
+        .into_iter()
+        .chain(Col::names(&ROOMS_COLUMNS))
+        .collect::<Vec<_>>(),
         &csv_rows,
     );
     files.insert(0, ("rooms.md".into(), md.clone()));

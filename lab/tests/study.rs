@@ -7,9 +7,9 @@
 use std::path::PathBuf;
 
 use clap::Parser;
-use pegsim::batch::game_seed;
-use pegsim::study::{self, counter, map, params, rooms, Common, Report, StudyArgs, StudyWhat};
 use pegsim_interfaces::scenario::{Scenario, SweepKind};
+use pegsim_lab::batch::game_seed;
+use pegsim_lab::study::{self, counter, map, params, rooms, Common, Report, StudyArgs, StudyWhat};
 
 struct TempDir(PathBuf);
 impl TempDir {
@@ -269,7 +269,7 @@ fn an_escape() -> (Scenario, pegsim_world::GameSummary) {
         .unwrap();
     let played = study::with_sweep(&wide, SweepKind::Paper);
     for i in 0..200 {
-        let g = pegsim::simulate(played.clone(), game_seed(2, i), &mut ()).unwrap();
+        let g = pegsim_lab::simulate(played.clone(), game_seed(2, i), &mut ()).unwrap();
         if g.outcome == "escaped" {
             return (played, g);
         }
@@ -288,7 +288,8 @@ fn a_counterexample_file_replays_its_game() {
     std::fs::write(&path, &text).unwrap();
     let scenario = Scenario::load(&path).unwrap();
     assert_eq!(scenario.sweep, SweepKind::Paper);
-    let again = pegsim::simulate(scenario, counter::replay_seed(&text).unwrap(), &mut ()).unwrap();
+    let again =
+        pegsim_lab::simulate(scenario, counter::replay_seed(&text).unwrap(), &mut ()).unwrap();
     assert_eq!(again.outcome, g.outcome);
     assert_eq!(again.evader_start, g.evader_start);
     assert_eq!(
@@ -318,7 +319,7 @@ fn only_held_and_escaped_games_are_saved_and_stale_ones_are_removed() {
     // The saved file replays the game it was saved from (whatever the label says of it).
     let scenario = Scenario::from_toml(&c.toml).unwrap();
     let again =
-        pegsim::simulate(scenario, counter::replay_seed(&c.toml).unwrap(), &mut ()).unwrap();
+        pegsim_lab::simulate(scenario, counter::replay_seed(&c.toml).unwrap(), &mut ()).unwrap();
     assert_eq!(again.outcome, "escaped");
 
     // A re-run of the study removes its old counterexamples, not other studies'.
@@ -351,7 +352,7 @@ const KNOWN_COUNTEREXAMPLE: (u64, u64) = (1, 306);
 fn a_saved_counterexample_replays_to_the_same_outcome() {
     let paper = study::with_sweep(&Scenario::paper(), SweepKind::Paper);
     let (base, index) = KNOWN_COUNTEREXAMPLE;
-    let g = pegsim::simulate(paper.clone(), game_seed(base, index), &mut ()).unwrap();
+    let g = pegsim_lab::simulate(paper.clone(), game_seed(base, index), &mut ()).unwrap();
     let (played, g, genuine) = if counter::refutes(&g) {
         (paper, g, true)
     } else {
@@ -388,7 +389,7 @@ fn a_saved_counterexample_replays_to_the_same_outcome() {
     let seed = counter::replay_seed(&text).unwrap();
     assert_eq!(seed, g.seed);
     let scenario = Scenario::load(&path).unwrap();
-    let again = pegsim::simulate(scenario, seed, &mut ()).unwrap();
+    let again = pegsim_lab::simulate(scenario, seed, &mut ()).unwrap();
     assert_eq!(again.outcome, g.outcome);
     assert_eq!(again.sufficient_condition, g.sufficient_condition);
     assert_eq!(again.trajectory_hash, g.trajectory_hash);
@@ -423,7 +424,7 @@ fn a_tiny_baselines_study_has_every_pairing_in_its_table_and_plot() {
         evader: pegsim_interfaces::scenario::EvaderStrategy::RandomWalk,
     };
     let played: Vec<_> = (0..2)
-        .map(|i| pegsim::inproc::simulate(p.scenario(), game_seed(11, i), &mut ()).unwrap())
+        .map(|i| pegsim_lab::inproc::simulate(p.scenario(), game_seed(11, i), &mut ()).unwrap())
         .collect();
     let pairings = report.json["pairings"].as_array().unwrap();
     let row = pairings

@@ -14,7 +14,7 @@ use pegsim_interfaces::scenario::{Scenario, ScenarioError};
 use pegsim_world::GameSummary;
 
 use super::svg::{self, Panel, Series};
-use super::{counter, csv_opt, md_table, median_cell, provenance, Common, Figures, Report};
+use super::{counter, md_table, median_cell, provenance, Col, Common, Figures, Report};
 use crate::batch::{self, BatchSpec, Shard, BATCH_FORMAT};
 
 /// Games per value by default.
@@ -93,6 +93,24 @@ impl Param {
         Scenario::from_file(file)
     }
 }
+
+/// The figures' columns of `params.csv`, after the parameter's own.
+const PARAMS_COLUMNS: [Col; 14] = [
+    Col::Games,
+    Col::Captured,
+    Col::Escaped,
+    Col::Timeout,
+    Col::EscapedUnseen,
+    Col::CaptureRate,
+    Col::Ci95Lo,
+    Col::Ci95Hi,
+    Col::InterceptionMedian,
+    Col::InterceptionP10,
+    Col::InterceptionP90,
+    Col::GameTimeMedian,
+    Col::Held,
+    Col::HeldEscaped,
+];
 
 /// What the study varies.
 #[derive(Debug, Clone, PartialEq)]
@@ -221,26 +239,14 @@ pub fn study(cfg: &ParamsConfig, common: &Common) -> anyhow::Result<Report> {
                     format!("{} ({} captured)", f.held, f.held_captured),
                     f.held_escaped.to_string(),
                 ];
-                csv_rows.push(vec![
+                let mut cells = vec![
                     param.name().to_string(),
                     format!("{}", r.value),
                     format!("{:.3}", r.area),
                     sweep.clone(),
-                    f.runs.to_string(),
-                    f.captured.to_string(),
-                    f.escaped.to_string(),
-                    f.timeout.to_string(),
-                    f.escaped_unseen.to_string(),
-                    csv_opt(f.capture_rate),
-                    csv_opt(f.capture_rate_ci95.map(|c| c[0])),
-                    csv_opt(f.capture_rate_ci95.map(|c| c[1])),
-                    csv_opt(f.interception_time_s.median),
-                    csv_opt(f.interception_time_s.p10),
-                    csv_opt(f.interception_time_s.p90),
-                    csv_opt(f.game_time_s.median),
-                    f.held.to_string(),
-                    f.held_escaped.to_string(),
-                ]);
+                ];
+                cells.extend(f.cells(&PARAMS_COLUMNS));
+                csv_rows.push(cells);
                 rows.push(row);
             }
         }
@@ -308,26 +314,10 @@ pub fn study(cfg: &ParamsConfig, common: &Common) -> anyhow::Result<Report> {
         common,
     );
     let csv = super::csv(
-        &[
-            "param",
-            "value",
-            "area_m2",
-            "sweep",
-            "games",
-            "captured",
-            "escaped",
-            "timeout",
-            "escaped_unseen",
-            "capture_rate",
-            "ci95_lo",
-            "ci95_hi",
-            "interception_median_s",
-            "interception_p10_s",
-            "interception_p90_s",
-            "game_time_median_s",
-            "held",
-            "held_escaped",
-        ],
+        &["param", "value", "area_m2", "sweep"]
+            .into_iter()
+            .chain(Col::names(&PARAMS_COLUMNS))
+            .collect::<Vec<_>>(),
         &csv_rows,
     );
     files.insert(0, ("params.md".into(), md.clone()));

@@ -11,7 +11,7 @@ use pegsim_world::GameSummary;
 
 use super::svg::{self, Anchor, Svg};
 use super::{
-    counter, csv_opt, fmt_opt, md_table, provenance, run_games, with_sweep, Common, Figures, Job,
+    counter, fmt_opt, md_table, provenance, run_games, with_sweep, Col, Common, Figures, Job,
     Report,
 };
 use crate::batch::game_seed;
@@ -304,6 +304,12 @@ pub fn study(cfg: &MapConfig, common: &Common) -> anyhow::Result<Report> {
     );
 
     // CSV.
+    let map_columns = Col::with_outcomes(&[
+        Col::InterceptionMedian,
+        Col::GameTimeMedian,
+        Col::Held,
+        Col::HeldEscaped,
+    ]);
     let mut csv_rows = Vec::new();
     for (ci, cell) in cells.iter().enumerate() {
         match &cell.skipped {
@@ -329,49 +335,25 @@ pub fn study(cfg: &MapConfig, common: &Common) -> anyhow::Result<Report> {
             None => {
                 for r in results.iter().filter(|r| r.cell == ci) {
                     let f = &r.figures;
-                    csv_rows.push(vec![
+                    let mut row = vec![
                         cell.ix.to_string(),
                         cell.iy.to_string(),
                         format!("{}", cell.centre[0]),
                         format!("{}", cell.centre[1]),
                         r.sweep.as_str().to_string(),
                         "played".into(),
-                        f.runs.to_string(),
-                        f.captured.to_string(),
-                        f.escaped.to_string(),
-                        f.timeout.to_string(),
-                        csv_opt(f.capture_rate),
-                        csv_opt(f.capture_rate_ci95.map(|c| c[0])),
-                        csv_opt(f.capture_rate_ci95.map(|c| c[1])),
-                        csv_opt(f.interception_time_s.median),
-                        csv_opt(f.game_time_s.median),
-                        f.held.to_string(),
-                        f.held_escaped.to_string(),
-                    ]);
+                    ];
+                    row.extend(f.cells(&map_columns));
+                    csv_rows.push(row);
                 }
             }
         }
     }
     let csv = super::csv(
-        &[
-            "ix",
-            "iy",
-            "x",
-            "y",
-            "sweep",
-            "status",
-            "games",
-            "captured",
-            "escaped",
-            "timeout",
-            "capture_rate",
-            "ci95_lo",
-            "ci95_hi",
-            "interception_median_s",
-            "game_time_median_s",
-            "held",
-            "held_escaped",
-        ],
+        &["ix", "iy", "x", "y", "sweep", "status"]
+            .into_iter()
+            .chain(Col::names(&map_columns))
+            .collect::<Vec<_>>(),
         &csv_rows,
     );
 
