@@ -498,8 +498,26 @@ pub fn decide_into(obs: &Observation, cmd: &mut WheelCommand) {
     write_command(obs, wanted, &memory, cmd);
 }
 
+/// Within this angle (rad) of straight behind, the evader turns round counter-clockwise.
+pub const TURN_ROUND: f64 = 0.35;
+
+/// A wanted direction nearly straight behind turns the evader counter-clockwise, whatever side
+/// of "behind" it lies. The wheel controller turns towards the nearer side; when the wanted
+/// direction depends on the heading (the beams turn with it) and sits at ±π, the side flips
+/// every tick and the evader rocks on the spot: game 232 of the ablation stood 17.6 s at its
+/// start (0.29, 4.73), wheels alternating (−0.5, 0.5) and (0.5, −0.5), then escaped.
+pub fn turn_round(wanted: Vec2, heading: f64) -> Vec2 {
+    let error = wrap_angle(angle_of(wanted) - heading);
+    if error.abs() > std::f64::consts::PI - TURN_ROUND {
+        unit(heading + std::f64::consts::PI - TURN_ROUND) * wanted.norm()
+    } else {
+        wanted
+    }
+}
+
 /// The command for a wanted velocity, every field of `cmd` written.
 fn write_command(obs: &Observation, wanted: Vec2, memory: &EvaderMemory, cmd: &mut WheelCommand) {
+    let wanted = turn_round(wanted, obs.pose.heading);
     let [left, right] = wheel_speeds(wanted, obs.pose.heading, &obs.params);
     cmd.version = PROTOCOL_VERSION;
     cmd.agent = 0;
@@ -531,6 +549,21 @@ mod tests {
         // Away from every wall nothing changes.
         let free = slide(Vec2::new(0.3, -0.4), Vec2::new(2.0, 1.0), &[wall], 0.15);
         assert_eq!(free, Vec2::new(0.3, -0.4));
+    }
+
+    #[test]
+    fn wanted_straight_behind_always_turns_counter_clockwise() {
+        for behind in [std::f64::consts::PI - 0.1, -std::f64::consts::PI + 0.1] {
+            let v = turn_round(unit(0.3 + behind) * 0.5, 0.3);
+            let e = wrap_angle(angle_of(v) - 0.3);
+            assert!(
+                (e - (std::f64::consts::PI - TURN_ROUND)).abs() < 1e-12,
+                "{behind}: {e}"
+            );
+            assert!((v.norm() - 0.5).abs() < 1e-12);
+        }
+        let ahead = unit(1.0) * 0.5;
+        assert_eq!(turn_round(ahead, 0.3), ahead);
     }
 
     #[test]
