@@ -414,12 +414,16 @@ fn report(
         if found.is_empty() {
             String::new()
         } else {
+            // Listed by pairing; the files themselves are under the directory.
+            let mut by: std::collections::BTreeMap<&str, usize> = Default::default();
+            for c in found {
+                *by.entry(c.label.as_str()).or_default() += 1;
+            }
             format!(
-                ", saved under `{}/`: {}",
+                ", saved under `{}/` as `adversary-<pairing>-<sweep>-seed<N>.toml` ({})",
                 counter::DIR,
-                found
-                    .iter()
-                    .map(|c| format!("`{}`", c.path()))
+                by.iter()
+                    .map(|(k, n)| format!("{k}: {n}"))
                     .collect::<Vec<_>>()
                     .join(", ")
             )
