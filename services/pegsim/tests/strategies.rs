@@ -42,6 +42,25 @@ fn every_strategy_pairing_is_deterministic_and_the_strategies_change_the_game() 
             assert_eq!(a, b, "{p} vs {e}");
             assert_eq!(fa, fb, "{p} vs {e}");
             let is_default = p == PursuerStrategy::Paper && e == EvaderStrategy::Paper;
+            // The ablation's readings of the paper differ from `paper` only in some situations
+            // (three pursuers seen, a wall ahead, the capture phase), which one game need not
+            // reach: they are deterministic here; that they differ where they should is tested
+            // in the evader's and the lab's tests (readings, ablation).
+            let paper_pursuers = matches!(
+                p,
+                PursuerStrategy::Paper
+                    | PursuerStrategy::PaperMatched
+                    | PursuerStrategy::PaperMatchedCapture
+            );
+            let paper_evader = matches!(
+                e,
+                EvaderStrategy::Paper
+                    | EvaderStrategy::PaperLiteralTurn
+                    | EvaderStrategy::PaperNoSlide
+            );
+            if paper_pursuers && paper_evader && !is_default {
+                continue;
+            }
             assert_eq!(
                 a.trajectory_hash == default.trajectory_hash,
                 is_default,
