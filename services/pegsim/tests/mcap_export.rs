@@ -3,7 +3,6 @@
 
 // Expected values and test inputs: std math is fine here; the game itself uses pegsim-math.
 #![allow(clippy::disallowed_methods)]
-
 #![allow(clippy::unwrap_used)]
 
 use pegsim_geometry::LoadScenario;

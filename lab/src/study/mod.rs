@@ -10,15 +10,21 @@
 //! - [`rooms`]: random convex rooms from a seeded generator;
 //! - [`counter`]: counterexamples to the sufficient condition;
 //! - [`degraded`]: capture with one or two pursuers lost at detection (under `stall`);
-//! - [`baselines`]: every pursuer strategy against every evader strategy.
+//! - [`baselines`]: every pursuer strategy against every evader strategy;
+//! - [`ablation`]: one row per reading of the paper that decides how long the evader survives;
+//! - [`adversary`]: the strongest evader against each pursuer strategy (CMA-ES search, held-out
+//!   evaluation).
 //!
 //! Games are seeded from `--seed` through [`crate::batch::game_seed`], so every figure is
 //! reproducible; where a study is "N seeds of one scenario" it runs [`crate::batch::run`], and
 //! `pegsim batch` with the same scenario, seed and runs plays exactly the same games.
 
+pub mod ablation;
+pub mod adversary;
 pub mod baselines;
 pub mod counter;
 pub mod degraded;
+mod figures;
 pub mod map;
 pub mod params;
 pub mod rooms;
@@ -37,7 +43,9 @@ use pegsim_interfaces::scenario::{Scenario, SweepKind};
 use pegsim_world::GameSummary;
 
 use crate::inproc::simulate;
-use crate::stats::{quantile, wilson95, Spread};
+use crate::stats::{quantile, Spread};
+
+pub use figures::{Col, Figures};
 
 /// `pegsim study <what>`: the flags after the study's name apply to every study.
 #[derive(Args, Debug, Clone)]
@@ -104,6 +112,33 @@ pub enum StudyWhat {
     /// Every pursuer strategy (paper, improved, voronoi, gate-guard, greedy) against every
     /// evader (paper, random-walk, gate-aware) on the paper scenario.
     Baselines,
+    /// One row per reading of the paper's evader and pursuit (speed law, walls, several
+    /// pursuers, speed matching, capture test), paper-literal pursuers, with the games where
+    /// the evader stood still over 2 s.
+    Ablation,
+    /// The strongest (gate-aware, rule-abiding) evader against paper, default, improved and
+    /// voronoi pursuers on held-out seeds; `--search` finds them first (CMA-ES, training
+    /// seeds) and writes their parameter files.
+    Adversary {
+        /// Search (CMA-ES) instead of evaluating the named adversaries.
+        #[arg(long)]
+        search: bool,
+        /// Only these targets (repeatable; default all four).
+        #[arg(long, value_enum)]
+        against: Vec<adversary::Target>,
+        /// CMA-ES generations per target.
+        #[arg(long, default_value_t = 8)]
+        generations: usize,
+        /// CMA-ES population.
+        #[arg(long, default_value_t = 8)]
+        population: usize,
+        /// Training games per candidate.
+        #[arg(long, default_value_t = 40)]
+        train_runs: u64,
+        /// Base seed of the training games (the held-out games use --seed).
+        #[arg(long, default_value_t = adversary::DEFAULT_TRAIN_SEED)]
+        train_seed: u64,
+    },
 }
 
 /// Sweeps to play.
@@ -273,6 +308,46 @@ pub fn run(args: StudyArgs) -> anyhow::Result<()> {
         StudyWhat::Baselines => {
             baselines::study(args.runs.unwrap_or(baselines::DEFAULT_RUNS), &common)?
         }
+        StudyWhat::Ablation => {
+            ablation::study(args.runs.unwrap_or(ablation::DEFAULT_RUNS), &common)?
+        }
+        StudyWhat::Adversary {
+            search,
+            against,
+            generations,
+            population,
+            train_runs,
+            train_seed,
+        } => {
+            let targets = if against.is_empty() {
+                adversary::Target::ALL.to_vec()
+            } else {
+                against
+            };
+            if train_seed == args.seed {
+                anyhow::bail!(
+                    "--train-seed {train_seed} equals --seed: the held-out games would be the training games"
+                );
+            }
+            if search {
+                adversary::search_study(
+                    &adversary::SearchConfig {
+                        targets,
+                        generations,
+                        population,
+                        train_runs,
+                        train_seed,
+                    },
+                    &common,
+                )?
+            } else {
+                adversary::study(
+                    args.runs.unwrap_or(adversary::DEFAULT_RUNS),
+                    &targets,
+                    &common,
+                )?
+            }
+        }
         StudyWhat::Rooms { rooms } => rooms::study(
             &rooms::RoomsConfig {
                 rooms,
@@ -384,146 +459,6 @@ pub fn sweep_of(name: &str) -> SweepKind {
         SweepKind::Paper
     } else {
         SweepKind::Default
-    }
-}
-
-/// Figures over a group of games, beyond [`crate::stats::Stats`]: what every study's table
-/// shows.
-#[derive(Debug, Clone, PartialEq, serde::Serialize)]
-pub struct Figures {
-    /// Games.
-    pub runs: usize,
-    /// Captured.
-    pub captured: usize,
-    /// Escaped.
-    pub escaped: usize,
-    /// Timed out.
-    pub timeout: usize,
-    /// Never detected (the sweep never saw the evader).
-    pub never_detected: usize,
-    /// Escaped without ever being detected (slipped past the sweep).
-    pub escaped_unseen: usize,
-    /// captured / runs.
-    pub capture_rate: Option<f64>,
-    /// Wilson 95 % interval of the capture rate.
-    pub capture_rate_ci95: Option<[f64; 2]>,
-    /// From first detection to capture, over captured games.
-    pub interception_time_s: Spread,
-    /// Whole game time, over captured games.
-    pub game_time_s: Spread,
-    /// First detection time, over detected games.
-    pub detection_time_s: Spread,
-    /// Mean distance in the pursuit and capture phases over captured games: evader, P1..P3.
-    pub mean_distance_m: [Option<f64>; 4],
-    /// Evader distance / interception time, over captured games with positive time.
-    pub evader_speed_m_per_s: Spread,
-    /// Games where the sufficient condition held at detection.
-    pub held: usize,
-    /// ... of which captured.
-    pub held_captured: usize,
-    /// ... of which escaped (the counterexamples).
-    pub held_escaped: usize,
-    /// ... of which timed out.
-    pub held_timeout: usize,
-    /// Games where it did not hold, and of them captured.
-    pub not_held: usize,
-    /// ... of which captured.
-    pub not_held_captured: usize,
-}
-
-impl Figures {
-    /// Figures over `games`.
-    pub fn of<'a>(games: impl IntoIterator<Item = &'a GameSummary>) -> Figures {
-        let games: Vec<&GameSummary> = games.into_iter().collect();
-        let count = |f: &dyn Fn(&GameSummary) -> bool| games.iter().filter(|g| f(g)).count();
-        let captured: Vec<&&GameSummary> =
-            games.iter().filter(|g| g.outcome == "captured").collect();
-        let runs = games.len();
-        let mean = |f: &dyn Fn(&GameSummary) -> f64| {
-            (!captured.is_empty())
-                .then(|| captured.iter().map(|g| f(g)).sum::<f64>() / captured.len() as f64)
-        };
-        let held = |g: &GameSummary| g.sufficient_condition == Some(true);
-        let not_held = |g: &GameSummary| g.sufficient_condition == Some(false);
-        Figures {
-            runs,
-            captured: captured.len(),
-            escaped: count(&|g| g.outcome == "escaped"),
-            timeout: count(&|g| g.outcome == "timeout"),
-            never_detected: count(&|g| g.detection_time_s.is_none()),
-            escaped_unseen: count(&|g| g.outcome == "escaped" && g.detection_time_s.is_none()),
-            capture_rate: (runs > 0).then(|| captured.len() as f64 / runs as f64),
-            capture_rate_ci95: wilson95(captured.len(), runs),
-            interception_time_s: Spread::of(
-                &captured
-                    .iter()
-                    .filter_map(|g| g.interception_time_s)
-                    .collect::<Vec<_>>(),
-            ),
-            game_time_s: Spread::of(&captured.iter().map(|g| g.game_time_s).collect::<Vec<_>>()),
-            detection_time_s: Spread::of(
-                &games
-                    .iter()
-                    .filter_map(|g| g.detection_time_s)
-                    .collect::<Vec<_>>(),
-            ),
-            mean_distance_m: [
-                mean(&|g| g.distances_m.evader),
-                mean(&|g| g.distances_m.pursuers[0]),
-                mean(&|g| g.distances_m.pursuers[1]),
-                mean(&|g| g.distances_m.pursuers[2]),
-            ],
-            evader_speed_m_per_s: Spread::of(
-                &captured
-                    .iter()
-                    .filter_map(|g| match g.interception_time_s {
-                        Some(t) if t > 0.0 => Some(g.distances_m.evader / t),
-                        _ => None,
-                    })
-                    .collect::<Vec<_>>(),
-            ),
-            held: count(&held),
-            held_captured: count(&|g| held(g) && g.outcome == "captured"),
-            held_escaped: count(&|g| held(g) && g.outcome == "escaped"),
-            held_timeout: count(&|g| held(g) && g.outcome == "timeout"),
-            not_held: count(&not_held),
-            not_held_captured: count(&|g| not_held(g) && g.outcome == "captured"),
-        }
-    }
-
-    /// CSV cells of the outcome counts and the capture rate, in the order of
-    /// [`Figures::OUTCOME_COLUMNS`].
-    pub fn outcome_cells(&self) -> Vec<String> {
-        vec![
-            self.runs.to_string(),
-            self.captured.to_string(),
-            self.escaped.to_string(),
-            self.timeout.to_string(),
-            csv_opt(self.capture_rate),
-            csv_opt(self.capture_rate_ci95.map(|c| c[0])),
-            csv_opt(self.capture_rate_ci95.map(|c| c[1])),
-        ]
-    }
-
-    /// The CSV columns of [`Figures::outcome_cells`].
-    pub const OUTCOME_COLUMNS: [&'static str; 7] = [
-        "games",
-        "captured",
-        "escaped",
-        "timeout",
-        "capture_rate",
-        "ci95_lo",
-        "ci95_hi",
-    ];
-
-    /// "97.0 % [95.8, 97.9]".
-    pub fn rate_cell(&self) -> String {
-        match (self.capture_rate, self.capture_rate_ci95) {
-            (Some(r), Some([lo, hi])) => {
-                format!("{:.1} % [{:.1}, {:.1}]", 100.0 * r, 100.0 * lo, 100.0 * hi)
-            }
-            _ => "–".into(),
-        }
     }
 }
 
