@@ -330,11 +330,7 @@ fn serve_typed<P: Message, R: Message>(case: &Case, run_id: &str) -> Result<u64,
                                 Ok(true)
                             }
                             Ok(None) => Ok(false),
-                            Err(e) => Err(TransportError::Io {
-                                what: "receive",
-                                service: names.ping.clone(),
-                                reason: format!("{e:?}"),
-                            }),
+                            Err(e) => Err(TransportError::io("receive", &names.ping, e)),
                         },
                     )?;
                     match outcome {

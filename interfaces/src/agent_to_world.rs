@@ -8,7 +8,17 @@ use crate::MEMORY_BYTES;
 /// Wheel command of tick k, with the agent's memory block (crash-only agents: the world echoes
 /// the block in the next observation and records it).
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(
+    Debug,
+    Clone,
+    Copy,
+    PartialEq,
+    ZeroCopySend,
+    zerocopy::IntoBytes,
+    zerocopy::FromBytes,
+    zerocopy::Immutable,
+    zerocopy::KnownLayout,
+)]
 #[type_name("pegsim::WheelCommand")]
 pub struct WheelCommand {
     /// [`crate::PROTOCOL_VERSION`].

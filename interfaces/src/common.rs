@@ -6,7 +6,20 @@ use serde::{Deserialize, Serialize};
 /// A robot's pose in the room frame: position in metres, heading in radians (counter-clockwise
 /// from +x).
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, Serialize, Deserialize)]
+#[derive(
+    Debug,
+    Clone,
+    Copy,
+    PartialEq,
+    Default,
+    ZeroCopySend,
+    Serialize,
+    Deserialize,
+    zerocopy::IntoBytes,
+    zerocopy::FromBytes,
+    zerocopy::Immutable,
+    zerocopy::KnownLayout,
+)]
 #[type_name("pegsim::Pose")]
 pub struct Pose {
     /// x in metres.

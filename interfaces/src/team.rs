@@ -8,7 +8,17 @@ use crate::{N_PURSUERS, TEAM_PAYLOAD_BYTES};
 
 /// One pursuer's team message of tick k.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(
+    Debug,
+    Clone,
+    Copy,
+    PartialEq,
+    ZeroCopySend,
+    zerocopy::IntoBytes,
+    zerocopy::FromBytes,
+    zerocopy::Immutable,
+    zerocopy::KnownLayout,
+)]
 #[type_name("pegsim::TeamMessage")]
 pub struct TeamMessage {
     /// [`crate::PROTOCOL_VERSION`].
@@ -45,7 +55,17 @@ impl Default for TeamMessage {
 
 /// Team state of tick k: every live pursuer's message of tick k, relayed to all.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(
+    Debug,
+    Clone,
+    Copy,
+    PartialEq,
+    ZeroCopySend,
+    zerocopy::IntoBytes,
+    zerocopy::FromBytes,
+    zerocopy::Immutable,
+    zerocopy::KnownLayout,
+)]
 #[type_name("pegsim::TeamState")]
 pub struct TeamState {
     /// [`crate::PROTOCOL_VERSION`].

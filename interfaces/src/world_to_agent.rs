@@ -17,7 +17,18 @@ use crate::{MEMORY_BYTES, N_BEAMS, N_ROBOTS};
 /// Physical parameters every robot shares, and the control step.
 #[repr(C)]
 #[derive(
-    Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, serde::Serialize, serde::Deserialize,
+    Debug,
+    Clone,
+    Copy,
+    PartialEq,
+    Default,
+    ZeroCopySend,
+    serde::Serialize,
+    serde::Deserialize,
+    zerocopy::IntoBytes,
+    zerocopy::FromBytes,
+    zerocopy::Immutable,
+    zerocopy::KnownLayout,
 )]
 #[type_name("pegsim::RobotParams")]
 pub struct RobotParams {
@@ -37,7 +48,18 @@ pub struct RobotParams {
 
 /// Another robot inside the sensing range.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[derive(
+    Debug,
+    Clone,
+    Copy,
+    PartialEq,
+    Default,
+    ZeroCopySend,
+    zerocopy::IntoBytes,
+    zerocopy::FromBytes,
+    zerocopy::Immutable,
+    zerocopy::KnownLayout,
+)]
 #[type_name("pegsim::SeenRobot")]
 pub struct SeenRobot {
     /// 1 when this slot holds a robot, 0 when it is empty.
@@ -52,7 +74,18 @@ pub struct SeenRobot {
 
 /// What pursuers know of the gate a priori (paper Sec. 2).
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[derive(
+    Debug,
+    Clone,
+    Copy,
+    PartialEq,
+    Default,
+    ZeroCopySend,
+    zerocopy::IntoBytes,
+    zerocopy::FromBytes,
+    zerocopy::Immutable,
+    zerocopy::KnownLayout,
+)]
 #[type_name("pegsim::GateKnowledge")]
 pub struct GateKnowledge {
     /// 1 for pursuers; 0 for the evader, which does not know the gate.
@@ -74,7 +107,18 @@ pub const MAX_ROOM_VERTICES: usize = crate::truth::MAX_TRUTH_VERTICES;
 
 /// The room, for strategies granted full information.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[derive(
+    Debug,
+    Clone,
+    Copy,
+    PartialEq,
+    Default,
+    ZeroCopySend,
+    zerocopy::IntoBytes,
+    zerocopy::FromBytes,
+    zerocopy::Immutable,
+    zerocopy::KnownLayout,
+)]
 #[type_name("pegsim::RoomKnowledge")]
 pub struct RoomKnowledge {
     /// 1 when the room is given, 0 otherwise.
@@ -113,7 +157,17 @@ impl RoomKnowledge {
 
 /// Observation of tick k for one agent.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(
+    Debug,
+    Clone,
+    Copy,
+    PartialEq,
+    ZeroCopySend,
+    zerocopy::IntoBytes,
+    zerocopy::FromBytes,
+    zerocopy::Immutable,
+    zerocopy::KnownLayout,
+)]
 #[type_name("pegsim::Observation")]
 pub struct Observation {
     /// [`crate::PROTOCOL_VERSION`].

@@ -26,9 +26,8 @@ use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 use nix::poll::{poll, PollFd, PollFlags, PollTimeout};
-use pegsim_interfaces::{
-    AgentId, Observation, TeamMessage, TeamState, WheelCommand, N_PURSUERS, PROTOCOL_VERSION,
-};
+use pegsim_interfaces::{AgentId, Observation, TeamState, N_PURSUERS, PROTOCOL_VERSION};
+use zerocopy::{FromBytes, Immutable, IntoBytes};
 
 use crate::agent::{stamp_command, team_ready, AgentExit, Decide, FrameRead, TeamHistory};
 use crate::clock::now_ns;
@@ -43,12 +42,8 @@ const POLL_CAP: Duration = Duration::from_millis(50);
 /// How long a read of the rest of a message may block once its first byte is in.
 const READ_TIMEOUT: Duration = Duration::from_secs(10);
 
-fn io_err(what: &'static str, who: &str, e: impl std::fmt::Display) -> TransportError {
-    TransportError::Io {
-        what,
-        service: who.to_string(),
-        reason: e.to_string(),
-    }
+fn io_err(what: &'static str, who: &str, e: impl Into<crate::Cause>) -> TransportError {
+    TransportError::io(what, who, e)
 }
 
 /// The socket file of `who` (`world` or `coordinator`) in run `run_id`.
@@ -56,29 +51,14 @@ pub fn socket_path(run_id: &str, who: &str) -> PathBuf {
     std::env::temp_dir().join(format!("pegsim-{run_id}-{who}.sock"))
 }
 
-/// A message that travels as its own bytes.
+/// A message that travels as its own bytes: exactly the bytes iceoryx2 puts in shared memory.
 ///
-/// # Safety
-/// Implement only for `#[repr(C)]`, `Copy` types without implicit padding (every gap is an
-/// explicit `reserved` field), with no references, and for which every bit pattern is a valid
-/// value (integers, floats and arrays of them; no `bool`, no enum). The four message types of
-/// the tick are such types: they are the `ZeroCopySend` structs iceoryx2 copies byte for byte.
-pub unsafe trait Wire: Copy + 'static {}
+/// The bounds are `zerocopy`'s, derived on the message structs in `pegsim-interfaces`: the
+/// derives refuse (at compile time) a layout with implicit padding or a field for which some
+/// bit pattern is not a valid value, so no byte conversion here needs `unsafe`.
+pub trait Wire: IntoBytes + FromBytes + Immutable + Copy + 'static {}
 
-// SAFETY: see the trait; these are the lockstep's repr(C) messages of u8/u32/u64/f64 fields and
-// arrays, padded explicitly (`reserved*`), sizes multiples of 8.
-unsafe impl Wire for Observation {}
-// SAFETY: as above.
-unsafe impl Wire for WheelCommand {}
-// SAFETY: as above.
-unsafe impl Wire for TeamMessage {}
-// SAFETY: as above.
-unsafe impl Wire for TeamState {}
-
-fn bytes_of<T: Wire>(v: &T) -> &[u8] {
-    // SAFETY: `T: Wire` has no padding, so all `size_of::<T>()` bytes are initialised.
-    unsafe { std::slice::from_raw_parts((v as *const T).cast::<u8>(), std::mem::size_of::<T>()) }
-}
+impl<T: IntoBytes + FromBytes + Immutable + Copy + 'static> Wire for T {}
 
 /// One connected peer.
 pub struct Conn {
@@ -95,6 +75,11 @@ impl Conn {
         Ok(Conn { stream, who })
     }
 
+    /// A connection over an already connected stream (a socket pair, in tests).
+    pub fn from_stream(stream: UnixStream, who: &str) -> Result<Conn, TransportError> {
+        Conn::new(stream, who.to_string())
+    }
+
     /// Who is at the other end (for errors).
     pub fn who(&self) -> &str {
         &self.who
@@ -107,7 +92,7 @@ impl Conn {
 
     /// Send `msg`, all of it.
     pub fn send<T: Wire>(&mut self, msg: &T) -> Result<(), TransportError> {
-        self.send_bytes(bytes_of(msg))
+        self.send_bytes(msg.as_bytes())
     }
 
     /// Send raw bytes (a sensor frame), all of them.
@@ -119,20 +104,11 @@ impl Conn {
 
     /// Receive one message; `None` when the peer closed the connection between messages.
     pub fn recv<T: Wire>(&mut self) -> Result<Option<T>, TransportError> {
-        let mut value = std::mem::MaybeUninit::<T>::zeroed();
-        // SAFETY: the bytes are the (zeroed, so initialised) storage of `value`; every bit
-        // pattern is a valid `T` (`Wire`), so any bytes read into it make a valid value.
-        let buf = unsafe {
-            std::slice::from_raw_parts_mut(
-                value.as_mut_ptr().cast::<u8>(),
-                std::mem::size_of::<T>(),
-            )
-        };
-        if !self.fill(buf)? {
+        let mut value = T::new_zeroed();
+        if !self.fill(value.as_mut_bytes())? {
             return Ok(None);
         }
-        // SAFETY: zeroed, then overwritten by whole bytes; valid for any bytes (see above).
-        Ok(Some(unsafe { value.assume_init() }))
+        Ok(Some(value))
     }
 
     /// Read exactly `buf.len()` bytes; `false` on EOF before the first byte.

@@ -19,11 +19,7 @@ use crate::ipc::CoordinatorExit;
 use crate::{stamp_state, Coordinator};
 
 fn protocol(what: String) -> TransportError {
-    TransportError::Io {
-        what: "relay",
-        service: "coordinator".into(),
-        reason: what,
-    }
+    TransportError::io("relay", "coordinator", what)
 }
 
 /// Run the coordinator of run `run_id` over Unix sockets. `deadline` bounds the wait for a

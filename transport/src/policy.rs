@@ -1,0 +1,101 @@
+//! The run-wide choices every process is started with: which transport, how to wait, what to
+//! do when a process misses its deadline. Each parses from and prints as its flag value.
+
+use std::time::Duration;
+
+/// How the processes of a run talk to each other.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum TransportKind {
+    /// iceoryx2 shared memory, publish-subscribe plus events (the main transport).
+    #[default]
+    Iceoryx2,
+    /// Unix domain stream sockets carrying the same messages ([`crate::uds`]): the baseline of
+    /// the game benchmark, without fault tolerance.
+    Uds,
+}
+
+impl std::str::FromStr for TransportKind {
+    type Err = String;
+    fn from_str(s: &str) -> Result<TransportKind, String> {
+        match s {
+            "iceoryx2" => Ok(TransportKind::Iceoryx2),
+            "uds" => Ok(TransportKind::Uds),
+            other => Err(format!("transport must be iceoryx2 or uds, got {other:?}")),
+        }
+    }
+}
+
+impl std::fmt::Display for TransportKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            TransportKind::Iceoryx2 => "iceoryx2",
+            TransportKind::Uds => "uds",
+        })
+    }
+}
+
+/// How a process waits for its wake-up.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum WaitStrategy {
+    /// Block in the OS until woken (or the deadline).
+    #[default]
+    Block,
+    /// Poll for up to the given time, then block: lower latency, more CPU.
+    SpinThenBlock(Duration),
+}
+
+impl std::str::FromStr for WaitStrategy {
+    type Err = String;
+    fn from_str(s: &str) -> Result<WaitStrategy, String> {
+        match s {
+            "block" => Ok(WaitStrategy::Block),
+            "spin-then-block" => Ok(WaitStrategy::SpinThenBlock(Duration::from_micros(50))),
+            other => match other.strip_prefix("spin-then-block:") {
+                Some(us) => us
+                    .parse::<u64>()
+                    .map(|us| WaitStrategy::SpinThenBlock(Duration::from_micros(us)))
+                    .map_err(|_| format!("spin time must be microseconds, got {us:?}")),
+                None => Err(format!("wait strategy must be block, spin-then-block or spin-then-block:<µs>, got {other:?}")),
+            },
+        }
+    }
+}
+
+impl std::fmt::Display for WaitStrategy {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            WaitStrategy::Block => write!(f, "block"),
+            WaitStrategy::SpinThenBlock(d) => write!(f, "spin-then-block:{}", d.as_micros()),
+        }
+    }
+}
+
+/// What a run does when a process misses its deadline (ARCHITECTURE.md, crash-only agents).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum LossPolicy {
+    /// Hold the clock until the missing process is back: the game is the fault-free one.
+    #[default]
+    Pause,
+    /// Let the clock run on: a missing agent's robot stops, the team is told.
+    Stall,
+}
+
+impl std::str::FromStr for LossPolicy {
+    type Err = String;
+    fn from_str(s: &str) -> Result<LossPolicy, String> {
+        match s {
+            "pause" => Ok(LossPolicy::Pause),
+            "stall" => Ok(LossPolicy::Stall),
+            other => Err(format!("loss policy must be pause or stall, got {other:?}")),
+        }
+    }
+}
+
+impl std::fmt::Display for LossPolicy {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            LossPolicy::Pause => "pause",
+            LossPolicy::Stall => "stall",
+        })
+    }
+}

@@ -1,0 +1,258 @@
+//! Ports: the publishers, subscribers, notifiers and listeners of a run, each knowing its
+//! service's name for errors, and the sensor-frame ports that write and read frames in place.
+
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+use iceoryx2::service::port_factory::event::PortFactory as EventFactory;
+
+use crate::services::{event, frame_pubsub, pubsub};
+use crate::{sensor, Svc, TransportError};
+
+/// A publisher of `T` on `name`.
+pub fn publisher<T: ZeroCopySend + std::fmt::Debug + 'static>(
+    node: &Node<Svc>,
+    name: &str,
+) -> Result<Sender<T>, TransportError> {
+    let port = pubsub::<T>(node, name)?
+        .publisher_builder()
+        .create()
+        .map_err(|e| TransportError::service(name, e))?;
+    Ok(Sender {
+        port,
+        service: name.to_string(),
+    })
+}
+
+/// A subscriber of `T` on `name`.
+pub fn subscriber<T: ZeroCopySend + std::fmt::Debug + 'static>(
+    node: &Node<Svc>,
+    name: &str,
+) -> Result<Receiver<T>, TransportError> {
+    let port = pubsub::<T>(node, name)?
+        .subscriber_builder()
+        .create()
+        .map_err(|e| TransportError::service(name, e))?;
+    Ok(Receiver {
+        port,
+        service: name.to_string(),
+    })
+}
+
+/// A notifier on the event service `name`.
+pub fn notifier(node: &Node<Svc>, name: &str) -> Result<Waker, TransportError> {
+    let factory = event(node, name)?;
+    let port = factory
+        .notifier_builder()
+        .create()
+        .map_err(|e| TransportError::service(name, e))?;
+    Ok(Waker {
+        factory,
+        port: std::cell::RefCell::new(port),
+        service: name.to_string(),
+    })
+}
+
+/// A listener on the event service `name`.
+pub fn listener(node: &Node<Svc>, name: &str) -> Result<Listener<Svc>, TransportError> {
+    event(node, name)?
+        .listener_builder()
+        .create()
+        .map_err(|e| TransportError::service(name, e))
+}
+
+/// A publisher of sensor frames of `bytes` bytes on `name`. A frame is a whole number of
+/// 64-bit words ([`sensor`]); any other length is refused here, before anything is loaned,
+/// since [`FrameSender::send`] relies on writing every byte it loans.
+pub fn frame_publisher(
+    node: &Node<Svc>,
+    name: &str,
+    bytes: usize,
+) -> Result<FrameSender, TransportError> {
+    sensor::check_size(bytes as u64).map_err(|reason| TransportError::Refused {
+        service: name.to_string(),
+        reason,
+    })?;
+    let port = frame_pubsub(node, name)?
+        .publisher_builder()
+        .initial_max_slice_len(bytes.max(1))
+        .create()
+        .map_err(|e| TransportError::service(name, e))?;
+    Ok(FrameSender {
+        port,
+        bytes,
+        service: name.to_string(),
+    })
+}
+
+/// A subscriber of sensor frames on `name`.
+pub fn frame_subscriber(node: &Node<Svc>, name: &str) -> Result<FrameReceiver, TransportError> {
+    let port = frame_pubsub(node, name)?
+        .subscriber_builder()
+        .create()
+        .map_err(|e| TransportError::service(name, e))?;
+    Ok(FrameReceiver {
+        port,
+        service: name.to_string(),
+    })
+}
+
+/// Writes sensor frames in place in shared memory (zero-copy: the reader reads the very bytes
+/// written here).
+pub struct FrameSender {
+    port: Publisher<Svc, [u8], u64>,
+    /// A multiple of 8 ([`frame_publisher`] checks).
+    bytes: usize,
+    service: String,
+}
+
+impl FrameSender {
+    /// Loan an uninitialised frame, write the frame of [`sensor::fill`] from `base` into it in
+    /// place (once: nothing zeroes it first), tag it with `tick` and send it.
+    pub fn send(&self, tick: u64, base: u64) -> Result<(), TransportError> {
+        let mut sample = self
+            .port
+            .loan_slice_uninit(self.bytes)
+            .map_err(|e| TransportError::io("loan", &self.service, e))?;
+        *sample.user_header_mut() = tick;
+        let payload = sample.payload_mut();
+        // SAFETY: `payload` is `self.bytes` bytes of the loaned sample; `MaybeUninit<u8>` has
+        // the layout of `u8`, and `sensor::fill` writes every byte of a buffer whose length is a
+        // multiple of 8 (checked in `frame_publisher`) before anything reads one, so the slice
+        // is initialised when `assume_init` runs.
+        let sample = unsafe {
+            let bytes =
+                std::slice::from_raw_parts_mut(payload.as_mut_ptr().cast::<u8>(), payload.len());
+            sensor::fill(bytes, base);
+            sample.assume_init()
+        };
+        sample
+            .send()
+            .map_err(|e| TransportError::io("send", &self.service, e))?;
+        Ok(())
+    }
+}
+
+/// Reads sensor frames in place.
+pub struct FrameReceiver {
+    port: Subscriber<Svc, [u8], u64>,
+    service: String,
+}
+
+impl FrameReceiver {
+    /// Hand every frame waiting, oldest first, to `f` with its tick; returns how many.
+    pub fn drain(&self, mut f: impl FnMut(u64, &[u8])) -> Result<usize, TransportError> {
+        let mut n = 0;
+        loop {
+            match self.port.receive() {
+                Ok(Some(sample)) => {
+                    f(*sample.user_header(), sample.payload());
+                    n += 1;
+                }
+                Ok(None) => return Ok(n),
+                Err(e) => return Err(TransportError::io("receive", &self.service, e)),
+            }
+        }
+    }
+}
+
+/// A publisher that knows its service's name, for errors.
+pub struct Sender<T: ZeroCopySend + std::fmt::Debug + 'static> {
+    port: Publisher<Svc, T, ()>,
+    service: String,
+}
+
+impl<T: ZeroCopySend + std::fmt::Debug + Copy + 'static> Sender<T> {
+    /// Publish a copy of `value`.
+    pub fn send(&self, value: T) -> Result<(), TransportError> {
+        self.port
+            .send_copy(value)
+            .map(|delivered| tracing::trace!(service = %self.service, delivered, "sent"))
+            .map_err(|e| TransportError::io("send", &self.service, e))
+    }
+}
+
+/// A subscriber that knows its service's name, for errors.
+pub struct Receiver<T: ZeroCopySend + std::fmt::Debug + 'static> {
+    port: Subscriber<Svc, T, ()>,
+    service: String,
+}
+
+impl<T: ZeroCopySend + std::fmt::Debug + Copy + 'static> Receiver<T> {
+    /// Take every sample waiting, oldest first, handing a copy of each to `f`.
+    pub fn drain(&self, mut f: impl FnMut(T)) -> Result<usize, TransportError> {
+        let mut n = 0;
+        loop {
+            match self.port.receive() {
+                Ok(Some(sample)) => {
+                    f(*sample.payload());
+                    n += 1;
+                }
+                Ok(None) => return Ok(n),
+                Err(e) => return Err(TransportError::io("receive", &self.service, e)),
+            }
+        }
+    }
+}
+
+/// A notifier that knows its service's name, for errors.
+pub struct Waker {
+    factory: EventFactory<Svc>,
+    port: std::cell::RefCell<Notifier<Svc>>,
+    service: String,
+}
+
+impl Waker {
+    /// Wake the listeners with `id`.
+    ///
+    /// A notifier created before its listener existed sometimes never connects to it (seen
+    /// under load: the world woken only by its poll, ten ticks a second). When a notification
+    /// reaches nobody while the service has a listener, the notifier is made anew and the
+    /// notification sent again.
+    pub fn wake(&self, id: EventId) -> Result<(), TransportError> {
+        let io = |e: Box<dyn std::error::Error + Send + Sync>| {
+            TransportError::io("notify", &self.service, e)
+        };
+        let reached = self
+            .port
+            .borrow()
+            .notify_with_custom_event_id(id)
+            .map_err(|e| io(e.into()))?;
+        if reached == 0 && self.factory.dynamic_config().number_of_listeners() > 0 {
+            let fresh = self
+                .factory
+                .notifier_builder()
+                .create()
+                .map_err(|e| io(e.into()))?;
+            fresh
+                .notify_with_custom_event_id(id)
+                .map_err(|e| io(e.into()))?;
+            *self.port.borrow_mut() = fresh;
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_frame_that_is_not_whole_words_is_refused_before_anything_is_loaned() {
+        let run = format!("ports{}", std::process::id());
+        let node = crate::open_node(&run, "test").expect("node");
+        let name = format!("pegsim/{run}/sensor/test");
+        for bytes in [1usize, 12, 65_537] {
+            match frame_publisher(&node, &name, bytes) {
+                Err(TransportError::Refused { reason, .. }) => {
+                    assert!(reason.contains("multiple of 8"), "{bytes}: {reason}")
+                }
+                Err(e) => panic!("{bytes}: another error: {e}"),
+                Ok(_) => panic!("{bytes}: accepted"),
+            }
+        }
+        assert!(frame_publisher(&node, &name, 64).is_ok());
+    }
+}

@@ -1,0 +1,156 @@
+//! Waiting: a process blocks on its one wake-up listener through a WaitSet, with a deadline,
+//! a wait strategy, and a check that its parent (the launcher) is still alive; SIGINT/SIGTERM
+//! end the wait.
+
+use std::time::{Duration, Instant};
+
+use iceoryx2::port::listener::Listener;
+use iceoryx2::prelude::*;
+
+use crate::{Svc, TransportError, WaitStrategy, EVENT_GAME_OVER};
+
+/// How often a wait wakes up at the latest, to check its condition, the parent process and
+/// signals. Short because of a known, not yet understood fault: in about one run in thirty
+/// (debug build, loaded machine) some wake-up events of a run reach nobody, and the run then
+/// advances on this poll alone; 2 ms keeps such a run within a few times its normal length.
+pub const POLL: Duration = Duration::from_millis(2);
+
+/// The parent process as it was when this process started (recorded by
+/// [`crate::cli::init_tracing`], the first call of every binary's `main`): a launcher that
+/// dies during our start-up is noticed too.
+pub fn launcher_pid() -> u32 {
+    *START_PARENT.get_or_init(std::os::unix::process::parent_id)
+}
+
+static START_PARENT: std::sync::OnceLock<u32> = std::sync::OnceLock::new();
+
+/// How a wait ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum WaitOutcome {
+    /// The condition holds.
+    Ready,
+    /// The deadline passed first.
+    TimedOut,
+    /// SIGINT or SIGTERM: the process should end.
+    Terminated,
+    /// The parent process (the launcher) died: the process should end.
+    Orphaned,
+}
+
+/// Waits on one listener through a WaitSet; see [`with_waiter`].
+pub struct Waiter<'a> {
+    waitset: &'a WaitSet<Svc>,
+    guard: WaitSetGuard<'a, 'a, Svc>,
+    listener: &'a Listener<Svc>,
+    strategy: WaitStrategy,
+    parent: u32,
+    game_over: bool,
+}
+
+/// Run `f` with a [`Waiter`] on `listener`. The WaitSet lives for the whole call, so a
+/// process's main loop runs inside it.
+pub fn with_waiter<R>(
+    listener: &Listener<Svc>,
+    strategy: WaitStrategy,
+    f: impl FnOnce(&mut Waiter<'_>) -> R,
+) -> Result<R, TransportError> {
+    let waitset = WaitSetBuilder::new()
+        .signal_handling_mode(SignalHandlingMode::HandleTerminationRequests)
+        .create::<Svc>()
+        .map_err(|e| TransportError::service("waitset", e))?;
+    let guard = waitset
+        .attach_notification(listener)
+        .map_err(|e| TransportError::service("waitset", e))?;
+    let mut waiter = Waiter {
+        waitset: &waitset,
+        guard,
+        listener,
+        strategy,
+        parent: launcher_pid(),
+        game_over: false,
+    };
+    Ok(f(&mut waiter))
+}
+
+impl Waiter<'_> {
+    /// Whether a game-over event has arrived.
+    pub fn game_over(&self) -> bool {
+        self.game_over
+    }
+
+    fn drain_events(&mut self) {
+        let mut over = false;
+        let _ = self.listener.try_wait(|e| {
+            if e.id == EVENT_GAME_OVER {
+                over = true;
+            }
+        });
+        self.game_over |= over;
+    }
+
+    /// Wait until `ready()` returns true, the deadline passes, a signal arrives or the parent
+    /// dies. `ready` is called first, then after every wake-up; it should drain the process's
+    /// subscribers and say whether what it waits for has come.
+    pub fn wait_until(
+        &mut self,
+        deadline: Instant,
+        ready: &mut dyn FnMut() -> Result<bool, TransportError>,
+    ) -> Result<WaitOutcome, TransportError> {
+        loop {
+            if ready()? {
+                return Ok(WaitOutcome::Ready);
+            }
+            if std::os::unix::process::parent_id() != self.parent {
+                return Ok(WaitOutcome::Orphaned);
+            }
+            let now = Instant::now();
+            if now >= deadline {
+                return Ok(WaitOutcome::TimedOut);
+            }
+            if let WaitStrategy::SpinThenBlock(spin) = self.strategy {
+                let until = (now + spin).min(deadline);
+                let mut hit = false;
+                while Instant::now() < until {
+                    if ready()? {
+                        hit = true;
+                        break;
+                    }
+                    std::hint::spin_loop();
+                }
+                if hit {
+                    self.drain_events();
+                    return Ok(WaitOutcome::Ready);
+                }
+            }
+            let timeout = (deadline - Instant::now().min(deadline)).min(POLL);
+            let listener = self.listener;
+            let guard = &self.guard;
+            let mut over = false;
+            let result = self.waitset.wait_and_process_once_with_timeout(
+                |id| {
+                    if id.has_event_from(guard) {
+                        // Drain, or the WaitSet wakes again at once for the same events.
+                        let _ = listener.try_wait(|e| {
+                            if e.id == EVENT_GAME_OVER {
+                                over = true;
+                            }
+                        });
+                    }
+                    CallbackProgression::Continue
+                },
+                timeout,
+            );
+            self.game_over |= over;
+            match result {
+                // An interrupted wait (EINTR: a debugger attaching, any signal) is not an end by
+                // itself; SIGINT/SIGTERM are reported as a termination request on the next wait.
+                Ok(iceoryx2::waitset::WaitSetRunResult::Interrupt) => {}
+                Ok(iceoryx2::waitset::WaitSetRunResult::TerminationRequest) => {
+                    return Ok(WaitOutcome::Terminated)
+                }
+                Ok(_) => {}
+                Err(e) => return Err(TransportError::io("wait", "waitset", e)),
+            }
+        }
+    }
+}
