@@ -24,6 +24,11 @@ use crate::{
     Receiver, Sender, TransportError, WaitOutcome, WaitStrategy, Waker, EVENT_DATA, POLL,
 };
 
+/// The bit of [`WheelCommand::reserved`] an agent sets when its wait for the tick's
+/// observation (and team state) moved on because it polled, not because it was woken: the
+/// world counts such ticks (`advanced_by_poll`). The game never reads it.
+pub const POLLED: u8 = 1;
+
 /// How often an agent repeats its hello until the world answers.
 const HELLO_EVERY: Duration = Duration::from_millis(50);
 
@@ -167,6 +172,7 @@ pub fn run(
             let mut last_hello: Option<Instant> = None;
             loop {
                 let until = Instant::now() + idle;
+                let polled_before = waiter.stats().advanced_by_poll;
                 let outcome = loop {
                     if !greeted && last_hello.is_none_or(|t: Instant| t.elapsed() >= HELLO_EVERY) {
                         last_hello = Some(Instant::now());
@@ -244,7 +250,9 @@ pub fn run(
                     WaitOutcome::Orphaned => return Ok(AgentExit::Orphaned),
                     WaitOutcome::TimedOut => return Ok(AgentExit::Idle),
                 }
-                greeted = true;
+                // The first observation is waited for while saying hello on a timer: it is
+                // not a lockstep wait, so it is not counted.
+                let greeted_before = std::mem::replace(&mut greeted, true);
                 let Some((obs, received_ns)) = latest.take() else {
                     continue;
                 };
@@ -254,6 +262,9 @@ pub fn run(
                 let team_in = team.input_for(obs.tick);
                 let (mut cmd, msg) = decide(&obs, &team_in);
                 stamp_command(&mut cmd, received_ns, frame.filter(|f| f.tick == obs.tick));
+                if greeted_before && waiter.stats().advanced_by_poll > polled_before {
+                    cmd.reserved |= POLLED;
+                }
                 cmd_out.send(cmd)?;
                 world.wake(EVENT_DATA)?;
                 if let (Some(t), Some(mut m)) = (&ports, msg) {

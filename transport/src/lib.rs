@@ -41,7 +41,7 @@ pub use ports::{
     frame_publisher, frame_subscriber, listener, notifier, publisher, subscriber, FrameReceiver,
     FrameSender, Receiver, Sender, Waker,
 };
-pub use wait::{launcher_pid, with_waiter, WaitOutcome, Waiter, POLL};
+pub use wait::{launcher_pid, with_waiter, WaitOutcome, WaitStats, Waiter, POLL};
 
 /// The iceoryx2 service flavour of pegsim: inter-process.
 pub type Svc = ipc::Service;

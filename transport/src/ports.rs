@@ -205,6 +205,12 @@ pub struct Waker {
 }
 
 impl Waker {
+    /// How many listeners the service has now (whether or not this notifier has connected to
+    /// them yet).
+    pub fn listeners(&self) -> usize {
+        self.factory.dynamic_config().number_of_listeners()
+    }
+
     /// Wake the listeners with `id`.
     ///
     /// A notifier created before its listener existed sometimes never connects to it (seen

@@ -37,6 +37,32 @@ pub enum WaitOutcome {
     Orphaned,
 }
 
+/// What a process's waits did, counted over its life (the wake-up accounting of the game
+/// benchmark, and the check that nothing advances on the poll).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(default)]
+pub struct WaitStats {
+    /// Calls of [`Waiter::wait_until`].
+    pub waits: u64,
+    /// Of those, how many found their condition without blocking at all.
+    pub ready_at_once: u64,
+    /// Times the process blocked in the WaitSet.
+    pub blocked: u64,
+    /// Blocks that ended with a notification for this process: real wake-ups.
+    pub woken: u64,
+    /// Wake-ups after which the condition still did not hold (a wake-up that was not needed).
+    pub woken_in_vain: u64,
+    /// Blocks that ended on the poll timeout ([`POLL`]) without a notification.
+    pub polled: u64,
+    /// Waits whose condition was found true after a poll timeout with no notification: the
+    /// process moved on because it polled, not because it was woken — a lost wake-up, unless
+    /// what it waited for was a restart or a deadline.
+    pub advanced_by_poll: u64,
+    /// Notifications found pending in the listener after a poll timeout: they had arrived but
+    /// the WaitSet had not woken for them.
+    pub pending_after_poll: u64,
+}
+
 /// Waits on one listener through a WaitSet; see [`with_waiter`].
 pub struct Waiter<'a> {
     waitset: &'a WaitSet<Svc>,
@@ -45,6 +71,7 @@ pub struct Waiter<'a> {
     strategy: WaitStrategy,
     parent: u32,
     game_over: bool,
+    stats: WaitStats,
 }
 
 /// Run `f` with a [`Waiter`] on `listener`. The WaitSet lives for the whole call, so a
@@ -68,6 +95,7 @@ pub fn with_waiter<R>(
         strategy,
         parent: launcher_pid(),
         game_over: false,
+        stats: WaitStats::default(),
     };
     Ok(f(&mut waiter))
 }
@@ -78,14 +106,23 @@ impl Waiter<'_> {
         self.game_over
     }
 
-    fn drain_events(&mut self) {
+    /// What the waits did so far.
+    pub fn stats(&self) -> WaitStats {
+        self.stats
+    }
+
+    /// Take every notification waiting in the listener; returns how many there were.
+    fn drain_events(&mut self) -> usize {
         let mut over = false;
+        let mut n = 0;
         let _ = self.listener.try_wait(|e| {
+            n += 1;
             if e.id == EVENT_GAME_OVER {
                 over = true;
             }
         });
         self.game_over |= over;
+        n
     }
 
     /// Wait until `ready()` returns true, the deadline passes, a signal arrives or the parent
@@ -96,9 +133,20 @@ impl Waiter<'_> {
         deadline: Instant,
         ready: &mut dyn FnMut() -> Result<bool, TransportError>,
     ) -> Result<WaitOutcome, TransportError> {
+        self.stats.waits += 1;
+        // How the last block ended: with a notification, or on the poll timeout.
+        let mut last_block: Option<bool> = None;
         loop {
             if ready()? {
+                match last_block {
+                    None => self.stats.ready_at_once += 1,
+                    Some(false) => self.stats.advanced_by_poll += 1,
+                    Some(true) => {}
+                }
                 return Ok(WaitOutcome::Ready);
+            }
+            if last_block == Some(true) {
+                self.stats.woken_in_vain += 1;
             }
             if std::os::unix::process::parent_id() != self.parent {
                 return Ok(WaitOutcome::Orphaned);
@@ -126,9 +174,12 @@ impl Waiter<'_> {
             let listener = self.listener;
             let guard = &self.guard;
             let mut over = false;
+            let mut notified = false;
+            self.stats.blocked += 1;
             let result = self.waitset.wait_and_process_once_with_timeout(
                 |id| {
                     if id.has_event_from(guard) {
+                        notified = true;
                         // Drain, or the WaitSet wakes again at once for the same events.
                         let _ = listener.try_wait(|e| {
                             if e.id == EVENT_GAME_OVER {
@@ -141,6 +192,17 @@ impl Waiter<'_> {
                 timeout,
             );
             self.game_over |= over;
+            if notified {
+                self.stats.woken += 1;
+            } else {
+                self.stats.polled += 1;
+                // A notification that came without waking the WaitSet is taken here, so that
+                // it cannot hold the listener's state for the next one.
+                if self.drain_events() > 0 {
+                    self.stats.pending_after_poll += 1;
+                }
+            }
+            last_block = Some(notified);
             match result {
                 // An interrupted wait (EINTR: a debugger attaching, any signal) is not an end by
                 // itself; SIGINT/SIGTERM are reported as a termination request on the next wait.

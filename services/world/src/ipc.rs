@@ -251,6 +251,7 @@ impl WorldLink for IpcWorldLink<'_, '_> {
         let mut team_ok = false;
         let started = self.tick_started.unwrap_or_else(Instant::now);
         let mut reported = false;
+        let polled_before = self.waiter.stats().advanced_by_poll;
         loop {
             let commands = &self.commands;
             let team = &self.team;
@@ -335,6 +336,10 @@ impl WorldLink for IpcWorldLink<'_, '_> {
         if let Some(t) = self.tick_started.take() {
             self.tick_micros.push(t.elapsed().as_micros() as u64);
         }
+        if self.waiter.stats().advanced_by_poll > polled_before {
+            self.hops.advanced_by_poll("world");
+        }
+        self.hops.world_waits(self.waiter.stats());
         self.hops.collected();
         Ok(pending)
     }

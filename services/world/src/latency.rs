@@ -126,6 +126,17 @@ pub struct LatencyReport {
     pub sensor_bytes: u64,
     /// Sensor frames whose checksum came back wrong (0: every frame was read whole).
     pub sensor_mismatches: u64,
+    #[serde(default)]
+    /// Ticks on which some process (the world, or an agent as its command says) moved on
+    /// because its wait polled, not because it was woken: lost wake-ups, unless a process
+    /// really was missing (a restart, a missed deadline).
+    pub advanced_by_poll: u64,
+    #[serde(default)]
+    /// The same, by process (`world`, `evader`, `p1`..): waits that advanced on the poll.
+    pub advanced_by_poll_by: BTreeMap<String, u64>,
+    /// What the world's waits did (iceoryx2 only): blocks, wake-ups, polls.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub world_waits: Option<pegsim_transport::WaitStats>,
 }
 
 /// CPU samples of one process: (cpu ns, tick) first and last.
@@ -164,6 +175,10 @@ pub struct HopRecorder {
     ticks: u64,
     obs_sent_ns: [u64; N_ROBOTS],
     cpu: BTreeMap<String, CpuTrack>,
+    polled_this_tick: bool,
+    advanced_by_poll: u64,
+    advanced_by_poll_by: BTreeMap<String, u64>,
+    world_waits: Option<pegsim_transport::WaitStats>,
 }
 
 fn hop(name: &str) -> usize {
@@ -186,7 +201,22 @@ impl HopRecorder {
             ticks: 0,
             obs_sent_ns: [0; N_ROBOTS],
             cpu: BTreeMap::new(),
+            polled_this_tick: false,
+            advanced_by_poll: 0,
+            advanced_by_poll_by: BTreeMap::new(),
+            world_waits: None,
         }
+    }
+
+    /// `who`'s wait of this tick moved on because it polled, not because it was woken.
+    pub fn advanced_by_poll(&mut self, who: &str) {
+        self.polled_this_tick = true;
+        *self.advanced_by_poll_by.entry(who.to_string()).or_default() += 1;
+    }
+
+    /// The world's wait counters, for the report.
+    pub fn world_waits(&mut self, stats: pegsim_transport::WaitStats) {
+        self.world_waits = Some(stats);
     }
 
     fn record(&mut self, name: &str, from_ns: u64, to_ns: u64) {
@@ -236,6 +266,9 @@ impl HopRecorder {
         self.record("compute", cmd.sensor_done_ns, cmd.sent_ns);
         self.record("command", cmd.sent_ns, received_ns);
         let name = pegsim_interfaces::AgentId::from_index(index).map_or("?".into(), |a| a.name());
+        if cmd.reserved & pegsim_transport::agent::POLLED != 0 {
+            self.advanced_by_poll(&name);
+        }
         self.cpu
             .entry(name)
             .or_default()
@@ -269,6 +302,7 @@ impl HopRecorder {
             self.ticks += 1;
             self.last_end_ns = now;
         }
+        self.advanced_by_poll += u64::from(std::mem::take(&mut self.polled_this_tick));
         let tick = self.tick;
         self.cpu
             .entry("world".into())
@@ -305,6 +339,9 @@ impl HopRecorder {
             cpu_ns_per_tick,
             sensor_bytes: self.sensor_bytes,
             sensor_mismatches: self.sensor_mismatches,
+            advanced_by_poll: self.advanced_by_poll,
+            advanced_by_poll_by: self.advanced_by_poll_by.clone(),
+            world_waits: self.world_waits,
         }
     }
 }
@@ -367,5 +404,28 @@ mod tests {
         };
         r.command(0, &cmd, 10);
         assert_eq!(r.report().sensor_mismatches, 1);
+    }
+
+    #[test]
+    fn ticks_advanced_by_a_poll_are_counted_once_each() {
+        let mut r = HopRecorder::new(0);
+        r.tick_started(0);
+        r.command(0, &WheelCommand::default(), 10);
+        r.collected();
+        assert_eq!(r.report().advanced_by_poll, 0);
+        r.tick_started(1);
+        let polled = WheelCommand {
+            reserved: pegsim_transport::agent::POLLED,
+            ..WheelCommand::default()
+        };
+        r.command(2, &polled, 10);
+        r.advanced_by_poll("world");
+        r.collected();
+        r.tick_started(2);
+        r.collected();
+        let rep = r.report();
+        assert_eq!(rep.advanced_by_poll, 1);
+        assert_eq!(rep.advanced_by_poll_by["p2"], 1);
+        assert_eq!(rep.advanced_by_poll_by["world"], 1);
     }
 }

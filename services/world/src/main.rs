@@ -183,6 +183,7 @@ fn run(args: Args) -> Result<(), (ExitCode, String)> {
     json["missed_deadline_ticks"] = serde_json::json!(missed.len());
     json["missed_deadlines"] = serde_json::to_value(&missed).map_err(|e| fail(e.to_string()))?;
     json["wait"] = serde_json::json!(args.run.wait.to_string());
+    json["advanced_by_poll"] = serde_json::json!(latency.advanced_by_poll);
     json["latency"] = serde_json::to_value(&latency).map_err(|e| fail(e.to_string()))?;
     println!("{json}");
     Ok(())

@@ -1,0 +1,47 @@
+#!/usr/bin/env bash
+# Lost wake-ups (issue 10): play RUNS consecutive `pegsim run` games (release build, iceoryx2,
+# seeds cycling through SEEDS) and count, from each world's summary, the ticks that advanced
+# because some process polled instead of being woken (`advanced_by_poll`). Prints one line per
+# game that had any, then the totals; exits 1 if any tick advanced by the poll.
+#
+# Environment: RUNS (default 1000), SEEDS (default 10: seeds 1..SEEDS), WAIT (default block),
+# PEGSIM (default target/release/pegsim; built if it is the default and missing).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+RUNS=${RUNS:-1000}
+SEEDS=${SEEDS:-10}
+WAIT=${WAIT:-block}
+PEGSIM=${PEGSIM:-target/release/pegsim}
+if [ "$PEGSIM" = target/release/pegsim ]; then
+    cargo build --release --quiet --workspace --bins
+fi
+
+games=0 polled_games=0 polled_ticks=0 ticks=0 slow=0
+for i in $(seq 0 $((RUNS - 1))); do
+    seed=$((i % SEEDS + 1))
+    summary=$("$PEGSIM" run --json --seed "$seed" --wait "$WAIT" --run-id "wakeups$$-$i")
+    read -r adv n median by < <(python3 -c '
+import json, sys
+s = json.loads(sys.argv[1])
+w = s
+lat = w.get("latency", {})
+print(w.get("advanced_by_poll", -1), w.get("tick_wall_us", {}).get("n", 0),
+      w.get("tick_wall_us", {}).get("median", 0),
+      json.dumps(lat.get("advanced_by_poll_by", {}), separators=(",", ":")))
+' "$summary")
+    if [ "$adv" -lt 0 ]; then
+        echo "game $i (seed $seed): the summary has no advanced_by_poll" >&2
+        exit 2
+    fi
+    games=$((games + 1))
+    ticks=$((ticks + n))
+    if [ "$median" -gt 1000 ]; then slow=$((slow + 1)); fi
+    if [ "$adv" -gt 0 ]; then
+        polled_games=$((polled_games + 1))
+        polled_ticks=$((polled_ticks + adv))
+        echo "game $i (seed $seed): $adv of $n ticks advanced by the poll $by; median tick ${median} us"
+    fi
+done
+echo "games=$games ticks=$ticks games_with_polled_ticks=$polled_games ticks_advanced_by_poll=$polled_ticks games_with_median_tick_over_1ms=$slow wait=$WAIT load=\"$(cut -d' ' -f1-3 /proc/loadavg)\""
+[ "$polled_ticks" -eq 0 ]

@@ -1,0 +1,102 @@
+//! A notification sent at the very start of a run must wake its listener: two real processes
+//! over iceoryx2, the notifier created before the listener exists (as when an agent starts
+//! before the world), and the first notification sent the moment the listener is there. The
+//! listener's wait must end on that notification, never on the poll: if it is lost, the wait
+//! still ends (the poll finds the sample) but `advanced_by_poll` says so and the test fails.
+//!
+//! The child is this test binary itself, run again with `PEGSIM_WAKE_CHILD` set.
+
+use std::io::{BufRead, BufReader, Write};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+use pegsim_transport::{
+    listener, notifier, open_node, publisher, subscriber, with_waiter, WaitOutcome, WaitStrategy,
+    EVENT_DATA,
+};
+
+const CHILD: &str = "PEGSIM_WAKE_CHILD";
+const ROUNDS: usize = 20;
+
+fn names(run: &str) -> (String, String) {
+    (
+        format!("pegsim/{run}/data"),
+        format!("pegsim/{run}/wake/test"),
+    )
+}
+
+/// The child: create the notifier and the publisher, say so, wait (with a deadline) until
+/// the listener exists, then publish one sample and notify once.
+fn child(run: &str) {
+    let (data, wake) = names(run);
+    let node = open_node(run, "notifier").expect("node");
+    let tx = publisher::<u64>(&node, &data).expect("publisher");
+    let waker = notifier(&node, &wake).expect("notifier");
+    // Straight to the pipe: `println!` would be held by the test harness's output capture.
+    let mut out = std::io::stdout().lock();
+    out.write_all(b"ready\n")
+        .and_then(|()| out.flush())
+        .expect("say ready");
+    drop(out);
+    let until = Instant::now() + Duration::from_secs(10);
+    while waker.listeners() == 0 {
+        assert!(Instant::now() < until, "the listener never came");
+        std::thread::yield_now();
+    }
+    tx.send(42).expect("send");
+    waker.wake(EVENT_DATA).expect("wake");
+}
+
+#[test]
+fn a_notification_sent_at_the_start_of_a_run_wakes_its_listener() {
+    if let Ok(run) = std::env::var(CHILD) {
+        child(&run);
+        return;
+    }
+    for round in 0..ROUNDS {
+        let run = format!("wake{}x{round}", std::process::id());
+        let (data, wake) = names(&run);
+        let mut kid = Command::new(std::env::current_exe().expect("test binary"))
+            .args([
+                "--exact",
+                "a_notification_sent_at_the_start_of_a_run_wakes_its_listener",
+                "--test-threads=1",
+            ])
+            .env(CHILD, &run)
+            .stdout(Stdio::piped())
+            .spawn()
+            .expect("child");
+        // The notifier exists once the child says so; only then does the listener appear.
+        let mut line = String::new();
+        let mut out = BufReader::new(kid.stdout.take().expect("stdout"));
+        // The harness prints "test NAME ... " without a newline before the child's own line.
+        while !line.trim_end().ends_with("ready") {
+            line.clear();
+            assert!(
+                out.read_line(&mut line).expect("read") > 0,
+                "child ended early"
+            );
+        }
+        let node = open_node(&run, "listener").expect("node");
+        let rx = subscriber::<u64>(&node, &data).expect("subscriber");
+        let ear = listener(&node, &wake).expect("listener");
+        let (outcome, stats, got) = with_waiter(&ear, WaitStrategy::Block, |waiter| {
+            let mut got = None;
+            let outcome = waiter
+                .wait_until(Instant::now() + Duration::from_secs(10), &mut || {
+                    rx.drain(|v| got = Some(v))?;
+                    Ok(got.is_some())
+                })
+                .expect("wait");
+            (outcome, waiter.stats(), got)
+        })
+        .expect("waitset");
+        assert!(kid.wait().expect("child exit").success(), "round {round}");
+        assert_eq!(outcome, WaitOutcome::Ready, "round {round}");
+        assert_eq!(got, Some(42), "round {round}");
+        assert_eq!(
+            stats.advanced_by_poll, 0,
+            "round {round}: the first notification was lost; the wait moved on by polling: {stats:?}"
+        );
+    }
+}
