@@ -80,6 +80,12 @@ pub struct GameRun {
     /// CPU time of the run's child processes (getrusage RUSAGE_CHILDREN, user + system, whole
     /// run including start-up), ns per tick; none in process.
     pub rusage_cpu_ns_per_tick: Option<f64>,
+    /// Context switches (voluntary + involuntary) of the run's child processes per tick
+    /// (getrusage, whole run); none in process.
+    pub rusage_csw_per_tick: Option<f64>,
+    /// Minor page faults of the run's child processes per tick (getrusage, whole run: start-up
+    /// faults included); none in process.
+    pub rusage_minflt_per_tick: Option<f64>,
 }
 
 /// One case: every game of one transport, wait strategy and sensor frame size, merged.
@@ -105,6 +111,16 @@ pub struct GameResult {
     pub rusage_cpu_ns_per_tick: Option<f64>,
     /// Sensor frames read wrong, over all games (must be 0).
     pub sensor_mismatches: u64,
+    /// Context switches of all processes per tick (getrusage; mean over games).
+    pub rusage_csw_per_tick: Option<f64>,
+    /// Minor page faults of all processes per tick (getrusage; mean over games).
+    pub rusage_minflt_per_tick: Option<f64>,
+    /// Times the world blocked and was woken per tick (iceoryx2; mean over games).
+    pub world_wakeups_per_tick: Option<f64>,
+    /// Of those, wake-ups after which the world still had to wait (mean over games).
+    pub world_vain_wakeups_per_tick: Option<f64>,
+    /// Ticks that moved on because some process polled instead of being woken (sum).
+    pub advanced_by_poll: u64,
     /// The tick's cumulative distribution: (latency ns, fraction of ticks at or below).
     pub tick_cdf: Vec<(u64, f64)>,
 }
@@ -174,10 +190,11 @@ impl GameResult {
                 *by_process.entry(p.clone()).or_default() += v * weight(g);
             }
         }
-        let rusage: Vec<f64> = games
-            .iter()
-            .filter_map(|g| g.rusage_cpu_ns_per_tick)
-            .collect();
+        let mean = |f: &dyn Fn(&GameRun) -> Option<f64>| {
+            let v: Vec<f64> = games.iter().filter_map(f).collect();
+            (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)
+        };
+        let per_tick = |g: &GameRun, n: u64| (g.ticks > 0).then(|| n as f64 / g.ticks as f64);
         GameResult {
             transport,
             wait,
@@ -190,8 +207,18 @@ impl GameResult {
             },
             cpu_ns_per_tick: by_process.values().sum(),
             cpu_ns_per_tick_by_process: by_process,
-            rusage_cpu_ns_per_tick: (!rusage.is_empty())
-                .then(|| rusage.iter().sum::<f64>() / rusage.len() as f64),
+            rusage_cpu_ns_per_tick: mean(&|g| g.rusage_cpu_ns_per_tick),
+            rusage_csw_per_tick: mean(&|g| g.rusage_csw_per_tick),
+            rusage_minflt_per_tick: mean(&|g| g.rusage_minflt_per_tick),
+            world_wakeups_per_tick: mean(&|g| {
+                g.latency.world_waits.and_then(|w| per_tick(g, w.woken))
+            }),
+            world_vain_wakeups_per_tick: mean(&|g| {
+                g.latency
+                    .world_waits
+                    .and_then(|w| per_tick(g, w.woken_in_vain))
+            }),
+            advanced_by_poll: games.iter().map(|g| g.latency.advanced_by_poll).sum(),
             sensor_mismatches: games.iter().map(|g| g.latency.sensor_mismatches).sum(),
             tick_cdf,
             games,
@@ -261,6 +288,11 @@ pub fn summary_table(results: &[GameResult]) -> String {
         "RTF@10ms",
         "cpu/tick",
         "rusage/tick",
+        "csw/tick",
+        "minflt/tick",
+        "world wake/tick",
+        "in vain",
+        "by poll",
     ];
     let rows: Vec<Vec<String>> = results
         .iter()
@@ -281,6 +313,11 @@ pub fn summary_table(results: &[GameResult]) -> String {
                 us(r.cpu_ns_per_tick as u64),
                 r.rusage_cpu_ns_per_tick
                     .map_or("-".into(), |v| us(v as u64)),
+                per_tick(r.rusage_csw_per_tick),
+                per_tick(r.rusage_minflt_per_tick),
+                per_tick(r.world_wakeups_per_tick),
+                per_tick(r.world_vain_wakeups_per_tick),
+                r.advanced_by_poll.to_string(),
             ]
         })
         .collect();
@@ -289,7 +326,11 @@ pub fn summary_table(results: &[GameResult]) -> String {
         "µs; tick = world starts tick k -> starts tick k+1 (whole loop); lockstep = until every \
          command and the team state are in; RTF@10ms = ticks x 10 ms / wall time; cpu/tick = \
          CPU of every process per tick from the stamps (steady state), rusage = getrusage of \
-         the children over the whole run (start-up included)\n",
+         the children over the whole run (start-up included); csw = context switches and \
+         minflt = minor page faults of the children per tick (getrusage, whole run); world \
+         wake = times the world was woken per tick, in vain = of those, wake-ups after which it \
+         still waited; by poll = ticks that moved on because a process polled instead of being \
+         woken (must be 0)\n",
     );
     out
 }
@@ -327,6 +368,11 @@ pub fn hop_table(results: &[GameResult]) -> String {
     let mut out = table_text(&header, &rows, 4);
     out.push_str("µs; hops as in pegsim_world::latency (per agent for observation .. command)\n");
     out
+}
+
+/// A per-tick count for the tables (`-` where there is none).
+fn per_tick(v: Option<f64>) -> String {
+    v.map_or("-".into(), |v| format!("{v:.2}"))
 }
 
 /// Plot geometry shared by the two plots.
@@ -581,6 +627,8 @@ mod tests {
             ticks,
             latency: rec.report(),
             rusage_cpu_ns_per_tick: Some(1000.0),
+            rusage_csw_per_tick: Some(ticks as f64),
+            rusage_minflt_per_tick: None,
         }
     }
 
@@ -600,6 +648,9 @@ mod tests {
             .last()
             .is_some_and(|&(_, q)| (q - 1.0).abs() < 1e-9));
         assert_eq!(r.rusage_cpu_ns_per_tick, Some(1000.0));
+        assert_eq!(r.rusage_csw_per_tick, Some(40.0), "the mean of 50 and 30");
+        assert_eq!(r.rusage_minflt_per_tick, None);
+        assert_eq!(r.advanced_by_poll, 0);
         let table = summary_table(std::slice::from_ref(&r));
         assert!(table.contains("uds") && table.contains("80"));
         assert!(hop_table(std::slice::from_ref(&r)).contains("lockstep"));

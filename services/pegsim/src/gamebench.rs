@@ -157,16 +157,24 @@ pub fn inproc_game(scenario: &Scenario, seed: u64, sensor_bytes: u64) -> anyhow:
         ticks: summary.ticks,
         latency: link.hops.report(),
         rusage_cpu_ns_per_tick: None,
+        rusage_csw_per_tick: None,
+        rusage_minflt_per_tick: None,
     })
 }
 
-fn children_cpu_ns() -> u64 {
+/// getrusage of the waited-for children: CPU ns, context switches (voluntary + involuntary),
+/// minor page faults.
+fn children_usage() -> [u64; 3] {
     use nix::sys::resource::{getrusage, UsageWho};
-    getrusage(UsageWho::RUSAGE_CHILDREN).map_or(0, |u| {
+    getrusage(UsageWho::RUSAGE_CHILDREN).map_or([0; 3], |u| {
         let ns = |t: nix::sys::time::TimeVal| {
             t.tv_sec() as u64 * 1_000_000_000 + t.tv_usec() as u64 * 1000
         };
-        ns(u.user_time()) + ns(u.system_time())
+        [
+            ns(u.user_time()) + ns(u.system_time()),
+            (u.voluntary_context_switches() + u.involuntary_context_switches()) as u64,
+            u.minor_page_faults() as u64,
+        ]
     })
 }
 
@@ -202,9 +210,10 @@ pub fn process_game(
             sensor_bytes.to_string(),
         ],
     };
-    let cpu_before = children_cpu_ns();
+    let before = children_usage();
     let (summary, _) = launcher::run(&cfg)?;
-    let cpu = children_cpu_ns().saturating_sub(cpu_before);
+    let after = children_usage();
+    let [cpu, csw, minflt] = [0, 1, 2].map(|i| after[i].saturating_sub(before[i]));
     let latency: LatencyReport = serde_json::from_value(summary["latency"].clone())
         .map_err(|e| anyhow::anyhow!("the world's latency report: {e}"))?;
     let ticks = summary["ticks"].as_u64().unwrap_or(0);
@@ -216,6 +225,8 @@ pub fn process_game(
             .to_string(),
         ticks,
         rusage_cpu_ns_per_tick: (ticks > 0).then(|| cpu as f64 / ticks as f64),
+        rusage_csw_per_tick: (ticks > 0).then(|| csw as f64 / ticks as f64),
+        rusage_minflt_per_tick: (ticks > 0).then(|| minflt as f64 / ticks as f64),
         latency,
     })
 }
