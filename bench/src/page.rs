@@ -190,6 +190,79 @@ pub fn render(transport: &Value, game: &Value, ctx: &PageContext) -> String {
             us(f(&s["cpu_ns_per_tick"]))
         );
     }
+    // Issue 10's goals: the tick against the machine's own wake-up, every frame size, CPU,
+    // and lost wake-ups.
+    if let (Some(c), Some(w)) = (ice0, small) {
+        let (t50, t99) = (hop(c, "tick", "p50_ns"), hop(c, "tick", "p99_ns"));
+        let _ = writeln!(
+            p,
+            "| game tick p99 ≤ 200 µs (iceoryx2, block, no frames) | {} ({:.2}× the goal) | {} |",
+            us(t99),
+            t99 / 200_000.0,
+            verdict(t99 <= 200_000.0)
+        );
+        let _ = writeln!(
+            p,
+            "| game tick p50 ≤ 2.5× the one-way wake-up of the same run | {} = {:.1} wake-ups of {} | {} |",
+            us(t50),
+            t50 / w,
+            us(w),
+            verdict(t50 <= 2.5 * w)
+        );
+    }
+    for (bytes, label, goal) in [(0u64, "no frames", 1.0), (64 << 10, "64 KiB", 1.5)] {
+        if let (Some(i), Some(u)) = (
+            case(game, "iceoryx2", "block", bytes),
+            case(game, "uds", "block", bytes),
+        ) {
+            let r50 = hop(u, "tick", "p50_ns") / hop(i, "tick", "p50_ns");
+            let r99 = hop(u, "tick", "p99_ns") / hop(i, "tick", "p99_ns");
+            let _ = writeln!(
+                p,
+                "| uds/iceoryx2 tick ≥ {goal}× at {label} (p50 and p99) | p50 {r50:.2}×, p99 {r99:.2}× | {} |",
+                verdict(r50 >= goal && r99 >= goal)
+            );
+        }
+    }
+    if let (Some(i), Some(u)) = (ice1m, uds1m) {
+        let r50 = hop(u, "tick", "p50_ns") / hop(i, "tick", "p50_ns");
+        let r99 = hop(u, "tick", "p99_ns") / hop(i, "tick", "p99_ns");
+        let _ = writeln!(
+            p,
+            "| uds/iceoryx2 tick ≥ 3× at 1 MiB (p50 and p99) | p50 {r50:.2}×, p99 {r99:.2}× | {} |",
+            verdict(r50 >= 3.0 && r99 >= 3.0)
+        );
+    }
+    let mut cpu_rows = Vec::new();
+    let mut cpu_ok = true;
+    for bytes in [0u64, 64 << 10, 1 << 20] {
+        if let (Some(i), Some(u)) = (
+            case(game, "iceoryx2", "block", bytes),
+            case(game, "uds", "block", bytes),
+        ) {
+            let (ci, cu) = (f(&i["cpu_ns_per_tick"]), f(&u["cpu_ns_per_tick"]));
+            cpu_ok &= ci <= cu;
+            cpu_rows.push(format!("{} vs {}", us(ci), us(cu)));
+        }
+    }
+    if !cpu_rows.is_empty() {
+        let _ = writeln!(
+            p,
+            "| CPU per tick, all processes: iceoryx2 ≤ uds at every frame size | {} (0, 64 KiB, 1 MiB) | {} |",
+            cpu_rows.join("; "),
+            verdict(cpu_ok)
+        );
+    }
+    let polled: u64 = game["results"].as_array().map_or(0, |r| {
+        r.iter()
+            .filter_map(|c| c["advanced_by_poll"].as_u64())
+            .sum()
+    });
+    let _ = writeln!(
+        p,
+        "| no tick advanced by the poll (every case; 1,000 runs: scripts/wakeups.sh) | {polled} ticks | {} |",
+        verdict(polled == 0)
+    );
     let agree = game["hashes_agree"].as_bool().unwrap_or(false);
     let seeds = game["seeds"].as_array().map_or(0, Vec::len);
     let _ = writeln!(
@@ -362,5 +435,16 @@ mod tests {
             page.contains("| tick | 150.0 | 140.0 | 300.0 | 600.0 |"),
             "{page}"
         );
+        // Issue 10: 150 µs = 18.8 wake-ups of 8 µs; 1 MiB 2× < 3×; equal CPU is met; no polls.
+        assert!(
+            page.contains("= 18.8 wake-ups of 8.00 µs | **missed**"),
+            "{page}"
+        );
+        assert!(
+            page.contains("≥ 3× at 1 MiB (p50 and p99) | p50 2.00×, p99 2.00× | **missed**"),
+            "{page}"
+        );
+        assert!(page.contains("(0, 64 KiB, 1 MiB) | **met**"), "{page}");
+        assert!(page.contains("| 0 ticks | **met**"), "{page}");
     }
 }

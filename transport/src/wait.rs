@@ -10,9 +10,11 @@ use iceoryx2::prelude::*;
 use crate::{Svc, TransportError, WaitStrategy, EVENT_GAME_OVER};
 
 /// How often a wait wakes up at the latest, to check its condition, the parent process and
-/// signals. Short because of a known, not yet understood fault: in about one run in thirty
-/// (debug build, loaded machine) some wake-up events of a run reach nobody, and the run then
-/// advances on this poll alone; 2 ms keeps such a run within a few times its normal length.
+/// signals. A poll that finds the condition true without a notification is counted
+/// ([`WaitStats::advanced_by_poll`]): it is a lost wake-up unless a process really was missing.
+/// After every poll timeout the listener is read, which clears a listener whose event state
+/// says "notified" with nothing left in its socket (seen under load); before, such a listener
+/// stayed that way and the whole run moved on this poll.
 pub const POLL: Duration = Duration::from_millis(2);
 
 /// The parent process as it was when this process started (recorded by
