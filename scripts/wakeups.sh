@@ -21,15 +21,16 @@ games=0 polled_games=0 polled_ticks=0 ticks=0 slow=0
 for i in $(seq 0 $((RUNS - 1))); do
     seed=$((i % SEEDS + 1))
     summary=$("$PEGSIM" run --json --seed "$seed" --wait "$WAIT" --run-id "wakeups$$-$i")
-    read -r adv n median by < <(python3 -c '
+    # The summary is large (latency histograms): it goes to python on stdin, not in argv.
+    read -r adv n median by < <(printf '%s' "$summary" | python3 -c '
 import json, sys
-s = json.loads(sys.argv[1])
+s = json.load(sys.stdin)
 w = s
 lat = w.get("latency", {})
 print(w.get("advanced_by_poll", -1), w.get("tick_wall_us", {}).get("n", 0),
       w.get("tick_wall_us", {}).get("median", 0),
       json.dumps(lat.get("advanced_by_poll_by", {}), separators=(",", ":")))
-' "$summary")
+')
     if [ "$adv" -lt 0 ]; then
         echo "game $i (seed $seed): the summary has no advanced_by_poll" >&2
         exit 2
