@@ -171,6 +171,7 @@ fn run(args: Args) -> Result<(), (ExitCode, String)> {
         missed_deadline_ticks: missed.len(),
         missed_deadlines: missed,
         wait: args.run.wait.to_string(),
+        advanced_by_poll: latency.advanced_by_poll,
         latency,
     };
     println!("{}", json_line(&report).map_err(|e| fail(e.to_string()))?);

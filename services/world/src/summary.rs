@@ -195,6 +195,9 @@ pub struct WorldReport {
     pub missed_deadlines: Vec<crate::ipc::MissedDeadline>,
     /// The processes' wait strategy.
     pub wait: String,
+    /// Ticks whose lockstep moved on because a wait polled, not because a notification woke
+    /// it (a lost wake-up; 0 in a healthy run). By process under `latency`.
+    pub advanced_by_poll: u64,
     /// Per-hop latencies.
     pub latency: crate::latency::LatencyReport,
 }
