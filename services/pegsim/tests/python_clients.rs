@@ -111,8 +111,9 @@ fn python_checks_and_reads_the_mcap_file_of_a_real_game() {
             .unwrap(),
     );
     assert!(report.contains(" passed, 0 failed"), "{report}");
+    let ticks = summary["ticks"].as_u64().expect("the summary's ticks");
     assert!(
-        report.contains("one /tf per tick (2085 /tf, 2085 ticks)"),
+        report.contains(&format!("one /tf per tick ({ticks} /tf, {ticks} ticks)")),
         "{report}"
     );
 
@@ -126,7 +127,6 @@ fn python_checks_and_reads_the_mcap_file_of_a_real_game() {
             .unwrap(),
     ))
     .unwrap();
-    let ticks = summary["ticks"].as_u64().unwrap();
     assert_eq!(read["topics"]["/tf"]["messages"].as_u64(), Some(ticks));
     assert_eq!(read["topics"]["/tf"]["schema"], "foxglove.FrameTransforms");
     assert_eq!(read["last_state"]["outcome"], summary["outcome"]);
