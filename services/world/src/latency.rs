@@ -203,7 +203,12 @@ impl HopRecorder {
             cpu: BTreeMap::new(),
             polled_this_tick: false,
             advanced_by_poll: 0,
-            advanced_by_poll_by: BTreeMap::new(),
+            // Every process that reports polls is listed, at 0 until it polls, so the report
+            // has the same shape in every run (docs/examples/run-report.json).
+            advanced_by_poll_by: std::iter::once("world".to_string())
+                .chain(pegsim_interfaces::AgentId::ALL.iter().map(|a| a.name()))
+                .map(|who| (who, 0))
+                .collect(),
             world_waits: None,
         }
     }
