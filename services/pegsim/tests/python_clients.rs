@@ -10,7 +10,7 @@
 use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use serde_json::Value;
 
@@ -134,24 +134,29 @@ fn python_checks_and_reads_the_mcap_file_of_a_real_game() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
-/// Wait for `child` with a deadline, killing it if it overruns. Its output is read only at the
-/// end: give it pipes only for output smaller than a pipe's buffer.
-fn wait_with_deadline(mut child: std::process::Child, what: &str, limit: Duration) -> Output {
-    let started = Instant::now();
-    loop {
-        if child.try_wait().unwrap().is_some() {
-            return child.wait_with_output().unwrap();
+/// Wait for `child` with a deadline, killing it if it overruns. The wait blocks on the exit
+/// itself (a thread reads the child's output to its end and hands it over), never on sleeps,
+/// and the pipes are drained while it runs.
+fn wait_with_deadline(child: std::process::Child, what: &str, limit: Duration) -> Output {
+    let pid = nix::unistd::Pid::from_raw(child.id() as i32);
+    let (tx, rx) = std::sync::mpsc::channel();
+    let waiter = std::thread::spawn(move || {
+        let _ = tx.send(child.wait_with_output());
+    });
+    match rx.recv_timeout(limit) {
+        Ok(out) => {
+            let _ = waiter.join();
+            out.unwrap()
         }
-        if started.elapsed() > limit {
-            let _ = child.kill();
-            let out = child.wait_with_output().unwrap();
+        Err(_) => {
+            let _ = nix::sys::signal::kill(pid, nix::sys::signal::Signal::SIGKILL);
+            let out = rx.recv().unwrap().unwrap();
             panic!(
                 "{what} still running after {limit:?}:\n{}\n{}",
                 String::from_utf8_lossy(&out.stdout),
                 String::from_utf8_lossy(&out.stderr)
             );
         }
-        std::thread::sleep(Duration::from_millis(20));
     }
 }
 
