@@ -67,12 +67,10 @@ fn the_python_mirrors_have_the_rust_sizes_and_protocol_version() {
         ("WheelCommand", std::mem::size_of::<WheelCommand>()),
         ("TeamMessage", std::mem::size_of::<TeamMessage>()),
         ("TeamState", std::mem::size_of::<TeamState>()),
+        ("GroundTruth", std::mem::size_of::<GroundTruth>()),
     ] {
         assert_eq!(got["sizes"][name], size, "{name}: {got}");
     }
-    // Ground truth is not an agent's message; it is only here so that a change to it is not
-    // mistaken for one of these.
-    assert_ne!(std::mem::size_of::<GroundTruth>(), 0);
 }
 
 #[test]

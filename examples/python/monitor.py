@@ -20,20 +20,9 @@ import time
 
 import iceoryx2 as iox2
 
-from pegsim_layout import (GroundTruth, OUTCOMES, PHASES, PROTOCOL_VERSION, ROBOTS, ROLES,
-                           name_of)
-
-
-def pegsim_config():
-    """iceoryx2's defaults, as pegsim's processes use them: the default domain, but with the
-    automatic removal of every dead node of the domain off (pegsim removes dead nodes on
-    purpose, by run; a monitor starting must not clean up a live run's dead process before its
-    supervisor has seen it)."""
-    config = iox2.config.default()
-    config.global_cfg.node.cleanup_dead_nodes_on_creation = False
-    config.global_cfg.node.cleanup_dead_nodes_on_destruction = False
-    config.global_cfg.service.cleanup_dead_nodes_on_open = False
-    return config
+from pegsim_agent import pegsim_config
+from pegsim_agent.messages import (GroundTruth, OUTCOMES, PHASES, PROTOCOL_VERSION, ROBOTS,
+                                   ROLES_BY_CODE as ROLES, name_of)
 
 
 def open_truth(run_id, quiet_s):

@@ -4,7 +4,7 @@
 messages. Start an agent with `pegsim run --agent ROLE='python3 my_agent.py'`.
 """
 
-from .agent import Agent, ProtocolError, ROLES
+from .agent import Agent, ProtocolError, ROLES, pegsim_config
 from .messages import (
     HELLO_TICK,
     NO_HIT,
@@ -20,6 +20,7 @@ from .messages import (
 __all__ = [
     "Agent",
     "ProtocolError",
+    "pegsim_config",
     "ROLES",
     "HELLO_TICK",
     "NO_HIT",

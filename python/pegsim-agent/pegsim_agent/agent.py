@@ -54,7 +54,7 @@ class ProtocolError(RuntimeError):
     """The run speaks another protocol than this package (version, sizes)."""
 
 
-def _config():
+def pegsim_config():
     """pegsim's iceoryx2 configuration: iceoryx2's defaults, except that nobody removes every
     dead node of the domain on creation, destruction or open (pegsim removes dead nodes on
     purpose, per run; see transport/src/lib.rs)."""
@@ -106,7 +106,7 @@ class Agent:
         self._closed = False
         prefix = f"pegsim/{run_id}"
         node_name = f"pegsim-{run_id}-{self.node_role}"
-        config = _config()
+        config = pegsim_config()
         _remove_dead_predecessor(node_name, config)
         self.node = (
             iox2.NodeBuilder.new()

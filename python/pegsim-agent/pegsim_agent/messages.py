@@ -125,6 +125,39 @@ class WheelCommand(_Message):
     ]
 
 
+class GroundTruth(_Message):
+    """World → monitors, tick k: the whole state of the game (never sent to agents)."""
+
+    _fields_ = [
+        ("version", u32),
+        ("phase", u8),
+        ("outcome", u8),
+        ("roles", u8 * N_PURSUERS),
+        ("reserved", u8),
+        ("tick", u64),
+        ("time", f64),
+        ("poses", Pose * N_ROBOTS),
+        ("wheels", (f64 * 2) * N_ROBOTS),
+        ("distances", f64 * N_ROBOTS),
+        ("room_vertices", u8),
+        ("reserved2", u8 * 7),
+        ("room", (f64 * 2) * MAX_ROOM_VERTICES),
+        ("gate", (f64 * 2) * 2),
+    ]
+
+
+# Codes that travel in the messages, by name (interfaces/src/common.rs).
+PHASES = {0: "sweep", 1: "pursuit", 2: "capture"}
+ROLES_BY_CODE = {0: "none", 1: "follower", 2: "guard", 3: "encloser"}
+OUTCOMES = {0: "running", 1: "captured", 2: "escaped", 3: "timeout"}
+ROBOTS = ["evader", "p1", "p2", "p3"]
+
+
+def name_of(table, code):
+    """The name of a code, or unknown(<n>)."""
+    return table.get(code, f"unknown({code})")
+
+
 class TeamMessage(_Message):
     """Pursuer → coordinator, tick k (read by the team at k+1)."""
 
@@ -157,5 +190,5 @@ class TeamState(_Message):
 SIZES = {
     cls.__name__: ctypes.sizeof(cls)
     for cls in (Pose, RobotParams, SeenRobot, GateKnowledge, RoomKnowledge, Observation,
-                WheelCommand, TeamMessage, TeamState)
+                WheelCommand, TeamMessage, TeamState, GroundTruth)
 }
