@@ -68,13 +68,6 @@ impl Entry {
     }
 }
 
-fn sweep_name(s: SweepKind) -> &'static str {
-    match s {
-        SweepKind::Default => "default",
-        SweepKind::Paper => "paper",
-    }
-}
-
 /// The golden set: on the paper room every pursuer strategy against every evader strategy
 /// (default sweep) and the paper's own pairing on the paper sweep; on the other rooms the
 /// paper's pairing and the strongest pairing (improved against the gate-aware evader).
@@ -134,7 +127,7 @@ fn play(case: &Case) -> Entry {
     let summary = simulate(scenario, case.seed, &mut ()).expect("game");
     Entry {
         scenario: case.scenario.to_string(),
-        sweep: sweep_name(case.sweep).to_string(),
+        sweep: case.sweep.as_str().to_string(),
         pursuers: case.pursuers.as_str().to_string(),
         evader: case.evader.as_str().to_string(),
         seed: case.seed,
