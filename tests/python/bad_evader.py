@@ -1,7 +1,11 @@
 """A misbehaving evader for tests/python_agent.rs: it first tries to open its command service
 with a payload of the wrong size (iceoryx2 must refuse it), then plays the example evader but
 sends, before each right command, one for a tick that does not exist. The world must refuse the
-wrong ones and play the same game as with the well-behaved evader."""
+wrong ones and play the same game as with the well-behaved evader.
+
+With `--wrong-version` it instead says hello in another protocol version (one above pegsim's)
+until it is stopped: the world must end the run at once, naming the role and both versions
+(tests/writers.rs)."""
 
 import ctypes
 import os
@@ -23,7 +27,24 @@ class Short(ctypes.Structure):
         return "pegsim::WheelCommand"
 
 
+def say_hello_in_another_version(agent):
+    """Hello, every 50 ms, as an agent of the next protocol version would say it."""
+    import iceoryx2 as iox2
+    from pegsim_agent import HELLO_TICK, PROTOCOL_VERSION
+
+    hello = WheelCommand(version=PROTOCOL_VERSION + 1, agent=agent.index, tick=HELLO_TICK)
+    while not agent._stopped():
+        agent._cmd_out.send_copy(hello)
+        agent._wake_world.notify_with_custom_event_id(iox2.EventId.new(1))
+        agent._wake.timed_wait(iox2.Duration.from_millis(50))
+    print(f"bad_evader: {agent.exit_reason}", file=sys.stderr)
+
+
 def main():
+    if "--wrong-version" in sys.argv:
+        with Agent.from_environment() as agent:
+            say_hello_in_another_version(agent)
+        return
     with Agent.from_environment() as agent:
         name = f"pegsim/{agent.run_id}/cmd/{agent.node_role}"
         try:

@@ -21,7 +21,7 @@ use pegsim_interfaces::{
 use crate::clock::{now_ns, process_cpu_ns};
 use crate::{
     frame_subscriber, listener, notifier, open_node, publisher, sensor, subscriber, with_waiter,
-    Receiver, Sender, TransportError, WaitOutcome, WaitStrategy, Waker, EVENT_DATA, POLL,
+    Receiver, Sender, TransportError, WaitOutcome, WaitStrategy, Waker, Writers, EVENT_DATA, POLL,
 };
 
 /// The bit of [`WheelCommand::reserved`] an agent sets when its wait for the tick's
@@ -53,6 +53,7 @@ struct TeamPorts {
     up: Sender<TeamMessage>,
     down: Receiver<TeamState>,
     wake: Waker,
+    from_coordinator: Writers,
 }
 
 /// What an agent read of its sensor frame.
@@ -136,17 +137,20 @@ pub fn run(
 ) -> Result<AgentExit, TransportError> {
     let node = open_node(run_id, &agent.name())?;
     let obs_in: Receiver<Observation> = subscriber(&node, &names::observation(run_id, agent))?;
+    // Observations and team states count only from the world and the coordinator.
+    let mut from_world = Writers::role(obs_in.service(), run_id, "world");
     let frames_in = match sensor_bytes {
         0 => None,
         _ => Some(frame_subscriber(&node, &names::sensor(run_id, agent))?),
     };
     let cmd_out: Sender<WheelCommand> = publisher(&node, &names::command(run_id, agent))?;
     let world = notifier(&node, &names::wake(run_id, "world"))?;
-    let ports = match agent {
+    let mut ports = match agent {
         AgentId::Pursuer(_) => Some(TeamPorts {
             up: publisher(&node, &names::team_up(run_id))?,
             down: subscriber(&node, &names::team_down(run_id))?,
             wake: notifier(&node, &names::wake(run_id, "coordinator"))?,
+            from_coordinator: Writers::role(&names::team_down(run_id), run_id, "coordinator"),
         }),
         AgentId::Evader => None,
     };
@@ -191,7 +195,7 @@ pub fn run(
                     }
                     let step = (Instant::now() + POLL).min(until);
                     let outcome = waiter.wait_until(step, &mut || {
-                        obs_in.drain(|o| {
+                        obs_in.drain_from(&mut from_world, |o| {
                             if o.version == PROTOCOL_VERSION
                                 && last_tick.is_none_or(|t| o.tick >= t || o.game_over == 1)
                             {
@@ -218,8 +222,8 @@ pub fn run(
                                 });
                             })?;
                         }
-                        if let Some(t) = &ports {
-                            t.down.drain(|s| {
+                        if let Some(t) = ports.as_mut() {
+                            t.down.drain_from(&mut t.from_coordinator, |s| {
                                 if s.version == PROTOCOL_VERSION
                                     && s.tick != HELLO_TICK
                                     && s.valid == 1

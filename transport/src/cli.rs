@@ -151,9 +151,16 @@ pub fn agent_main(
                 _ => ExitCode::SUCCESS,
             }
         }
-        Err(e) => {
-            eprintln!("{program}: {e}");
-            ExitCode::FAILURE
-        }
+        Err(e) => fail(program, &e),
+    }
+}
+
+/// Print why `program` failed and choose its exit code: 2 for a role another live process
+/// already plays (a usage error: nothing was done), 1 for anything else.
+pub fn fail(program: &str, e: &crate::TransportError) -> ExitCode {
+    eprintln!("{program}: {e}");
+    match e {
+        crate::TransportError::Duplicate { .. } => ExitCode::from(2),
+        _ => ExitCode::FAILURE,
     }
 }

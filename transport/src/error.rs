@@ -39,6 +39,16 @@ pub enum TransportError {
         #[source]
         source: Cause,
     },
+    /// Another live process plays this role of the run: this one must not (exit 2).
+    #[error("{role} of run {run_id} is already played by the live process {pid}; refusing to start a second one")]
+    Duplicate {
+        /// The role (node role: `world`, `coordinator`, `evader`, `p1`..`p3`).
+        role: String,
+        /// The run.
+        run_id: String,
+        /// The live process's pid.
+        pid: u32,
+    },
     /// A port was asked for something it cannot do (e.g. a frame length that is not a
     /// multiple of 8 bytes); nothing was sent.
     #[error("{service}: {reason}")]
@@ -74,7 +84,7 @@ impl TransportError {
             TransportError::Node { source, .. }
             | TransportError::Service { source, .. }
             | TransportError::Io { source, .. } => source.as_ref(),
-            TransportError::Refused { .. } => return None,
+            TransportError::Refused { .. } | TransportError::Duplicate { .. } => return None,
         };
         source
             .downcast_ref::<std::io::Error>()

@@ -6,6 +6,7 @@
 //!   (retrying a creation race), so that any process may create it and any other open it, in
 //!   any order; [`publisher`], [`subscriber`], [`notifier`], [`listener`] and the sensor-frame
 //!   ports on top;
+//! - [`writers`]: a reader takes samples only from its service's own writers ([`Writers`]);
 //! - [`wait`]: [`Waiter`] blocks on the process's one wake-up listener through a WaitSet, with
 //!   a deadline, a wait strategy and a parent watch; SIGINT/SIGTERM end the wait;
 //! - [`policy`]: the run-wide choices (transport, wait strategy, loss policy);
@@ -25,23 +26,26 @@ pub mod nodes;
 pub mod policy;
 pub mod ports;
 pub mod sensor;
-mod services;
+pub mod services;
 pub mod uds;
 pub mod wait;
+pub mod writers;
 
 use iceoryx2::prelude::*;
 
 pub use error::{Cause, TransportError};
 pub use nodes::{
-    cleanup_abandoned_runs, cleanup_dead_nodes_where, cleanup_run_dead_nodes, config, node_names,
-    open_node, run_of_node, service_names,
+    cleanup_abandoned_runs, cleanup_dead_nodes_where, cleanup_run_dead_nodes, config, node_name,
+    node_names, open_node, run_of_node, service_names,
 };
 pub use policy::{LossPolicy, TransportKind, WaitStrategy};
 pub use ports::{
     frame_publisher, frame_subscriber, listener, notifier, publisher, subscriber, FrameReceiver,
     FrameSender, Receiver, Sender, Waker,
 };
+pub use services::Limits;
 pub use wait::{launcher_pid, with_waiter, WaitOutcome, WaitStats, Waiter, POLL};
+pub use writers::Writers;
 
 /// The iceoryx2 service flavour of pegsim: inter-process.
 pub type Svc = ipc::Service;

@@ -135,11 +135,60 @@ pub fn node_names() -> Vec<String> {
     names
 }
 
+/// The node name of `role` in run `run_id`: `pegsim-<run>-<role>`.
+pub fn node_name(run_id: &str, role: &str) -> String {
+    format!("pegsim-{run_id}-{role}")
+}
+
+/// The roles of a run that one process at a time plays (node roles: `world`, `coordinator`,
+/// `evader`, `p1`..`p3`); other nodes of a run (the supervisor, monitors) may be many.
+fn played_once(role: &str) -> bool {
+    pegsim_interfaces::names::ProcessRole::ALL
+        .iter()
+        .any(|r| r.node_role() == role)
+}
+
+/// The pids of the live nodes named `name` other than `own`.
+fn live_namesakes(name: &str, own: Option<&iceoryx2::identifiers::UniqueNodeId>) -> Vec<u32> {
+    let mut pids = Vec::new();
+    let _ = Node::<Svc>::list(config(), |state| {
+        if let NodeState::Alive(alive) = &state {
+            let named = alive
+                .details()
+                .as_ref()
+                .is_some_and(|d| d.name().as_str() == name);
+            if named && Some(alive.id()) != own {
+                pids.push(alive.id().pid::<Svc>().map_or(0, |p| p.value() as u32));
+            }
+        }
+        CallbackProgression::Continue
+    });
+    pids
+}
+
 /// A node for `role` in run `run_id` (named `pegsim-<run>-<role>`). A dead predecessor of
 /// the same name (this role, killed) has its stale resources removed first; no other node is
 /// touched, since the run's other processes may be starting at this very moment.
+///
+/// A role of the run's six is played by one process at a time: while a live node has the
+/// name, this one is refused ([`TransportError::Duplicate`], naming the live process's pid).
+/// The check runs again once this node exists, so that of two started at the same moment
+/// neither goes on unnoticed (both may then refuse). A supervisor's replacement of a dead
+/// process finds only the dead node, and takes its place.
 pub fn open_node(run_id: &str, role: &str) -> Result<Node<Svc>, TransportError> {
-    let name = format!("pegsim-{run_id}-{role}");
+    let name = node_name(run_id, role);
+    let duplicate = |pids: Vec<u32>| TransportError::Duplicate {
+        role: role.to_string(),
+        run_id: run_id.to_string(),
+        pid: pids[0],
+    };
+    let once = played_once(role);
+    if once {
+        let live = live_namesakes(&name, None);
+        if !live.is_empty() {
+            return Err(duplicate(live));
+        }
+    }
     cleanup_dead_nodes_where(|dead| dead == name);
     let node_name = NodeName::new(&name).map_err(|e| TransportError::Node {
         name: name.clone(),
@@ -151,9 +200,15 @@ pub fn open_node(run_id: &str, role: &str) -> Result<Node<Svc>, TransportError> 
         .signal_handling_mode(SignalHandlingMode::HandleTerminationRequests)
         .create::<Svc>()
         .map_err(|e| TransportError::Node {
-            name,
+            name: name.clone(),
             source: e.into(),
         })?;
+    if once {
+        let live = live_namesakes(&name, Some(node.id()));
+        if !live.is_empty() {
+            return Err(duplicate(live));
+        }
+    }
     // iceoryx2 installs its SIGINT/SIGTERM handler on the first wait, not at creation; until
     // then a SIGTERM would kill the process without cleanup. Install it now.
     let _ = node.wait(Duration::ZERO);

@@ -8,7 +8,10 @@ use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::event::PortFactory as EventFactory;
 
+use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFactory;
+
 use crate::services::{event, frame_pubsub, pubsub};
+use crate::writers::{Visit, Writers};
 use crate::{sensor, Svc, TransportError};
 
 /// A publisher of `T` on `name`.
@@ -31,12 +34,14 @@ pub fn subscriber<T: ZeroCopySend + std::fmt::Debug + 'static>(
     node: &Node<Svc>,
     name: &str,
 ) -> Result<Receiver<T>, TransportError> {
-    let port = pubsub::<T>(node, name)?
+    let factory = pubsub::<T>(node, name)?;
+    let port = factory
         .subscriber_builder()
         .create()
         .map_err(|e| TransportError::service(name, e))?;
     Ok(Receiver {
         port,
+        factory,
         service: name.to_string(),
     })
 }
@@ -174,9 +179,11 @@ impl<T: ZeroCopySend + std::fmt::Debug + Copy + 'static> Sender<T> {
     }
 }
 
-/// A subscriber that knows its service's name, for errors.
+/// A subscriber that knows its service's name, for errors, and its service's publishers, to
+/// tell who wrote a sample ([`Receiver::drain_from`]).
 pub struct Receiver<T: ZeroCopySend + std::fmt::Debug + 'static> {
     port: Subscriber<Svc, T, ()>,
+    factory: PubSubFactory<Svc, T, ()>,
     service: String,
 }
 
@@ -194,6 +201,37 @@ impl<T: ZeroCopySend + std::fmt::Debug + Copy + 'static> Receiver<T> {
                 Err(e) => return Err(TransportError::io("receive", &self.service, e)),
             }
         }
+    }
+
+    /// Like [`Receiver::drain`], but only samples that a writer `writers` accepts are handed
+    /// to `f`; the others are counted there and dropped. Returns how many were handed on.
+    pub fn drain_from(
+        &self,
+        writers: &mut Writers,
+        mut f: impl FnMut(T),
+    ) -> Result<usize, TransportError> {
+        let mut n = 0;
+        loop {
+            match self.port.receive() {
+                Ok(Some(sample)) => {
+                    let publisher = sample.header().publisher_id().value();
+                    let ports = |visit: &mut Visit| {
+                        self.factory.dynamic_config().list_publishers(visit);
+                    };
+                    if writers.accepts(publisher, ports) {
+                        f(*sample.payload());
+                        n += 1;
+                    }
+                }
+                Ok(None) => return Ok(n),
+                Err(e) => return Err(TransportError::io("receive", &self.service, e)),
+            }
+        }
+    }
+
+    /// The service's name.
+    pub fn service(&self) -> &str {
+        &self.service
     }
 }
 

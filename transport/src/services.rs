@@ -1,6 +1,12 @@
 //! Services: every pub-sub, event and sensor-frame service of a run is opened here with one
 //! set of settings, so that any process may create it and any other open it, in any order;
 //! a service that another process is creating at the same moment is retried.
+//!
+//! Each publish-subscribe service admits the writers and readers its role needs and no more
+//! ([`Limits::of`]): one world on `truth`, `obs/<agent>` and `sensor/<agent>`, that agent on
+//! `cmd/<agent>`, the three pursuers on `team/up`, the coordinator on `team/down`. iceoryx2
+//! then refuses a second writer's port; a process that replaces a dead one first removes its
+//! dead predecessor's ports ([`crate::open_node`]), so restarts still take their place.
 
 use std::time::Duration;
 
@@ -17,23 +23,90 @@ fn service_name(name: &str) -> Result<ServiceName, TransportError> {
     ServiceName::new(name).map_err(|e| TransportError::service(name, e))
 }
 
+/// How many publishers and subscribers a publish-subscribe service admits.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Limits {
+    /// Writers.
+    pub publishers: usize,
+    /// Readers.
+    pub subscribers: usize,
+}
+
+impl Limits {
+    /// Readers of ground truth: the supervisor, `pegsim watch`/`live`, monitors, the iox2
+    /// command-line tool, Python clients.
+    const WATCHERS: usize = 8;
+
+    /// What the service `name` (`pegsim/<run>/<what>`) of a run admits: the writers of its
+    /// role and its readers. A name that is not one of a run's data services (a test's own)
+    /// gets room for a few of each.
+    pub fn of(name: &str) -> Limits {
+        let what = name
+            .strip_prefix("pegsim/")
+            .and_then(|rest| rest.split_once('/'))
+            .map_or("", |(_, what)| what);
+        let (publishers, subscribers) = match what {
+            // The world writes; monitors watch.
+            "truth" => (1, Self::WATCHERS),
+            // The three pursuers write; the coordinator reads.
+            "team/up" => (pegsim_interfaces::N_PURSUERS, 1),
+            // The coordinator writes; the pursuers and the world read.
+            "team/down" => (1, pegsim_interfaces::N_PURSUERS + 1),
+            // One agent's own: the world writes its observations and frames, it writes its
+            // commands, and nobody else reads either.
+            w if w.starts_with("obs/") || w.starts_with("cmd/") || w.starts_with("sensor/") => {
+                (1, 1)
+            }
+            _ => (4, 8),
+        };
+        Limits {
+            publishers,
+            subscribers,
+        }
+    }
+}
+
 /// The pub-sub service `name` carrying `T`.
 pub(crate) fn pubsub<T: ZeroCopySend + std::fmt::Debug + 'static>(
     node: &Node<Svc>,
     name: &str,
 ) -> Result<publish_subscribe::PortFactory<Svc, T, ()>, TransportError> {
     let service = service_name(name)?;
+    let limits = Limits::of(name);
     let builder = || {
         node.service_builder(&service)
             .publish_subscribe::<T>()
-            .max_publishers(4)
-            .max_subscribers(8)
+            .max_publishers(limits.publishers)
+            .max_subscribers(limits.subscribers)
             .max_nodes(16)
             .history_size(0)
             .subscriber_max_buffer_size(8)
             .enable_safe_overflow(true)
     };
-    with_retry(name, || builder().open_or_create())
+    let factory = with_retry(name, || builder().open_or_create())?;
+    warn_if_wider(name, limits, factory.static_config());
+    Ok(factory)
+}
+
+/// A service created by another program may admit more writers than its role needs (iceoryx2
+/// opens a service that admits at least what is asked). Say so: the readers' checks of who
+/// wrote ([`crate::Writers`]) are then what keeps a stray writer out.
+fn warn_if_wider(
+    name: &str,
+    limits: Limits,
+    config: &iceoryx2::service::static_config::publish_subscribe::StaticConfig,
+) {
+    if config.max_publishers() > limits.publishers || config.max_subscribers() > limits.subscribers
+    {
+        tracing::warn!(
+            service = name,
+            publishers = config.max_publishers(),
+            subscribers = config.max_subscribers(),
+            needed_publishers = limits.publishers,
+            needed_subscribers = limits.subscribers,
+            "this service was created by another program with room for more ports than its role needs; samples of foreign writers are ignored"
+        );
+    }
 }
 
 /// The event service `name`.
@@ -64,8 +137,8 @@ pub(crate) fn frame_pubsub(
         node.service_builder(&service)
             .publish_subscribe::<[u8]>()
             .user_header::<u64>()
-            .max_publishers(2)
-            .max_subscribers(2)
+            .max_publishers(Limits::of(name).publishers)
+            .max_subscribers(Limits::of(name).subscribers)
             .max_nodes(16)
             .history_size(0)
             .subscriber_max_buffer_size(2)
@@ -136,6 +209,21 @@ where
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn each_service_admits_the_writers_of_its_role() {
+        let of = |what: &str| {
+            let l = Limits::of(&format!("pegsim/run-1/{what}"));
+            (l.publishers, l.subscribers)
+        };
+        assert_eq!(of("truth"), (1, 8));
+        assert_eq!(of("cmd/evader"), (1, 1));
+        assert_eq!(of("obs/p2"), (1, 1));
+        assert_eq!(of("sensor/p3"), (1, 1));
+        assert_eq!(of("team/up"), (3, 1));
+        assert_eq!(of("team/down"), (1, 4));
+        assert_eq!(Limits::of("e2e/own").publishers, 4);
+    }
 
     #[test]
     fn only_creation_races_are_retried() {

@@ -1,10 +1,13 @@
 //! The lockstep protocol over Unix domain stream sockets (`--transport uds`): the baseline the
 //! game benchmark sets iceoryx2 against, with the same processes, messages and tick.
 //!
-//! - The world listens on `pegsim-<run>-world.sock` in the temporary directory; every agent and
-//!   the coordinator connect and say who they are with one byte (the robot index, or
-//!   [`ROLE_COORDINATOR`]). The coordinator listens on `pegsim-<run>-coordinator.sock`, where
-//!   each pursuer connects and says its number.
+//! - The world listens on `pegsim-<run>-world.sock` in the user's own socket directory
+//!   ([`socket_dir`]: `pegsim-uds-<uid>` in the temporary directory, mode 0700, so that no
+//!   other user can connect or replace a socket); every agent and the coordinator connect and
+//!   say who they are with one byte (the robot index, or [`ROLE_COORDINATOR`]). Each role is
+//!   accepted once. The coordinator listens on `pegsim-<run>-coordinator.sock`, where each
+//!   pursuer connects and says its number. A process takes its role's iceoryx2 node before it
+//!   binds or connects, which refuses a second process for a role ([`crate::open_node`]).
 //! - Each message is the message struct itself, byte for byte ([`Wire`]): exactly the bytes
 //!   iceoryx2 puts in shared memory, so both transports move the same data. A sensor frame
 //!   follows its observation on the agent's stream (`Observation::sensor_bytes` says how
@@ -46,9 +49,44 @@ fn io_err(what: &'static str, who: &str, e: impl Into<crate::Cause>) -> Transpor
     TransportError::io(what, who, e)
 }
 
+/// The directory of this user's pegsim sockets: `pegsim-uds-<uid>` in the temporary
+/// directory.
+pub fn socket_dir() -> PathBuf {
+    std::env::temp_dir().join(format!("pegsim-uds-{}", nix::unistd::getuid()))
+}
+
 /// The socket file of `who` (`world` or `coordinator`) in run `run_id`.
 pub fn socket_path(run_id: &str, who: &str) -> PathBuf {
-    std::env::temp_dir().join(format!("pegsim-{run_id}-{who}.sock"))
+    socket_dir().join(format!("pegsim-{run_id}-{who}.sock"))
+}
+
+/// Make [`socket_dir`] (mode 0700) if it is not there, and refuse one that another user owns,
+/// that others may enter, or that is not a directory (a symbolic link, a file): its sockets
+/// could then be someone else's.
+pub fn ensure_socket_dir() -> Result<PathBuf, TransportError> {
+    use std::os::unix::fs::{DirBuilderExt, MetadataExt, PermissionsExt};
+    let dir = socket_dir();
+    let shown = dir.display().to_string();
+    match std::fs::DirBuilder::new().mode(0o700).create(&dir) {
+        Ok(()) => {}
+        Err(e) if e.kind() == ErrorKind::AlreadyExists => {}
+        Err(e) => return Err(io_err("create the socket directory", &shown, e)),
+    }
+    let meta = std::fs::symlink_metadata(&dir)
+        .map_err(|e| io_err("inspect the socket directory", &shown, e))?;
+    let uid = nix::unistd::getuid().as_raw();
+    let mode = meta.permissions().mode() & 0o777;
+    if !meta.is_dir() || meta.uid() != uid || mode != 0o700 {
+        return Err(TransportError::Refused {
+            service: shown,
+            reason: format!(
+                "the socket directory must be a directory of user {uid} with mode 0700; it is {} of user {} with mode {mode:o}: remove it",
+                if meta.is_dir() { "a directory" } else { "not a directory" },
+                meta.uid()
+            ),
+        });
+    }
+    Ok(dir)
 }
 
 /// A message that travels as its own bytes: exactly the bytes iceoryx2 puts in shared memory.
@@ -151,6 +189,7 @@ impl Drop for Listener {
 impl Listener {
     /// Listen on `path` (a file left by a crashed run of the same id is replaced).
     pub fn bind(path: &Path) -> Result<Listener, TransportError> {
+        ensure_socket_dir()?;
         let who = path.display().to_string();
         let _ = std::fs::remove_file(path);
         let inner = UnixListener::bind(path).map_err(|e| io_err("bind", &who, e))?;
@@ -238,6 +277,7 @@ pub fn connect(
     who: &str,
     timeout: Duration,
 ) -> Result<Conn, TransportError> {
+    ensure_socket_dir()?;
     let until = Instant::now() + timeout;
     loop {
         match UnixStream::connect(path) {
@@ -363,6 +403,9 @@ pub fn run_agent(
     idle: Duration,
     decide: &mut Decide,
 ) -> Result<AgentExit, TransportError> {
+    // The role's node, though no data goes over iceoryx2: it is how a second process for the
+    // same role is refused (and how the supervisor's tools see the process), as over iceoryx2.
+    let _seat = crate::open_node(run_id, &agent.name())?;
     let index = agent.index() as u8;
     let mut world = connect(&socket_path(run_id, "world"), index, "world", idle)?;
     let mut coordinator = match agent {

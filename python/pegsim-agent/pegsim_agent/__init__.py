@@ -4,7 +4,7 @@
 messages. Start an agent with `pegsim run --agent ROLE='python3 my_agent.py'`.
 """
 
-from .agent import Agent, ProtocolError, ROLES, pegsim_config
+from .agent import Agent, DuplicateRole, ProtocolError, ROLES, limits, pegsim_config
 from .messages import (
     HELLO_TICK,
     NO_HIT,
@@ -19,7 +19,9 @@ from .messages import (
 
 __all__ = [
     "Agent",
+    "DuplicateRole",
     "ProtocolError",
+    "limits",
     "pegsim_config",
     "ROLES",
     "HELLO_TICK",

@@ -54,6 +54,50 @@ class ProtocolError(RuntimeError):
     """The run speaks another protocol than this package (version, sizes)."""
 
 
+class DuplicateRole(RuntimeError):
+    """Another live process already plays this role of the run (its pid in `pid`): a role is
+    played by one process at a time (docs/protocol.md, "Who writes each service")."""
+
+    def __init__(self, node_name, pid):
+        super().__init__(
+            f"{node_name} is already played by the live process {pid}; refusing to start a second one"
+        )
+        self.pid = pid
+
+
+def limits(name):
+    """(publishers, subscribers) the service `name` of a run admits: the writers of its role and
+    its readers, as pegsim's own processes create it (`Limits::of` in transport/src/services.rs)."""
+    parts = name.split("/", 2)
+    what = parts[2] if len(parts) == 3 and parts[0] == "pegsim" else ""
+    if what == "truth":
+        return 1, 8
+    if what == "team/up":
+        return 3, 1
+    if what == "team/down":
+        return 1, 4
+    if what.startswith(("obs/", "cmd/", "sensor/")):
+        return 1, 1
+    return 4, 8
+
+
+def _live_namesakes(node_name, config, own_id=None):
+    """The pids of the live nodes named `node_name` (other than `own_id`)."""
+    pids = []
+    for state in iox2.Node.list(iox2.ServiceType.Ipc, config):
+        if not isinstance(state, iox2.NodeState.Alive):
+            continue
+        view = state._0
+        details = view.details
+        if details is None or details.name.as_str() != node_name:
+            continue
+        node_id = view.id
+        if own_id is not None and node_id.value == own_id.value:
+            continue
+        pids.append(node_id.pid)
+    return pids
+
+
 def pegsim_config():
     """pegsim's iceoryx2 configuration: iceoryx2's defaults, except that nobody removes every
     dead node of the domain on creation, destruction or open (pegsim removes dead nodes on
@@ -107,6 +151,9 @@ class Agent:
         prefix = f"pegsim/{run_id}"
         node_name = f"pegsim-{run_id}-{self.node_role}"
         config = pegsim_config()
+        live = _live_namesakes(node_name, config)
+        if live:
+            raise DuplicateRole(node_name, live[0])
         _remove_dead_predecessor(node_name, config)
         self.node = (
             iox2.NodeBuilder.new()
@@ -115,6 +162,11 @@ class Agent:
             .signal_handling_mode(iox2.SignalHandlingMode.HandleTerminationRequests)
             .create(iox2.ServiceType.Ipc)
         )
+        # Again now that this node exists: of two started at once, neither goes on unnoticed.
+        live = _live_namesakes(node_name, config, self.node.id)
+        if live:
+            self.node = None
+            raise DuplicateRole(node_name, live[0])
         self._obs_in = self._pubsub(f"{prefix}/obs/{self.node_role}", Observation).subscriber_builder().create()
         self._cmd_out = self._pubsub(f"{prefix}/cmd/{self.node_role}", WheelCommand).publisher_builder().create()
         self._wake_world = self._event(f"{prefix}/wake/world").notifier_builder().create()
@@ -142,11 +194,12 @@ class Agent:
     # -- services, with the settings pegsim's own processes use (transport/src/lib.rs) --
 
     def _pubsub(self, name, payload):
+        publishers, subscribers = limits(name)
         return (
             self.node.service_builder(iox2.ServiceName.new(name))
             .publish_subscribe(payload)
-            .max_publishers(4)
-            .max_subscribers(8)
+            .max_publishers(publishers)
+            .max_subscribers(subscribers)
             .max_nodes(16)
             .history_size(0)
             .subscriber_max_buffer_size(8)

@@ -6,8 +6,8 @@ use std::time::{Duration, Instant};
 use pegsim_interfaces::names;
 use pegsim_interfaces::{TeamMessage, TeamState, HELLO_TICK, N_PURSUERS, PROTOCOL_VERSION};
 use pegsim_transport::{
-    listener, notifier, open_node, publisher, subscriber, with_waiter, LossPolicy, TransportError,
-    WaitOutcome, WaitStrategy, EVENT_DATA, POLL,
+    listener, node_name, notifier, open_node, publisher, subscriber, with_waiter, LossPolicy,
+    TransportError, WaitOutcome, WaitStrategy, Writers, EVENT_DATA, POLL,
 };
 
 use crate::{stamp_state, Coordinator};
@@ -27,19 +27,52 @@ pub enum CoordinatorExit {
 }
 
 /// Run the coordinator of run `run_id`. `deadline` bounds the wait for the rest of a tick's
-/// messages once the first has come; `idle` the wait for a tick to begin.
+/// messages once the first has come; `idle` the wait for a tick to begin. Team messages count
+/// only from the run's pursuers' nodes; `foreign` counts the others (ignored).
 pub fn run(
     run_id: &str,
     strategy: WaitStrategy,
     policy: LossPolicy,
     deadline: Duration,
     idle: Duration,
+    foreign: &mut u64,
 ) -> Result<CoordinatorExit, TransportError> {
     let node = open_node(run_id, "coordinator")?;
     let up = subscriber::<TeamMessage>(&node, &names::team_up(run_id))?;
-    let down = publisher::<TeamState>(&node, &names::team_down(run_id))?;
-    let world = notifier(&node, &names::wake(run_id, "world"))?;
-    let wake = listener(&node, &names::wake(run_id, "coordinator"))?;
+    let mut pursuers = Writers::new(
+        up.service(),
+        (1..=N_PURSUERS)
+            .map(|n| node_name(run_id, &format!("p{n}")))
+            .collect(),
+    );
+    let played = relay(
+        &node,
+        run_id,
+        &up,
+        &mut pursuers,
+        strategy,
+        policy,
+        deadline,
+        idle,
+    );
+    *foreign = pursuers.foreign();
+    played
+}
+
+#[allow(clippy::too_many_arguments)]
+fn relay(
+    node: &pegsim_transport::IpcNode,
+    run_id: &str,
+    up: &pegsim_transport::Receiver<TeamMessage>,
+    pursuers: &mut Writers,
+    strategy: WaitStrategy,
+    policy: LossPolicy,
+    deadline: Duration,
+    idle: Duration,
+) -> Result<CoordinatorExit, TransportError> {
+    let down = publisher::<TeamState>(node, &names::team_down(run_id))?;
+    let world = notifier(node, &names::wake(run_id, "world"))?;
+    let wake = listener(node, &names::wake(run_id, "coordinator"))?;
     let hello = TeamState {
         tick: HELLO_TICK,
         valid: 0,
@@ -72,7 +105,7 @@ pub fn run(
                     }
                     let step = (Instant::now() + POLL).min(until);
                     let outcome = waiter.wait_until(step, &mut || {
-                        up.drain(|m| {
+                        up.drain_from(pursuers, |m| {
                             if m.version != PROTOCOL_VERSION {
                             } else if m.tick == HELLO_TICK {
                                 asked = true;
@@ -131,7 +164,7 @@ pub fn run(
                 };
                 while waiting {
                     let outcome = waiter.wait_until(Instant::now() + patience, &mut || {
-                        up.drain(|m| {
+                        up.drain_from(pursuers, |m| {
                             if m.version != PROTOCOL_VERSION {
                             } else if m.tick == HELLO_TICK {
                                 asked = true;

@@ -13,6 +13,15 @@ pub mod uds;
 
 use pegsim_interfaces::{TeamMessage, TeamState, N_PURSUERS, PROTOCOL_VERSION};
 
+/// What the coordinator prints on stdout (one JSON line) when it ends: the samples it ignored
+/// because no pursuer of the run wrote them, by service (`team/up`). The launcher adds them
+/// to the run's `foreign_samples`.
+#[derive(Debug, Clone, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+pub struct CoordinatorReport {
+    /// Samples ignored for their writer, by service.
+    pub foreign_samples: std::collections::BTreeMap<String, u64>,
+}
+
 /// Why a message was not relayed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Refusal {

@@ -4,8 +4,9 @@ use std::process::ExitCode;
 use std::time::Duration;
 
 use clap::Parser;
+use pegsim_coordinator::CoordinatorReport;
 use pegsim_transport::cli::{init_tracing, RunArgs};
-use pegsim_transport::TransportKind;
+use pegsim_transport::{TransportError, TransportKind};
 
 #[derive(Parser, Debug)]
 #[command(
@@ -30,12 +31,26 @@ fn main() -> ExitCode {
     let deadline = Duration::from_millis(args.deadline_ms);
     let idle = Duration::from_millis(args.run.idle_ms);
     let run = &args.run;
+    let mut foreign = 0;
     let played = match run.transport {
-        TransportKind::Iceoryx2 => {
-            pegsim_coordinator::ipc::run(&run.run_id, run.wait, run.policy, deadline, idle)
-        }
+        TransportKind::Iceoryx2 => pegsim_coordinator::ipc::run(
+            &run.run_id,
+            run.wait,
+            run.policy,
+            deadline,
+            idle,
+            &mut foreign,
+        ),
         TransportKind::Uds => pegsim_coordinator::uds::run(&run.run_id, run.wait, deadline, idle),
     };
+    if !matches!(played, Err(TransportError::Duplicate { .. })) {
+        let report = CoordinatorReport {
+            foreign_samples: [("team/up".to_string(), foreign)].into(),
+        };
+        if let Ok(line) = serde_json::to_string(&report) {
+            println!("{line}");
+        }
+    }
     match played {
         Ok(exit) => {
             tracing::info!(?exit, "coordinator done");
@@ -46,9 +61,6 @@ fn main() -> ExitCode {
                 ExitCode::SUCCESS
             }
         }
-        Err(e) => {
-            eprintln!("pegsim-coordinator: {e}");
-            ExitCode::FAILURE
-        }
+        Err(e) => pegsim_transport::cli::fail("pegsim-coordinator", &e),
     }
 }

@@ -30,6 +30,8 @@ pub fn run(
     deadline: Duration,
     idle: Duration,
 ) -> Result<CoordinatorExit, TransportError> {
+    // The role first: a second coordinator must not replace the live one's socket.
+    let _seat = pegsim_transport::open_node(run_id, "coordinator")?;
     let listener = Listener::bind(&socket_path(run_id, "coordinator"))?;
     let mut world = connect(
         &socket_path(run_id, "world"),

@@ -15,6 +15,8 @@ pub use crate::config::{Kill, Restart, RunConfig};
 use crate::report::parse_world_report;
 pub use crate::report::{Fault, ProcessInfo, RecordingCheck, RunReport};
 use crate::signals;
+use pegsim_coordinator::CoordinatorReport;
+use pegsim_world::summary::{StartupRefusal, EXIT_REFUSED};
 
 /// Why a run failed.
 #[derive(Debug, thiserror::Error)]
@@ -70,6 +72,17 @@ pub enum LaunchError {
         status: String,
         /// The user's roles and commands.
         user_roles: String,
+    },
+    /// The world refused a process at start-up (another protocol version, a hello for another
+    /// role): the run ended at once instead of waiting out the start-up time.
+    #[error("the world refused {role}{played_by} before the game started: {reason}")]
+    Refused {
+        /// The role refused.
+        role: ProcessRole,
+        /// ", played by your command `...`" when a user's command plays it, else empty.
+        played_by: String,
+        /// Why (for a version mismatch: both versions).
+        reason: String,
     },
     /// The world printed no summary, or not one this build reads.
     #[error("the world's summary could not be read: {0}")]
@@ -256,13 +269,16 @@ fn start(recipe: &Recipe, resume: bool) -> Result<Child, LaunchError> {
     cmd.args(&recipe.args)
         .envs(recipe.env.iter().map(|(k, v)| (k, v)))
         .stdin(Stdio::null());
-    if recipe.role == ProcessRole::World {
-        cmd.stdout(Stdio::piped());
-        if resume {
-            cmd.arg("--resume");
-        }
+    // The world prints its report, pegsim's own coordinator the samples it ignored.
+    let reports = recipe.role == ProcessRole::World
+        || (recipe.role == ProcessRole::Coordinator && recipe.user_command.is_none());
+    cmd.stdout(if reports {
+        Stdio::piped()
     } else {
-        cmd.stdout(Stdio::null());
+        Stdio::null()
+    });
+    if recipe.role == ProcessRole::World && resume {
+        cmd.arg("--resume");
     }
     cmd.spawn().map_err(|source| LaunchError::Spawn {
         role: recipe.role,
@@ -340,6 +356,11 @@ pub fn supervise(cfg: &RunConfig) -> Result<RunReport, LaunchError> {
         info.command = recipe.user_command.clone();
     }
     let mut world_reader = read_stdout(&mut children.procs[0].1);
+    let coordinator_at = plan
+        .iter()
+        .position(|r| r.role == ProcessRole::Coordinator)
+        .unwrap_or(1);
+    let mut coordinator_reader = read_stdout(&mut children.procs[coordinator_at].1);
     let monitor = pegsim_transport::open_node(&cfg.run_id, "supervisor")
         .and_then(|node| {
             pegsim_transport::subscriber::<pegsim_interfaces::GroundTruth>(
@@ -425,6 +446,30 @@ pub fn supervise(cfg: &RunConfig) -> Result<RunReport, LaunchError> {
                 recovery_ms: None,
                 recording: None,
             };
+            // A world that refused a process at start-up: restarting it would refuse again.
+            if role == ProcessRole::World
+                && tick.is_none()
+                && status.code() == Some(i32::from(EXIT_REFUSED))
+            {
+                let refusal = refusal_of(std::mem::replace(
+                    &mut world_reader,
+                    std::thread::spawn(String::new),
+                ));
+                if let Some((role, reason)) = refusal {
+                    stop_run(&mut children, &cfg.run_id, Duration::from_secs(2));
+                    remove_temp();
+                    let played_by = plan
+                        .iter()
+                        .find(|r| r.role == role)
+                        .and_then(|r| r.user_command.as_ref())
+                        .map_or_else(String::new, |c| format!(", played by your command `{c}`,"));
+                    return Err(LaunchError::Refused {
+                        role,
+                        played_by,
+                        reason,
+                    });
+                }
+            }
             let count = restarts.entry(role).or_insert(0);
             let backoff = match cfg.restart {
                 Restart::Always { limit, backoff } if *count < limit && !world_finished => backoff,
@@ -480,6 +525,8 @@ pub fn supervise(cfg: &RunConfig) -> Result<RunReport, LaunchError> {
             let mut child = start(&plan[i], role == ProcessRole::World)?;
             if role == ProcessRole::World {
                 world_reader = read_stdout(&mut child);
+            } else if i == coordinator_at && plan[i].user_command.is_none() {
+                coordinator_reader = read_stdout(&mut child);
             }
             fault.restarted_pid = Some(child.id());
             fault.restart_tick = tick;
@@ -516,13 +563,29 @@ pub fn supervise(cfg: &RunConfig) -> Result<RunReport, LaunchError> {
     drop(monitor);
     remove_temp();
     let text = world_reader.join().unwrap_or_default();
-    let world = parse_world_report(&text).map_err(LaunchError::Summary)?;
+    let mut world = parse_world_report(&text).map_err(LaunchError::Summary)?;
+    // The coordinator's count of foreign team messages (a killed coordinator's is lost with
+    // it; a user's coordinator reports none).
+    let coordinator = coordinator_reader.join().unwrap_or_default();
+    if let Ok(r) = serde_json::from_str::<CoordinatorReport>(coordinator.trim()) {
+        world.foreign_samples.extend(r.foreign_samples);
+    }
     Ok(RunReport {
         world,
         run_id: cfg.run_id.clone(),
         processes: infos,
         faults,
     })
+}
+
+/// What a world that exited before tick 0 said on stdout about a process it refused.
+fn refusal_of(reader: std::thread::JoinHandle<String>) -> Option<(ProcessRole, String)> {
+    let text = reader.join().ok()?;
+    let refusal: StartupRefusal = serde_json::from_str(text.trim()).ok()?;
+    let role = ProcessRole::ALL
+        .into_iter()
+        .find(|r| r.node_role() == refusal.refused_role)?;
+    Some((role, refusal.reason))
 }
 
 /// Follow the run's ground truth: the latest tick, and whether the game is over.

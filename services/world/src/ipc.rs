@@ -15,7 +15,7 @@ use pegsim_interfaces::{
 use pegsim_transport::clock::now_ns;
 use pegsim_transport::{
     frame_publisher, notifier, publisher, sensor, subscriber, FrameSender, LossPolicy, Receiver,
-    Sender, TransportError, WaitOutcome, Waiter, Waker, EVENT_DATA, EVENT_GAME_OVER,
+    Sender, TransportError, WaitOutcome, Waiter, Waker, Writers, EVENT_DATA, EVENT_GAME_OVER,
 };
 
 use crate::latency::HopRecorder;
@@ -33,6 +33,15 @@ pub enum LinkError {
     /// The launcher died.
     #[error("the launcher died")]
     Orphaned,
+    /// A process said hello in a way the world cannot play with (another protocol version,
+    /// another role's robot index): the run ends at once, naming it.
+    #[error("{role} refused: {reason}")]
+    Refused {
+        /// The role (`evader`, `p1`..`p3`, `coordinator`).
+        role: String,
+        /// Why, with both versions for a version mismatch.
+        reason: String,
+    },
     /// Not every process said hello in time.
     #[error("start-up timed out after {waited_ms} ms; missing: {missing}")]
     Startup {
@@ -91,7 +100,11 @@ pub struct IpcWorldLink<'w, 'a> {
     observations: Vec<Sender<Observation>>,
     wakes: Vec<Waker>,
     commands: Vec<Receiver<WheelCommand>>,
+    /// Who may write each command service: that agent's node.
+    command_writers: Vec<Writers>,
     team: Receiver<TeamState>,
+    /// Who may write the team state: the coordinator's node.
+    team_writers: Writers,
     coordinator: Waker,
     truth: Sender<GroundTruth>,
     waiter: &'w mut Waiter<'a>,
@@ -114,6 +127,25 @@ fn who(i: usize) -> String {
     AgentId::from_index(i).map_or_else(|| "coordinator".to_string(), |a| a.name())
 }
 
+/// Why the world cannot play with a process whose message (for slot `slot`: a robot index, or
+/// [`N_ROBOTS`] for the coordinator) carries `version` and robot index `agent`; `None` if it
+/// can. (For the coordinator's team state, `agent` is passed as its slot.)
+pub fn hello_fault(version: u32, agent: u8, slot: usize) -> Option<String> {
+    if version != PROTOCOL_VERSION {
+        return Some(format!(
+            "it speaks protocol version {version}, this world speaks version {PROTOCOL_VERSION} (docs/protocol.md, \"Versions and sizes\")"
+        ));
+    }
+    if agent as usize != slot {
+        return Some(format!(
+            "its hello on {}'s command service names robot {agent} ({}); each role says hello with its own robot index",
+            who(slot),
+            AgentId::from_index(agent as usize).map_or_else(|| "no robot".to_string(), |a| a.name())
+        ));
+    }
+    None
+}
+
 impl<'w, 'a> IpcWorldLink<'w, 'a> {
     /// Open the world's ports of run `run_id` on `node`.
     pub fn open(
@@ -128,6 +160,7 @@ impl<'w, 'a> IpcWorldLink<'w, 'a> {
         let mut observations = Vec::new();
         let mut wakes = Vec::new();
         let mut commands = Vec::new();
+        let mut command_writers = Vec::new();
         let mut frames = Vec::new();
         for agent in AgentId::ALL {
             if sensor_bytes > 0 {
@@ -139,13 +172,18 @@ impl<'w, 'a> IpcWorldLink<'w, 'a> {
             }
             observations.push(publisher(node, &names::observation(run_id, agent))?);
             wakes.push(notifier(node, &names::wake(run_id, &agent.name()))?);
-            commands.push(subscriber(node, &names::command(run_id, agent))?);
+            let command = names::command(run_id, agent);
+            command_writers.push(Writers::role(&command, run_id, &agent.name()));
+            commands.push(subscriber(node, &command)?);
         }
+        let team_down = names::team_down(run_id);
         Ok(IpcWorldLink {
             observations,
             wakes,
             commands,
-            team: subscriber(node, &names::team_down(run_id))?,
+            command_writers,
+            team_writers: Writers::role(&team_down, run_id, "coordinator"),
+            team: subscriber(node, &team_down)?,
             coordinator: notifier(node, &names::wake(run_id, "coordinator"))?,
             truth: publisher(node, &names::truth(run_id))?,
             waiter,
@@ -162,19 +200,40 @@ impl<'w, 'a> IpcWorldLink<'w, 'a> {
         })
     }
 
-    /// Wait until every agent and the coordinator have said hello.
+    /// Wait until every agent and the coordinator have said hello. A hello (or any message
+    /// before the game) of another protocol version, or an agent's of another robot index,
+    /// ends the wait at once with [`LinkError::Refused`]: waiting on could only time out.
     pub fn await_hellos(&mut self, timeout: Duration) -> Result<(), LinkError> {
         let start = Instant::now();
         let mut here = [false; N_ROBOTS + 1];
+        // The first hello the world cannot play with: (slot, why).
+        let mut refused: Option<(usize, String)> = None;
         let commands = &self.commands;
+        let writers = &mut self.command_writers;
         let team = &self.team;
+        let team_writers = &mut self.team_writers;
         let outcome = self.waiter.wait_until(start + timeout, &mut || {
-            for (i, rx) in commands.iter().enumerate() {
-                rx.drain(|c| here[i] |= c.tick == HELLO_TICK && c.agent as usize == i)?;
+            let mut greet = |slot: usize, version: u32, agent: u8, tick: u64| match hello_fault(
+                version, agent, slot,
+            ) {
+                Some(reason) => drop(refused.get_or_insert((slot, reason))),
+                None => here[slot] |= tick == HELLO_TICK,
+            };
+            for (i, (rx, w)) in commands.iter().zip(writers.iter_mut()).enumerate() {
+                rx.drain_from(w, |c| greet(i, c.version, c.agent, c.tick))?;
             }
-            team.drain(|s| here[N_ROBOTS] |= s.tick == HELLO_TICK)?;
-            Ok(here.iter().all(|&h| h))
+            // The coordinator's hello names no robot: only its version is checked.
+            team.drain_from(team_writers, |s| {
+                greet(N_ROBOTS, s.version, N_ROBOTS as u8, s.tick)
+            })?;
+            Ok(refused.is_some() || here.iter().all(|&h| h))
         })?;
+        if let Some((slot, reason)) = refused {
+            return Err(LinkError::Refused {
+                role: who(slot),
+                reason,
+            });
+        }
         match outcome {
             WaitOutcome::Ready => Ok(()),
             WaitOutcome::Terminated => Err(LinkError::Terminated),
@@ -188,6 +247,18 @@ impl<'w, 'a> IpcWorldLink<'w, 'a> {
                     .join(", "),
             }),
         }
+    }
+
+    /// Samples ignored because a foreign writer sent them, by service (`cmd/<agent>`,
+    /// `team/down`), every service listed.
+    pub fn foreign_samples(&self) -> std::collections::BTreeMap<String, u64> {
+        let mut out: std::collections::BTreeMap<String, u64> = AgentId::ALL
+            .iter()
+            .zip(&self.command_writers)
+            .map(|(a, w)| (format!("cmd/{}", a.name()), w.foreign()))
+            .collect();
+        out.insert("team/down".into(), self.team_writers.foreign());
+        out
     }
 
     /// Tell the coordinator the game is over (agents learn it from their last observation).
@@ -254,7 +325,9 @@ impl WorldLink for IpcWorldLink<'_, '_> {
         let polled_before = self.waiter.stats().advanced_by_poll;
         loop {
             let commands = &self.commands;
+            let writers = &mut self.command_writers;
             let team = &self.team;
+            let team_writers = &mut self.team_writers;
             let senders = &self.observations;
             let wakes = &self.wakes;
             let last = &self.last_published;
@@ -266,8 +339,8 @@ impl WorldLink for IpcWorldLink<'_, '_> {
                     // A hello during a tick is a restarted process: hand it (for the coordinator:
                     // the pursuers, who answer again identically) the observation of this tick.
                     let mut republish = [false; N_ROBOTS];
-                    for (i, rx) in commands.iter().enumerate() {
-                        rx.drain(|c| {
+                    for (i, (rx, w)) in commands.iter().zip(writers.iter_mut()).enumerate() {
+                        rx.drain_from(w, |c| {
                             if c.version != PROTOCOL_VERSION || c.agent as usize != i {
                                 return;
                             }
@@ -281,7 +354,7 @@ impl WorldLink for IpcWorldLink<'_, '_> {
                             }
                         })?;
                     }
-                    team.drain(|s| {
+                    team.drain_from(team_writers, |s| {
                         if s.tick == tick && s.valid == 1 && !team_ok {
                             hops.team(&s, now_ns());
                             team_ok = true;

@@ -16,7 +16,10 @@ use pegsim_world::ipc::{IpcWorldLink, LinkError, MissedDeadline, Pacing};
 use pegsim_world::latency::LatencyReport;
 use pegsim_world::recording::{Header, Recorder, FORMAT_VERSION};
 use pegsim_world::service::{self, FrameSink, LoopError};
-use pegsim_world::summary::{json_line, TickWall, WorldReport};
+use pegsim_world::summary::{
+    json_line, no_foreign_samples, ForeignSamples, StartupRefusal, TickWall, WorldReport,
+    EXIT_REFUSED,
+};
 use pegsim_world::uds::UdsWorldLink;
 use pegsim_world::{limits, GameSummary, World};
 
@@ -58,6 +61,10 @@ struct Args {
     speed: f64,
 }
 
+/// What a played game leaves for the report: tick wall times, missed deadlines, latencies and
+/// the samples ignored for their writer.
+type Played = (Vec<u64>, Vec<MissedDeadline>, LatencyReport, ForeignSamples);
+
 fn run(args: Args) -> Result<(), (ExitCode, String)> {
     let usage = |m: String| (ExitCode::from(2), m);
     let fail = |m: String| (ExitCode::FAILURE, m);
@@ -78,6 +85,12 @@ fn run(args: Args) -> Result<(), (ExitCode, String)> {
             "--resume needs --transport iceoryx2: the uds transport has no fault tolerance".into(),
         ));
     }
+    // The role first, before anything else is touched (a recording, a socket): a second world
+    // for a live run is refused here, naming the live one.
+    let node = open_node(&args.run.run_id, "world").map_err(|e| match e {
+        pegsim_transport::TransportError::Duplicate { .. } => usage(e.to_string()),
+        e => fail(e.to_string()),
+    })?;
     let speed = limits::check_speed(args.speed).map_err(usage)?;
     let deadline = limits::check_deadline_ms(args.deadline_ms).map_err(usage)?;
     let startup = limits::check_ms("--startup-ms", args.startup_ms, 1, limits::MAX_STARTUP_MS)
@@ -122,12 +135,10 @@ fn run(args: Args) -> Result<(), (ExitCode, String)> {
         None => World::new(scenario, args.seed).map_err(|e| usage(e.to_string()))?,
     };
 
-    let node = open_node(&args.run.run_id, "world").map_err(|e| fail(e.to_string()))?;
     let sink: &mut dyn FrameSink = match recorder.as_mut() {
         Some(r) => r,
         None => &mut (),
     };
-    type Played = (Vec<u64>, Vec<MissedDeadline>, LatencyReport);
     let outcome: Result<Played, LoopError<LinkError>> = match args.run.transport {
         TransportKind::Uds => (|| {
             let mut link = UdsWorldLink::open(
@@ -147,6 +158,7 @@ fn run(args: Args) -> Result<(), (ExitCode, String)> {
                 std::mem::take(&mut link.tick_micros),
                 Vec::new(),
                 link.hops.report(),
+                no_foreign_samples(),
             ))
         })(),
         TransportKind::Iceoryx2 => {
@@ -161,7 +173,26 @@ fn run(args: Args) -> Result<(), (ExitCode, String)> {
             .map_err(|e| fail(e.to_string()))?
         }
     };
-    let (micros, missed, latency) = outcome.map_err(|e| fail(e.to_string()))?;
+    let (micros, missed, latency, foreign_samples) = outcome.map_err(|e| match e {
+        // Refused at start-up: say who and why on stdout too, for the launcher's report.
+        LoopError::Link(LinkError::Refused { role, reason }) => {
+            let refusal = StartupRefusal {
+                refused_role: role,
+                reason,
+            };
+            if let Ok(line) = json_line(&refusal) {
+                println!("{line}");
+            }
+            (
+                ExitCode::from(EXIT_REFUSED),
+                format!(
+                    "{} refused before the game: {}",
+                    refusal.refused_role, refusal.reason
+                ),
+            )
+        }
+        e => fail(e.to_string()),
+    })?;
     if let Some(r) = recorder {
         r.into_inner().map_err(|e| fail(e.to_string()))?;
     }
@@ -173,6 +204,7 @@ fn run(args: Args) -> Result<(), (ExitCode, String)> {
         wait: args.run.wait.to_string(),
         advanced_by_poll: latency.advanced_by_poll,
         latency,
+        foreign_samples,
     };
     println!("{}", json_line(&report).map_err(|e| fail(e.to_string()))?);
     Ok(())
@@ -187,7 +219,7 @@ fn play_ipc(
     sink: &mut dyn FrameSink,
     resuming: bool,
     pacing: Option<Pacing>,
-) -> Result<(Vec<u64>, Vec<MissedDeadline>, LatencyReport), LoopError<LinkError>> {
+) -> Result<Played, LoopError<LinkError>> {
     let deadline = Duration::from_millis(args.deadline_ms);
     let mut link = IpcWorldLink::open(
         node,
@@ -222,6 +254,7 @@ fn play_ipc(
         std::mem::take(&mut link.tick_micros),
         std::mem::take(&mut link.missed),
         link.hops.report(),
+        link.foreign_samples(),
     ))
 }
 

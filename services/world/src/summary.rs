@@ -200,6 +200,37 @@ pub struct WorldReport {
     pub advanced_by_poll: u64,
     /// Per-hop latencies.
     pub latency: crate::latency::LatencyReport,
+    /// Samples ignored because a process other than the service's own writer sent them, by
+    /// service (`cmd/<agent>`, `team/down` counted by the world; `team/up` by the coordinator,
+    /// added by the launcher). 0 everywhere in a run that only its own processes touched.
+    pub foreign_samples: ForeignSamples,
+}
+
+/// Samples ignored for their writer, by service name below `pegsim/<run>/`.
+pub type ForeignSamples = std::collections::BTreeMap<String, u64>;
+
+/// The services whose writers the world checks, each at 0 (what a transport without foreign
+/// writers reports: over uds each role is one accepted connection).
+pub fn no_foreign_samples() -> ForeignSamples {
+    pegsim_interfaces::AgentId::ALL
+        .iter()
+        .map(|a| format!("cmd/{}", a.name()))
+        .chain(std::iter::once("team/down".to_string()))
+        .map(|s| (s, 0))
+        .collect()
+}
+
+/// The world's exit code when it refused a process at start-up ([`StartupRefusal`]).
+pub const EXIT_REFUSED: u8 = 4;
+
+/// What the world prints on stdout (one JSON line) when it refused a process at start-up:
+/// the launcher reads it to name the role and the reason in its own error.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct StartupRefusal {
+    /// The role refused (`evader`, `p1`..`p3`, `coordinator`).
+    pub refused_role: String,
+    /// Why (for a protocol mismatch: both versions).
+    pub reason: String,
 }
 
 /// One JSON object on one line, keys in alphabetical order at every level: the order the
