@@ -8,24 +8,14 @@
 use std::path::PathBuf;
 use std::process::Command;
 
-use pegsim_e2e::{assert_run_gone, assert_same_game, unique_run_id, Run, GAME};
+use pegsim_e2e::{
+    assert_run_gone, assert_same_game, project_python, repo, unique_run_id, Run, GAME,
+};
 use pegsim_interfaces::{GroundTruth, Observation, TeamMessage, TeamState, WheelCommand};
 
-fn repo() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
-
-/// The project's Python (built on first use; later calls return at once).
+/// The project's Python.
 fn python() -> PathBuf {
-    let out = Command::new(repo().join("scripts/python-env.sh"))
-        .output()
-        .expect("scripts/python-env.sh");
-    assert!(
-        out.status.success(),
-        "scripts/python-env.sh failed:\n{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    PathBuf::from(String::from_utf8_lossy(&out.stdout).trim())
+    project_python()
 }
 
 fn evader_command(script: &str) -> String {

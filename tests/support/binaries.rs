@@ -127,3 +127,22 @@ pub fn node_name(run_id: &str, role: &str) -> String {
 pub fn run_node_names(run_id: &str) -> BTreeSet<String> {
     ROLES.iter().map(|(_, r)| node_name(run_id, r)).collect()
 }
+
+/// The repository's root directory.
+pub fn repo() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// The project's Python, in the virtual environment `scripts/python-env.sh` makes (built on
+/// first use; later calls return at once).
+pub fn project_python() -> PathBuf {
+    let out = std::process::Command::new(repo().join("scripts/python-env.sh"))
+        .output()
+        .expect("scripts/python-env.sh");
+    assert!(
+        out.status.success(),
+        "scripts/python-env.sh failed:\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    PathBuf::from(String::from_utf8_lossy(&out.stdout).trim())
+}

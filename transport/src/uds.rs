@@ -193,6 +193,11 @@ impl Listener {
         let who = path.display().to_string();
         let _ = std::fs::remove_file(path);
         let inner = UnixListener::bind(path).map_err(|e| io_err("bind", &who, e))?;
+        // The directory already keeps other users out; the socket itself too (the umask
+        // would leave it open to them).
+        use std::os::unix::fs::PermissionsExt;
+        std::fs::set_permissions(path, std::fs::Permissions::from_mode(0o600))
+            .map_err(|e| io_err("restrict the socket", &who, e))?;
         inner
             .set_nonblocking(true)
             .map_err(|e| io_err("listen", &who, e))?;
