@@ -40,7 +40,7 @@ pub enum TransportError {
         source: Cause,
     },
     /// Another live process plays this role of the run: this one must not (exit 2).
-    #[error("{role} of run {run_id} is already played by the live process {pid}; refusing to start a second one")]
+    #[error("role {role} of run {run_id} (node pegsim-{run_id}-{role}) is already played by the live process {pid}; refusing to start a second one")]
     Duplicate {
         /// The role (node role: `world`, `coordinator`, `evader`, `p1`..`p3`).
         role: String,

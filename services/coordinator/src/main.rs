@@ -1,5 +1,6 @@
 //! `pegsim-coordinator`: the pursuers' team channel as its own process.
 
+use std::io::Write as _;
 use std::process::ExitCode;
 use std::time::Duration;
 
@@ -47,8 +48,9 @@ fn main() -> ExitCode {
         let report = CoordinatorReport {
             foreign_samples: [("team/up".to_string(), foreign)].into(),
         };
+        // Not println!: a closed stdout must not turn a clean end into a panic.
         if let Ok(line) = serde_json::to_string(&report) {
-            println!("{line}");
+            let _ = writeln!(std::io::stdout().lock(), "{line}");
         }
     }
     match played {
