@@ -341,3 +341,53 @@ fn the_runs_shared_memory_and_sockets_are_the_users_alone() {
         "the sockets are removed with the run"
     );
 }
+
+#[test]
+fn over_uds_a_first_command_of_another_version_ends_the_run_at_once() {
+    let id = unique_run_id("uds-wrong-version");
+    let mut run = Run::new(&id);
+    let common = ["--run-id", id.as_str(), "--transport", "uds"];
+    let mut world = Command::new(bin("pegsim-world"));
+    world.args(common).args(["--seed", "1"]);
+    run.spawn("world", world);
+    let mut coordinator = Command::new(bin("pegsim-coordinator"));
+    coordinator.args(common);
+    run.spawn("coordinator", coordinator);
+    for n in 1..=3 {
+        let mut p = Command::new(bin("pegsim-pursuer"));
+        p.args(common).args(["--id", &n.to_string()]);
+        run.spawn(&format!("pursuer{n}"), p);
+    }
+    // The evader is this test, on the world's real socket: it reads observation 0 and answers
+    // in the next protocol version.
+    let socket = pegsim_transport::uds::socket_path(&id, "world");
+    let mut conn = pegsim_transport::uds::connect(&socket, 0, "world", STARTUP).expect("connect");
+    let obs = conn
+        .recv::<pegsim_interfaces::Observation>()
+        .expect("observation 0")
+        .expect("not closed");
+    assert_eq!(obs.tick, 0);
+    let theirs = PROTOCOL_VERSION + 1;
+    conn.send(&WheelCommand {
+        version: theirs,
+        agent: 0,
+        tick: 0,
+        ..WheelCommand::default()
+    })
+    .expect("send");
+    let world = run.proc("world");
+    let status = world.expect_exit(GAME, "the world refusing the evader");
+    assert_eq!(status.code(), Some(4), "{}", world.stderr());
+    let refusal: serde_json::Value =
+        serde_json::from_str(world.stdout().trim()).expect("one JSON line");
+    assert_eq!(refusal["refused_role"], "evader", "{refusal}");
+    let reason = refusal["reason"].as_str().unwrap_or_default();
+    assert!(
+        reason.contains(&format!("protocol version {theirs}"))
+            && reason.contains(&format!("speaks version {PROTOCOL_VERSION}")),
+        "{reason}"
+    );
+    drop(conn);
+    drop(run);
+    assert_run_gone(&id, "the refused uds run");
+}

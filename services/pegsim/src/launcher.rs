@@ -447,10 +447,7 @@ pub fn supervise(cfg: &RunConfig) -> Result<RunReport, LaunchError> {
                 recording: None,
             };
             // A world that refused a process at start-up: restarting it would refuse again.
-            if role == ProcessRole::World
-                && tick.is_none()
-                && status.code() == Some(i32::from(EXIT_REFUSED))
-            {
+            if role == ProcessRole::World && status.code() == Some(i32::from(EXIT_REFUSED)) {
                 let refusal = refusal_of(std::mem::replace(
                     &mut world_reader,
                     std::thread::spawn(String::new),

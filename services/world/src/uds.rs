@@ -18,7 +18,7 @@ use pegsim_transport::clock::now_ns;
 use pegsim_transport::uds::{agent_name, socket_path, wait_readable, Conn, Listener, Readable};
 use pegsim_transport::{publisher, sensor, IpcNode, Sender, WaitStrategy};
 
-use crate::ipc::{LinkError, Pacing};
+use crate::ipc::{hello_fault, LinkError, Pacing};
 use crate::latency::HopRecorder;
 use crate::service::WorldLink;
 
@@ -165,6 +165,16 @@ impl WorldLink for UdsWorldLink<'_> {
                         return Err(LinkError::Closed(conn.who().to_string()));
                     };
                     let received = now_ns();
+                    // Over uds the hello is the connection; the command of tick 0 is the
+                    // first message that says which protocol the peer speaks.
+                    if tick == 0 {
+                        if let Some(reason) = hello_fault(c.version, c.agent, i) {
+                            return Err(LinkError::Refused {
+                                role: agent_name(i as u8),
+                                reason,
+                            });
+                        }
+                    }
                     if c.version == PROTOCOL_VERSION
                         && c.agent as usize == i
                         && c.tick == tick
@@ -178,6 +188,14 @@ impl WorldLink for UdsWorldLink<'_> {
                         return Err(LinkError::Closed("coordinator".into()));
                     };
                     let received = now_ns();
+                    if tick == 0 {
+                        if let Some(reason) = hello_fault(s.version, N_ROBOTS as u8, N_ROBOTS) {
+                            return Err(LinkError::Refused {
+                                role: "coordinator".into(),
+                                reason,
+                            });
+                        }
+                    }
                     if s.version == PROTOCOL_VERSION && s.tick == tick && s.valid == 1 && !team_ok {
                         self.hops.team(&s, received);
                         team_ok = true;
