@@ -73,6 +73,87 @@ fn the_python_mirrors_have_the_rust_sizes_and_protocol_version() {
     }
 }
 
+/// Every field of every Python mirror sits at the offset, with the size, that docs/layouts.md
+/// gives (and interfaces/tests/layouts.rs proves the page is the compiler's), so a mirror with
+/// two fields swapped, or a field of the wrong width that another one makes up for, fails here
+/// even when the total size still matches.
+#[test]
+fn the_python_mirrors_put_every_field_where_the_documented_layout_does() {
+    let script = "import json, ctypes, pegsim_agent.messages as m\n\
+        out = {}\n\
+        for name in dir(m):\n\
+        \x20   cls = getattr(m, name)\n\
+        \x20   if isinstance(cls, type) and issubclass(cls, ctypes.Structure) and hasattr(cls, '_fields_'):\n\
+        \x20       out[name] = [[f[0], getattr(cls, f[0]).offset, getattr(cls, f[0]).size] for f in cls._fields_] + [['**total**', 0, ctypes.sizeof(cls)]]\n\
+        print(json.dumps(out))";
+    let out = Command::new(python())
+        .args(["-c", script])
+        .output()
+        .expect("python");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let python: std::collections::BTreeMap<String, Vec<(String, usize, usize)>> =
+        serde_json::from_slice(&out.stdout).expect("one JSON object");
+    let docs = std::fs::read_to_string(repo().join("docs/layouts.md")).expect("docs/layouts.md");
+    let documented = documented_layouts(&docs);
+    assert!(
+        documented.len() >= 10,
+        "docs/layouts.md should document every message: found {:?}",
+        documented.keys().collect::<Vec<_>>()
+    );
+    for (name, fields) in &documented {
+        let mirror = python
+            .get(name)
+            .unwrap_or_else(|| panic!("pegsim_agent.messages has no mirror of {name}"));
+        let mirror: Vec<_> = mirror
+            .iter()
+            // `from` is a Python keyword: the mirror calls it `from_` (PEP 8's convention).
+            .map(|(f, offset, size)| (f.trim_end_matches('_').to_string(), *offset, *size))
+            .collect();
+        assert_eq!(
+            &mirror, fields,
+            "{name}: the Python mirror against docs/layouts.md"
+        );
+    }
+}
+
+/// `message → [(field, offset, size)]` from the `<!-- layout NAME -->` tables of docs/layouts.md,
+/// padding rows left out and the total kept as `("**total**", 0, size)`.
+fn documented_layouts(
+    docs: &str,
+) -> std::collections::BTreeMap<String, Vec<(String, usize, usize)>> {
+    let mut layouts = std::collections::BTreeMap::new();
+    for section in docs.split("<!-- layout ").skip(1) {
+        let (name, rest) = section.split_once(" -->").expect("a named layout section");
+        let body = rest.split("<!-- /layout -->").next().unwrap_or_default();
+        let rows = body
+            .lines()
+            .filter_map(|line| {
+                let cells: Vec<&str> = line.split('|').map(str::trim).collect();
+                let [_, field, _, offset, size, _] = cells[..] else {
+                    return None;
+                };
+                let field = field.trim_matches('`');
+                if field == "(padding)" {
+                    return None;
+                }
+                let size = size.parse().ok()?;
+                let offset = if field == "**total**" {
+                    0
+                } else {
+                    offset.parse().ok()?
+                };
+                Some((field.to_string(), offset, size))
+            })
+            .collect();
+        layouts.insert(name.to_string(), rows);
+    }
+    layouts
+}
+
 #[test]
 fn a_python_evader_plays_a_whole_game_and_the_same_seed_gives_the_same_game() {
     let agent = evader_command("examples/python/evader.py");
