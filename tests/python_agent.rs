@@ -270,3 +270,60 @@ fn a_python_pursuer_plays_beside_pegsims_own() {
         "{procs:?}"
     );
 }
+
+/// `pegsim bench game --agent evader=…` plays each iceoryx2 case twice, side by side: with
+/// pegsim's own evader and with the Python one; the Python rows carry the user's command and the
+/// evader's own compute hop, and each set of players agrees with itself across its cases.
+#[test]
+fn bench_game_puts_a_python_evader_in_the_loop_beside_pegsims_own() {
+    let out_dir = std::env::temp_dir().join(unique_run_id("bench-python"));
+    let agent = evader_command("examples/python/evader.py");
+    let out = Command::new(pegsim_e2e::bin("pegsim"))
+        .args(["bench", "game", "--seeds", "1", "--transport", "iceoryx2"])
+        .args([
+            "--sensor-bytes",
+            "0",
+            "--wait",
+            "block",
+            "--json",
+            "--quiet",
+        ])
+        .args(["--agent", &agent, "--out"])
+        .arg(&out_dir)
+        .output()
+        .expect("pegsim bench game");
+    let _ = std::fs::remove_dir_all(&out_dir);
+    assert!(
+        out.status.success(),
+        "pegsim bench game --agent failed:\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let report: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON report");
+    let results = report["results"].as_array().expect("results");
+    assert_eq!(
+        results.len(),
+        2,
+        "pegsim's own and the Python case: {report}"
+    );
+    let (own, python): (Vec<_>, Vec<_>) = results
+        .iter()
+        .partition(|r| r["user_agents"].as_array().is_some_and(|a| a.is_empty()));
+    assert_eq!((own.len(), python.len()), (1, 1), "{report}");
+    assert_eq!(python[0]["user_agents"][0], agent.as_str());
+    for case in [own[0], python[0]] {
+        let evader = &case["compute_by_agent"]["evader"];
+        let ticks = case["games"][0]["ticks"].as_u64().expect("ticks");
+        assert!(ticks > 0, "{case}");
+        assert!(
+            evader["count"].as_u64() >= Some(ticks),
+            "the evader's compute is measured every tick: {evader}"
+        );
+    }
+    // Both players must differ: the Python evader is not pegsim's (otherwise this would not
+    // show that the user's program was the one in the loop).
+    assert_ne!(
+        own[0]["games"][0]["trajectory_hash"], python[0]["games"][0]["trajectory_hash"],
+        "the Python evader played pegsim's own game"
+    );
+    assert_eq!(report["hashes_agree"], true, "{report}");
+}

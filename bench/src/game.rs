@@ -4,7 +4,7 @@
 //! the launcher and the in-process mode); this module merges their reports, prints the tables
 //! and draws the plots.
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 use std::fmt::Write as _;
 
 use hdrhistogram::Histogram;
@@ -123,6 +123,40 @@ pub struct GameResult {
     pub advanced_by_poll: u64,
     /// The tick's cumulative distribution: (latency ns, fraction of ticks at or below).
     pub tick_cdf: Vec<(u64, f64)>,
+    /// The `compute` hop of each agent alone, over all games (merged, without the buckets).
+    pub compute_by_agent: BTreeMap<String, HopStats>,
+    /// Roles played by the user's own programs, as `ROLE=COMMAND` (`pegsim bench game
+    /// --agent`); empty when every process is pegsim's own.
+    pub user_agents: Vec<String>,
+}
+
+/// One histogram per key of the games' `hops(game)` maps, merged exactly from their buckets
+/// (`each` sees every merged histogram), summarised without the buckets.
+fn merged(
+    games: &[GameRun],
+    hops: impl Fn(&GameRun) -> &BTreeMap<String, HopStats>,
+    each: &mut dyn FnMut(&str, &Histogram<u64>),
+) -> BTreeMap<String, HopStats> {
+    let mut names: Vec<&String> = games.iter().flat_map(|g| hops(g).keys()).collect();
+    names.sort_by_key(|n| HOPS.iter().position(|h| h == n).unwrap_or(HOPS.len()));
+    names.dedup();
+    let mut out = BTreeMap::new();
+    for name in names {
+        let mut h = histogram();
+        for g in games {
+            if let Some(s) = hops(g).get(name) {
+                rebuild(s, &mut h);
+            }
+        }
+        if h.is_empty() {
+            continue;
+        }
+        each(name, &h);
+        let mut stats = HopStats::of(&h);
+        stats.recorded.clear();
+        out.insert(name.clone(), stats);
+    }
+    out
 }
 
 fn rebuild(stats: &HopStats, into: &mut Histogram<u64>) {
@@ -162,25 +196,13 @@ impl GameResult {
         sensor_bytes: u64,
         games: Vec<GameRun>,
     ) -> GameResult {
-        let mut hops = BTreeMap::new();
         let mut tick_cdf = Vec::new();
-        for name in HOPS {
-            let mut h = histogram();
-            for g in &games {
-                if let Some(s) = g.latency.hops.get(name) {
-                    rebuild(s, &mut h);
-                }
-            }
-            if h.is_empty() {
-                continue;
-            }
+        let hops = merged(&games, |g| &g.latency.hops, &mut |name, h| {
             if name == "tick" {
-                tick_cdf = cdf(&h);
+                tick_cdf = cdf(h);
             }
-            let mut stats = HopStats::of(&h);
-            stats.recorded.clear();
-            hops.insert(name.to_string(), stats);
-        }
+        });
+        let compute_by_agent = merged(&games, |g| &g.latency.compute_by_agent, &mut |_, _| {});
         let ticks: u64 = games.iter().map(|g| g.latency.ticks).sum();
         let wall: f64 = games.iter().map(|g| g.latency.wall_s).sum();
         let weight = |g: &GameRun| g.latency.ticks as f64 / ticks.max(1) as f64;
@@ -221,8 +243,29 @@ impl GameResult {
             advanced_by_poll: games.iter().map(|g| g.latency.advanced_by_poll).sum(),
             sensor_mismatches: games.iter().map(|g| g.latency.sensor_mismatches).sum(),
             tick_cdf,
+            compute_by_agent,
             games,
+            user_agents: Vec::new(),
         }
+    }
+
+    /// The same case, played with the user's own programs in these roles (`ROLE=COMMAND`).
+    pub fn with_user_agents(self, user_agents: Vec<String>) -> GameResult {
+        GameResult {
+            user_agents,
+            ..self
+        }
+    }
+
+    /// The transport column: the transport, and the roles the user's programs played
+    /// (`iceoryx2 +evader`), so that a row with a Python robot stands beside pegsim's own.
+    pub fn case_transport(&self) -> String {
+        let mut name = self.transport.to_string();
+        for spec in &self.user_agents {
+            let role = spec.split_once('=').map_or(spec.as_str(), |(r, _)| r);
+            name.push_str(&format!(" +{role}"));
+        }
+        name
     }
 
     /// The stats of hop `name` (empty if it has none).
@@ -233,7 +276,7 @@ impl GameResult {
     fn label(&self) -> String {
         format!(
             "{} {} {}",
-            self.transport,
+            self.case_transport(),
             self.wait,
             bytes_label(self.sensor_bytes as usize)
         )
@@ -245,20 +288,24 @@ pub fn size_tag(bytes: u64) -> String {
     bytes_label(bytes as usize).replace(' ', "")
 }
 
-/// Whether every case played the same game for each seed: `Ok(n)` with the number of seeds
-/// compared, or the disagreements (seed, case, hash).
+/// Whether every case played the same game for each seed (the cases with the user's own
+/// programs compared among themselves: they play their own game): `Ok(n)` with the number of
+/// seeds compared, or the disagreements (seed, case, hash).
 pub fn hashes_agree(results: &[GameResult]) -> Result<usize, Vec<String>> {
-    let mut by_seed: BTreeMap<u64, Vec<(String, &str)>> = BTreeMap::new();
+    // A user's program plays its own game: it is compared only with the cases it played in.
+    /// A seed and who played it (the user's programs, none for pegsim's own).
+    type Players<'a> = (u64, &'a [String]);
+    let mut by_seed: BTreeMap<Players, Vec<(String, &str)>> = BTreeMap::new();
     for r in results {
         for g in &r.games {
             by_seed
-                .entry(g.seed)
+                .entry((g.seed, &r.user_agents))
                 .or_default()
                 .push((r.label(), &g.trajectory_hash));
         }
     }
     let mut bad = Vec::new();
-    for (seed, list) in &by_seed {
+    for ((seed, _), list) in &by_seed {
         if list.iter().any(|(_, h)| *h != list[0].1) {
             for (case, h) in list {
                 bad.push(format!("seed {seed}: {case}: {h}"));
@@ -266,7 +313,11 @@ pub fn hashes_agree(results: &[GameResult]) -> Result<usize, Vec<String>> {
         }
     }
     if bad.is_empty() {
-        Ok(by_seed.len())
+        Ok(by_seed
+            .keys()
+            .map(|(seed, _)| seed)
+            .collect::<BTreeSet<_>>()
+            .len())
     } else {
         Err(bad)
     }
@@ -299,7 +350,7 @@ pub fn summary_table(results: &[GameResult]) -> String {
         .map(|r| {
             let t = r.hop("tick");
             vec![
-                r.transport.to_string(),
+                r.case_transport(),
                 r.wait.clone(),
                 bytes_label(r.sensor_bytes as usize),
                 r.games.len().to_string(),
@@ -350,13 +401,19 @@ pub fn hop_table(results: &[GameResult]) -> String {
     ];
     let mut rows = Vec::new();
     for r in results {
-        for name in HOPS {
-            let Some(h) = r.hops.get(name) else { continue };
+        let by_agent = r
+            .compute_by_agent
+            .iter()
+            .map(|(a, h)| (format!("compute {a}"), h));
+        let hops = HOPS
+            .iter()
+            .filter_map(|&name| Some((name.to_string(), r.hops.get(name)?)));
+        for (name, h) in hops.chain(by_agent) {
             rows.push(vec![
-                r.transport.to_string(),
+                r.case_transport(),
                 r.wait.clone(),
                 bytes_label(r.sensor_bytes as usize),
-                name.to_string(),
+                name,
                 h.count.to_string(),
                 us(h.p50_ns),
                 us(h.p90_ns),
@@ -366,7 +423,10 @@ pub fn hop_table(results: &[GameResult]) -> String {
         }
     }
     let mut out = table_text(&header, &rows, 4);
-    out.push_str("µs; hops as in pegsim_world::latency (per agent for observation .. command)\n");
+    out.push_str(
+        "µs; hops as in pegsim_world::latency (per agent for observation .. command; \
+         `compute <agent>` is one agent's alone)\n",
+    );
     out
 }
 
@@ -505,14 +565,15 @@ pub fn svg_tick_vs_sensor(results: &[GameResult]) -> String {
     );
     let mut series: Vec<((GameTransport, String), Vec<&GameResult>)> = Vec::new();
     for r in results {
-        let key = (r.transport, r.wait.clone());
+        // One line per transport, wait strategy and set of user's programs.
+        let key = (r.transport, format!("{} {}", r.case_transport(), r.wait));
         match series.iter_mut().find(|(k, _)| *k == key) {
             Some((_, v)) => v.push(r),
             None => series.push((key, vec![r])),
         }
     }
     let mut per_transport: BTreeMap<GameTransport, usize> = BTreeMap::new();
-    for (i, ((transport, wait), mut rows)) in series.into_iter().enumerate() {
+    for (i, ((transport, name), mut rows)) in series.into_iter().enumerate() {
         rows.sort_by_key(|r| r.sensor_bytes);
         let n = *per_transport
             .entry(transport)
@@ -537,7 +598,7 @@ pub fn svg_tick_vs_sensor(results: &[GameResult]) -> String {
                 }
             }
         }
-        f.legend(&mut svg, i, colour, n, &format!("{transport} {wait}"), "");
+        f.legend(&mut svg, i, colour, n, &name, "");
     }
     svg.push_str("</svg>\n");
     svg

@@ -146,6 +146,21 @@ impl std::str::FromStr for UserAgent {
     }
 }
 
+impl UserAgent {
+    /// Every `--agent ROLE=COMMAND` of a command line, each role at most once.
+    pub fn parse_all(specs: &[String]) -> Result<Vec<UserAgent>, String> {
+        let mut agents: Vec<UserAgent> = Vec::new();
+        for spec in specs {
+            let agent: UserAgent = spec.parse()?;
+            if agents.iter().any(|a| a.role == agent.role) {
+                return Err(format!("--agent {} given twice", agent.role));
+            }
+            agents.push(agent);
+        }
+        Ok(agents)
+    }
+}
+
 /// A planned fault: SIGKILL the process of `role` once the game reaches `tick`.
 #[derive(Debug, Clone, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct Kill {
@@ -269,14 +284,7 @@ impl RunConfig {
                 )));
             }
         }
-        let mut user_agents: Vec<UserAgent> = Vec::new();
-        for spec in &flags.agents {
-            let agent: UserAgent = spec.parse().map_err(usage)?;
-            if user_agents.iter().any(|a| a.role == agent.role) {
-                return Err(usage(format!("--agent {} given twice", agent.role)));
-            }
-            user_agents.push(agent);
-        }
+        let user_agents = UserAgent::parse_all(&flags.agents).map_err(usage)?;
         if !user_agents.is_empty() && flags.transport != TransportKind::Iceoryx2 {
             return Err(usage(format!(
                 "--agent needs --transport iceoryx2 (the protocol of docs/protocol.md), got {}",

@@ -30,6 +30,7 @@ use pegsim_world::service::{self, WorldLink};
 use pegsim_world::{GameSummary, World};
 use serde::Serialize;
 
+use crate::config::UserAgent;
 use crate::inproc::InMemoryTransport;
 use crate::launcher::{self, RunConfig};
 
@@ -60,6 +61,11 @@ pub struct GameArgs {
     /// Print no progress on stderr.
     #[arg(long)]
     pub quiet: bool,
+    /// Put your own program in the loop: ROLE=COMMAND as for `pegsim run --agent` (repeatable).
+    /// Every iceoryx2 case is then played twice, side by side: with pegsim's own processes and
+    /// with yours, so the table shows what your robot costs per tick.
+    #[arg(long = "agent", value_name = "ROLE=COMMAND")]
+    pub agents: Vec<String>,
 }
 
 /// The in-memory transport of `pegsim sim`, with the stamps and sensor frames of the process
@@ -179,20 +185,35 @@ fn children_usage() -> [u64; 3] {
     })
 }
 
-/// Play one game with one process per robot.
-pub fn process_game(
+/// One case of the benchmark: how the processes of its games are connected and who plays.
+#[derive(Debug, Clone)]
+struct Case {
+    transport: GameTransport,
+    /// The processes' wait strategy (none in process).
+    wait: Option<WaitStrategy>,
+    sensor_bytes: u64,
+    /// Roles played by the user's programs (empty: pegsim's own processes only).
+    user_agents: Vec<UserAgent>,
+}
+
+/// Play one game with one process per robot, the user's programs in their roles.
+fn process_game(
     scenario: &str,
     seed: u64,
-    transport: GameTransport,
+    case: &Case,
     wait: WaitStrategy,
-    sensor_bytes: u64,
     index: usize,
 ) -> anyhow::Result<GameRun> {
     let cfg = RunConfig {
         wait,
         limit: std::time::Duration::from_secs(600),
-        transport: transport.to_string().parse().map_err(anyhow::Error::msg)?,
-        sensor_bytes,
+        transport: case
+            .transport
+            .to_string()
+            .parse()
+            .map_err(anyhow::Error::msg)?,
+        sensor_bytes: case.sensor_bytes,
+        user_agents: case.user_agents.clone(),
         ..RunConfig::new(
             format!("{}-g{index}", launcher::fresh_run_id()),
             scenario,
@@ -240,32 +261,51 @@ pub fn run(args: &GameArgs) -> anyhow::Result<Vec<GameResult>> {
         sensor::check_size(b as u64).map_err(|e| anyhow::anyhow!(e))?;
     }
     anyhow::ensure!(!args.seeds.is_empty(), "--seeds needs at least one seed");
-    let mut cases: Vec<(GameTransport, Option<WaitStrategy>, u64)> = Vec::new();
-    for &t in &args.transport {
+    let user_agents = UserAgent::parse_all(&args.agents).map_err(anyhow::Error::msg)?;
+    anyhow::ensure!(
+        user_agents.is_empty() || args.transport.contains(&GameTransport::Iceoryx2),
+        "--agent plays your program over iceoryx2 (docs/protocol.md): add iceoryx2 to --transport"
+    );
+    let mut cases = Vec::new();
+    for &transport in &args.transport {
         for &b in &args.sensor_bytes {
-            match t {
-                GameTransport::Inproc => cases.push((t, None, b as u64)),
-                _ => cases.extend(args.wait.iter().map(|&w| (t, Some(w), b as u64))),
+            let case = |wait, user_agents| Case {
+                transport,
+                wait,
+                sensor_bytes: b as u64,
+                user_agents,
+            };
+            if transport == GameTransport::Inproc {
+                cases.push(case(None, Vec::new()));
+                continue;
+            }
+            for &w in &args.wait {
+                cases.push(case(Some(w), Vec::new()));
+                if transport == GameTransport::Iceoryx2 && !user_agents.is_empty() {
+                    cases.push(case(Some(w), user_agents.clone()));
+                }
             }
         }
     }
     let total = cases.len() * args.seeds.len();
     let mut results = Vec::new();
     let mut done = 0;
-    for (transport, wait, bytes) in cases {
+    for case in cases {
         let mut games = Vec::new();
         for &seed in &args.seeds {
-            let game = match wait {
-                None => inproc_game(&scenario, seed, bytes)?,
-                Some(w) => process_game(&args.scenario, seed, transport, w, bytes, done)?,
+            let game = match case.wait {
+                None => inproc_game(&scenario, seed, case.sensor_bytes)?,
+                Some(w) => process_game(&args.scenario, seed, &case, w, done)?,
             };
             done += 1;
             if !args.quiet {
                 let t = game.latency.hops.get("tick").cloned().unwrap_or_default();
                 eprintln!(
-                    "[{done}/{total}] {transport} {} {} seed {seed}: {} ticks, tick p50 {:.1} µs p99 {:.1} µs, hash {}",
-                    wait.map_or("-".to_string(), |w| w.to_string()),
-                    bytes,
+                    "[{done}/{total}] {}{} {} {} seed {seed}: {} ticks, tick p50 {:.1} µs p99 {:.1} µs, hash {}",
+                    case.transport,
+                    case.user_agents.iter().map(|a| format!(" +{}", a.role)).collect::<String>(),
+                    case.wait.map_or("-".to_string(), |w| w.to_string()),
+                    case.sensor_bytes,
                     game.ticks,
                     t.p50_ns as f64 / 1e3,
                     t.p99_ns as f64 / 1e3,
@@ -274,8 +314,16 @@ pub fn run(args: &GameArgs) -> anyhow::Result<Vec<GameResult>> {
             }
             games.push(game);
         }
-        let wait = wait.map_or("-".to_string(), |w| w.to_string());
-        results.push(GameResult::merge(transport, wait, bytes, games));
+        let wait = case.wait.map_or("-".to_string(), |w| w.to_string());
+        let specs = case
+            .user_agents
+            .iter()
+            .map(|a| format!("{}={}", a.role, a.command))
+            .collect();
+        results.push(
+            GameResult::merge(case.transport, wait, case.sensor_bytes, games)
+                .with_user_agents(specs),
+        );
     }
     let agree = hashes_agree(&results);
     let report = GameReport {

@@ -137,6 +137,10 @@ pub struct LatencyReport {
     /// What the world's waits did (iceoryx2 only): blocks, wake-ups, polls.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub world_waits: Option<pegsim_transport::WaitStats>,
+    /// The `compute` hop of each agent alone (`evader`, `p1`..): what one robot's program
+    /// costs per tick, e.g. a user's Python evader beside pegsim's pursuers.
+    #[serde(default)]
+    pub compute_by_agent: BTreeMap<String, HopStats>,
 }
 
 /// CPU samples of one process: (cpu ns, tick) first and last.
@@ -174,11 +178,21 @@ pub struct HopRecorder {
     last_end_ns: u64,
     ticks: u64,
     obs_sent_ns: [u64; N_ROBOTS],
+    /// The `compute` hop per robot index.
+    compute_by_agent: Vec<Histogram<u64>>,
     cpu: BTreeMap<String, CpuTrack>,
     polled_this_tick: bool,
     advanced_by_poll: u64,
     advanced_by_poll_by: BTreeMap<String, u64>,
     world_waits: Option<pegsim_transport::WaitStats>,
+}
+
+/// Record `to_ns − from_ns` in `h`, unless a stamp is missing (0: not measured).
+fn record_span(h: &mut Histogram<u64>, from_ns: u64, to_ns: u64) {
+    if from_ns == 0 || to_ns == 0 {
+        return;
+    }
+    let _ = h.record(to_ns.saturating_sub(from_ns).max(1));
 }
 
 fn hop(name: &str) -> usize {
@@ -200,6 +214,7 @@ impl HopRecorder {
             last_end_ns: 0,
             ticks: 0,
             obs_sent_ns: [0; N_ROBOTS],
+            compute_by_agent: (0..N_ROBOTS).map(|_| histogram()).collect(),
             cpu: BTreeMap::new(),
             polled_this_tick: false,
             advanced_by_poll: 0,
@@ -225,10 +240,7 @@ impl HopRecorder {
     }
 
     fn record(&mut self, name: &str, from_ns: u64, to_ns: u64) {
-        if from_ns == 0 || to_ns == 0 {
-            return;
-        }
-        let _ = self.hists[hop(name)].record(to_ns.saturating_sub(from_ns).max(1));
+        record_span(&mut self.hists[hop(name)], from_ns, to_ns);
     }
 
     /// The world starts tick `tick` (now).
@@ -269,6 +281,9 @@ impl HopRecorder {
             }
         }
         self.record("compute", cmd.sensor_done_ns, cmd.sent_ns);
+        if let Some(h) = self.compute_by_agent.get_mut(index) {
+            record_span(h, cmd.sensor_done_ns, cmd.sent_ns);
+        }
         self.record("command", cmd.sent_ns, received_ns);
         let name = pegsim_interfaces::AgentId::from_index(index).map_or("?".into(), |a| a.name());
         if cmd.reserved & pegsim_transport::agent::POLLED != 0 {
@@ -347,6 +362,16 @@ impl HopRecorder {
             advanced_by_poll: self.advanced_by_poll,
             advanced_by_poll_by: self.advanced_by_poll_by.clone(),
             world_waits: self.world_waits,
+            compute_by_agent: self
+                .compute_by_agent
+                .iter()
+                .enumerate()
+                .filter(|(_, h)| !h.is_empty())
+                .filter_map(|(i, h)| {
+                    let agent = pegsim_interfaces::AgentId::from_index(i)?;
+                    Some((agent.name(), HopStats::of(h)))
+                })
+                .collect(),
         }
     }
 }
@@ -397,6 +422,14 @@ mod tests {
         assert!(rep.hops.contains_key("lockstep") && !rep.hops.contains_key("tick"));
         let recorded: u64 = rep.hops["compute"].recorded.iter().map(|(_, c)| c).sum();
         assert_eq!(recorded, 1);
+        // Robot 1 is pursuer 1: its compute alone, and no entry for the agents that sent none.
+        assert_eq!(
+            rep.compute_by_agent.keys().collect::<Vec<_>>(),
+            ["p1"],
+            "{:?}",
+            rep.compute_by_agent
+        );
+        assert_eq!(rep.compute_by_agent["p1"].p50_ns, 1_000);
     }
 
     #[test]
