@@ -16,7 +16,9 @@ use crate::report::{
 };
 
 /// How the processes of a game were connected.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, serde::Deserialize,
+)]
 #[serde(rename_all = "lowercase")]
 pub enum GameTransport {
     /// One process per robot over iceoryx2.
@@ -64,6 +66,29 @@ impl std::str::FromStr for GameTransport {
             )),
         }
     }
+}
+
+/// The machine's floor, measured in the same run as the games: the one-way latency of a
+/// 64-byte message from one process to another that blocks waiting for it (`pegsim bench
+/// transport`'s one-way case, wait `block`). A tick is a chain of such wake-ups; the summary
+/// states it in units of this floor, so that the figure reads the same on any machine.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, serde::Deserialize)]
+pub struct WakeFloor {
+    /// The transport woken through (iceoryx2: a sample and an event; uds: a socket write).
+    pub transport: GameTransport,
+    /// One-way p50, ns.
+    pub one_way_p50_ns: u64,
+    /// One-way p99, ns.
+    pub one_way_p99_ns: u64,
+    /// Exchanges measured.
+    pub samples: usize,
+}
+
+/// The tick p50 of `r` in units of its transport's one-way floor (`None` in process, or
+/// without a floor for the transport).
+pub fn tick_in_floors(r: &GameResult, floors: &[WakeFloor]) -> Option<f64> {
+    let floor = floors.iter().find(|f| f.transport == r.transport)?;
+    (floor.one_way_p50_ns > 0).then(|| r.hop("tick").p50_ns as f64 / floor.one_way_p50_ns as f64)
 }
 
 /// One game of a case.
@@ -323,8 +348,9 @@ pub fn hashes_agree(results: &[GameResult]) -> Result<usize, Vec<String>> {
     }
 }
 
-/// The summary table: one row per case; the tick, real-time factor, CPU per tick.
-pub fn summary_table(results: &[GameResult]) -> String {
+/// The summary table: one row per case; the tick (also in units of the same run's one-way
+/// wake-up `floors`), real-time factor, CPU per tick.
+pub fn summary_table(results: &[GameResult], floors: &[WakeFloor]) -> String {
     let header = [
         "transport",
         "wait",
@@ -335,6 +361,7 @@ pub fn summary_table(results: &[GameResult]) -> String {
         "p90",
         "p99",
         "max",
+        "tick/floor",
         "lockstep p50",
         "RTF@10ms",
         "cpu/tick",
@@ -359,6 +386,7 @@ pub fn summary_table(results: &[GameResult]) -> String {
                 us(t.p90_ns),
                 us(t.p99_ns),
                 us(t.max_ns),
+                tick_in_floors(r, floors).map_or("-".into(), |x| format!("{x:.1}×")),
                 us(r.hop("lockstep").p50_ns),
                 format!("{:.0}×", r.rtf_10ms),
                 us(r.cpu_ns_per_tick as u64),
@@ -374,7 +402,9 @@ pub fn summary_table(results: &[GameResult]) -> String {
         .collect();
     let mut out = table_text(&header, &rows, 3);
     out.push_str(
-        "µs; tick = world starts tick k -> starts tick k+1 (whole loop); lockstep = until every \
+        "µs; tick = world starts tick k -> starts tick k+1 (whole loop); tick/floor = tick p50 over \
+         the same run's one-way wake-up p50 of that transport (how many sequential wake-ups a \
+         tick costs); lockstep = until every \
          command and the team state are in; RTF@10ms = ticks x 10 ms / wall time; cpu/tick = \
          CPU of every process per tick from the stamps (steady state), rusage = getrusage of \
          the children over the whole run (start-up included); csw = context switches and \
@@ -712,8 +742,24 @@ mod tests {
         assert_eq!(r.rusage_csw_per_tick, Some(40.0), "the mean of 50 and 30");
         assert_eq!(r.rusage_minflt_per_tick, None);
         assert_eq!(r.advanced_by_poll, 0);
-        let table = summary_table(std::slice::from_ref(&r));
+        let table = summary_table(std::slice::from_ref(&r), &[]);
         assert!(table.contains("uds") && table.contains("80"));
+        let floor = |transport, p50| WakeFloor {
+            transport,
+            one_way_p50_ns: p50,
+            one_way_p99_ns: p50 * 2,
+            samples: 100,
+        };
+        let tick = r.hop("tick").p50_ns as f64;
+        // Only the floor of the case's own transport counts.
+        let floors = [
+            floor(GameTransport::Iceoryx2, 1),
+            floor(GameTransport::Uds, 10),
+        ];
+        assert_eq!(tick_in_floors(&r, &floors), Some(tick / 10.0));
+        assert_eq!(tick_in_floors(&r, &floors[..1]), None);
+        assert!(summary_table(std::slice::from_ref(&r), &floors)
+            .contains(&format!("{:.1}×", tick / 10.0)));
         assert!(hop_table(std::slice::from_ref(&r)).contains("lockstep"));
     }
 

@@ -17,7 +17,7 @@ use std::path::PathBuf;
 
 use pegsim_bench::game::{
     hashes_agree, hop_table, summary_table, svg_tick_cdf, svg_tick_vs_sensor, GameResult, GameRun,
-    GameTransport,
+    GameTransport, WakeFloor,
 };
 use pegsim_coordinator::stamp_state;
 use pegsim_interfaces::scenario::Scenario;
@@ -61,6 +61,10 @@ pub struct GameArgs {
     /// Print no progress on stderr.
     #[arg(long)]
     pub quiet: bool,
+    /// Exchanges of the same-run floor measurement (a 64-byte one-way wake-up between two
+    /// processes, iceoryx2 and uds, wait block) that the tick is stated against; 0 skips it.
+    #[arg(long, default_value_t = 5000)]
+    pub floor_samples: usize,
     /// Put your own program in the loop: ROLE=COMMAND as for `pegsim run --agent` (repeatable).
     /// Every iceoryx2 case is then played twice, side by side: with pegsim's own processes and
     /// with yours, so the table shows what your robot costs per tick.
@@ -237,6 +241,57 @@ fn process_game(
     })
 }
 
+/// The one-way wake-up floor of each process transport the benchmark plays, measured now (so
+/// that the tick can be stated in units of it, on the same machine in the same state).
+fn wake_floor(args: &GameArgs) -> anyhow::Result<Vec<WakeFloor>> {
+    let transports: Vec<(GameTransport, pegsim_bench::Transport)> = args
+        .transport
+        .iter()
+        .filter_map(|t| match t {
+            GameTransport::Iceoryx2 => Some((*t, pegsim_bench::Transport::Iceoryx2)),
+            GameTransport::Uds => Some((*t, pegsim_bench::Transport::Uds)),
+            GameTransport::Inproc => None,
+        })
+        .collect();
+    if args.floor_samples == 0 || transports.is_empty() {
+        return Ok(Vec::new());
+    }
+    let cfg = pegsim_bench::TransportBenchConfig {
+        transports: transports.iter().map(|(_, b)| *b).collect(),
+        payloads: vec![64],
+        waits: vec![pegsim_bench::Wait::Block],
+        modes: vec![pegsim_bench::Mode::OneWay],
+        samples: args.floor_samples,
+        warmup: (args.floor_samples / 10).max(10),
+        ..pegsim_bench::TransportBenchConfig::default()
+    };
+    let rows = pegsim_bench::run(&cfg).map_err(|e| anyhow::anyhow!("the wake-up floor: {e}"))?;
+    let floors: Vec<WakeFloor> = rows
+        .iter()
+        .filter_map(|row| {
+            let (game, _) = transports.iter().find(|(_, b)| *b == row.transport)?;
+            Some(WakeFloor {
+                transport: *game,
+                one_way_p50_ns: row.one_way.p50_ns,
+                one_way_p99_ns: row.one_way.p99_ns,
+                samples: row.samples,
+            })
+        })
+        .collect();
+    if !args.quiet {
+        for f in &floors {
+            eprintln!(
+                "wake-up floor {}: one-way p50 {:.1} µs, p99 {:.1} µs ({} exchanges)",
+                f.transport,
+                f.one_way_p50_ns as f64 / 1e3,
+                f.one_way_p99_ns as f64 / 1e3,
+                f.samples
+            );
+        }
+    }
+    Ok(floors)
+}
+
 /// The file `game.json`.
 #[derive(Debug, Serialize)]
 pub struct GameReport<'a> {
@@ -246,6 +301,8 @@ pub struct GameReport<'a> {
     pub scenario: &'a str,
     /// The seeds.
     pub seeds: &'a [u64],
+    /// The machine's one-way wake-up floor, measured in this run before the games.
+    pub wake_floor: &'a [WakeFloor],
     /// Whether every case played the same game per seed.
     pub hashes_agree: bool,
     /// The disagreements, if any.
@@ -287,6 +344,7 @@ pub fn run(args: &GameArgs) -> anyhow::Result<Vec<GameResult>> {
             }
         }
     }
+    let floors = wake_floor(args)?;
     let total = cases.len() * args.seeds.len();
     let mut results = Vec::new();
     let mut done = 0;
@@ -330,6 +388,7 @@ pub fn run(args: &GameArgs) -> anyhow::Result<Vec<GameResult>> {
         machine: pegsim_bench::cli::Machine::this(),
         scenario: &args.scenario,
         seeds: &args.seeds,
+        wake_floor: &floors,
         hashes_agree: agree.is_ok(),
         hash_disagreements: agree.clone().err().unwrap_or_default(),
         results: &results,
@@ -359,7 +418,11 @@ pub fn run(args: &GameArgs) -> anyhow::Result<Vec<GameResult>> {
     if args.json {
         println!("{json}");
     } else {
-        print!("{}\n{}", summary_table(&results), hop_table(&results));
+        print!(
+            "{}\n{}",
+            summary_table(&results, &floors),
+            hop_table(&results)
+        );
         match &agree {
             Ok(n) => println!(
                 "trajectory hashes agree: every case played the same game for each of the {n} seeds"
