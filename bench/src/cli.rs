@@ -17,7 +17,7 @@
 
 use std::path::PathBuf;
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::{
     run_with, svg_latency_vs_payload, table, BenchError, Mode, Transport, TransportBenchConfig,
@@ -114,7 +114,7 @@ pub fn parse_pin(s: &str) -> Result<(usize, usize), String> {
 }
 
 /// What the machine is, for the JSON file.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Machine {
     /// CPU model, from /proc/cpuinfo.
     pub cpu: String,
@@ -154,15 +154,16 @@ impl Machine {
     }
 }
 
-/// The JSON file `transport.json`.
-#[derive(Debug, Clone, Serialize)]
-pub struct Report<'a> {
+/// The JSON file `transport.json`, written by `pegsim bench transport` and read back by the
+/// benchmark page.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct Report {
     /// The machine.
     pub machine: Machine,
     /// The matrix.
-    pub config: &'a TransportBenchConfig,
+    pub config: TransportBenchConfig,
     /// One row per case.
-    pub results: &'a [TransportResult],
+    pub results: Vec<TransportResult>,
 }
 
 /// Run the benchmark as `pegsim bench transport` does: progress on stderr, the table (or, with
@@ -187,8 +188,8 @@ pub fn run_transport(args: &TransportArgs) -> Result<Vec<TransportResult>, Bench
     })?;
     let report = Report {
         machine: Machine::this(),
-        config: &cfg,
-        results: &results,
+        config: cfg,
+        results,
     };
     let json = serde_json::to_string_pretty(&report)
         .map_err(|e| BenchError::Config(format!("JSON: {e}")))?;
@@ -198,17 +199,17 @@ pub fn run_transport(args: &TransportArgs) -> Result<Vec<TransportResult>, Bench
     let svg_path = args.out.join("transport-latency.svg");
     std::fs::write(&json_path, format!("{json}\n"))
         .map_err(|e| BenchError::io(format!("write {}", json_path.display()), e))?;
-    std::fs::write(&svg_path, svg_latency_vs_payload(&results))
+    std::fs::write(&svg_path, svg_latency_vs_payload(&report.results))
         .map_err(|e| BenchError::io(format!("write {}", svg_path.display()), e))?;
     if args.json {
         println!("{json}");
     } else {
-        print!("{}", table(&results));
+        print!("{}", table(&report.results));
     }
     if !quiet {
         eprintln!("wrote {} and {}", json_path.display(), svg_path.display());
     }
-    Ok(results)
+    Ok(report.results)
 }
 
 /// Options of `pegsim bench page`.
@@ -242,12 +243,13 @@ pub struct PageArgs {
 
 /// Write the benchmark page from the two JSON files.
 pub fn run_page(args: &PageArgs) -> Result<(), BenchError> {
-    let read = |p: &PathBuf| -> Result<serde_json::Value, BenchError> {
+    fn read<T: serde::de::DeserializeOwned>(p: &PathBuf, what: &str) -> Result<T, BenchError> {
         let text = std::fs::read_to_string(p)
             .map_err(|e| BenchError::io(format!("read {}", p.display()), e))?;
+        // A file of an older or newer pegsim names the field it lacks or does not know.
         serde_json::from_str(&text)
-            .map_err(|e| BenchError::Config(format!("{} is not JSON: {e}", p.display())))
-    };
+            .map_err(|e| BenchError::Config(format!("{} is not a {what} report: {e}", p.display())))
+    }
     let images = args
         .images
         .iter()
@@ -264,7 +266,9 @@ pub fn run_page(args: &PageArgs) -> Result<(), BenchError> {
         commands: args.commands.clone(),
         images,
     };
-    let page = crate::page::render(&read(&args.transport_json)?, &read(&args.game_json)?, &ctx);
+    let transport: Report = read(&args.transport_json, "`pegsim bench transport`")?;
+    let game: crate::game::GameFile = read(&args.game_json, "`pegsim bench game`")?;
+    let page = crate::page::render(&transport, &game, &ctx);
     std::fs::write(&args.out, page)
         .map_err(|e| BenchError::io(format!("write {}", args.out.display()), e))
 }

@@ -9,16 +9,14 @@ use std::fmt::Write as _;
 
 use hdrhistogram::Histogram;
 use pegsim_world::latency::{histogram, HopStats, LatencyReport, HOPS};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::report::{
     bytes_label, decade_label, marker, polyline, table_text, us, xml_escape, Palette,
 };
 
 /// How the processes of a game were connected.
-#[derive(
-    Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, serde::Deserialize,
-)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum GameTransport {
     /// One process per robot over iceoryx2.
@@ -72,7 +70,7 @@ impl std::str::FromStr for GameTransport {
 /// 64-byte message from one process to another that blocks waiting for it (`pegsim bench
 /// transport`'s one-way case, wait `block`). A tick is a chain of such wake-ups; the summary
 /// states it in units of this floor, so that the figure reads the same on any machine.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, serde::Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct WakeFloor {
     /// The transport woken through (iceoryx2: a sample and an event; uds: a socket write).
     pub transport: GameTransport,
@@ -92,7 +90,7 @@ pub fn tick_in_floors(r: &GameResult, floors: &[WakeFloor]) -> Option<f64> {
 }
 
 /// One game of a case.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct GameRun {
     /// Its seed.
     pub seed: u64,
@@ -114,7 +112,7 @@ pub struct GameRun {
 }
 
 /// One case: every game of one transport, wait strategy and sensor frame size, merged.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct GameResult {
     /// Transport.
     pub transport: GameTransport,
@@ -149,9 +147,11 @@ pub struct GameResult {
     /// The tick's cumulative distribution: (latency ns, fraction of ticks at or below).
     pub tick_cdf: Vec<(u64, f64)>,
     /// The `compute` hop of each agent alone, over all games (merged, without the buckets).
+    #[serde(default)]
     pub compute_by_agent: BTreeMap<String, HopStats>,
     /// Roles played by the user's own programs, as `ROLE=COMMAND` (`pegsim bench game
     /// --agent`); empty when every process is pegsim's own.
+    #[serde(default)]
     pub user_agents: Vec<String>,
 }
 
@@ -305,6 +305,50 @@ impl GameResult {
             self.wait,
             bytes_label(self.sensor_bytes as usize)
         )
+    }
+}
+
+/// The file `game.json`: written by `pegsim bench game`, read back by the benchmark page.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct GameFile {
+    /// The machine.
+    pub machine: crate::cli::Machine,
+    /// The scenario.
+    pub scenario: String,
+    /// The seeds.
+    pub seeds: Vec<u64>,
+    /// The machine's one-way wake-up floor, measured in this run before the games.
+    #[serde(default)]
+    pub wake_floor: Vec<WakeFloor>,
+    /// Whether every case played the same game per seed.
+    pub hashes_agree: bool,
+    /// The disagreements, if any.
+    pub hash_disagreements: Vec<String>,
+    /// One entry per case.
+    pub results: Vec<GameResult>,
+}
+
+impl GameFile {
+    /// The case of pegsim's own processes over `transport` with wait strategy `wait` (a
+    /// prefix: `spin-then-block` finds `spin-then-block:50`; `-` in process) and frames of
+    /// `sensor_bytes`.
+    pub fn case(
+        &self,
+        transport: GameTransport,
+        wait: &str,
+        sensor_bytes: u64,
+    ) -> Option<&GameResult> {
+        self.results.iter().find(|r| {
+            r.transport == transport
+                && r.wait.starts_with(wait)
+                && r.sensor_bytes == sensor_bytes
+                && r.user_agents.is_empty()
+        })
+    }
+
+    /// The one-way floor of `transport`, if it was measured.
+    pub fn floor(&self, transport: GameTransport) -> Option<&WakeFloor> {
+        self.wake_floor.iter().find(|f| f.transport == transport)
     }
 }
 

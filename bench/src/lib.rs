@@ -81,7 +81,7 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Duration;
 
 use hdrhistogram::Histogram;
-use serde::{Serialize, Serializer};
+use serde::{Deserialize, Serialize, Serializer};
 
 pub use payload::{HEADER_BYTES, ICEORYX2_PAYLOADS};
 pub use report::{svg_latency_vs_payload, table};
@@ -97,7 +97,7 @@ pub const TIMEOUT: Duration = Duration::from_secs(20);
 pub const DEFAULT_SPIN: Duration = Duration::from_micros(50);
 
 /// The transport between the two processes.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Transport {
     /// iceoryx2 inter-process zero-copy publish-subscribe (plus an event service for wake-ups).
@@ -200,8 +200,17 @@ impl Serialize for Wait {
     }
 }
 
+impl<'de> Deserialize<'de> for Wait {
+    /// The command-line spelling, as [`Wait`]'s `Serialize` writes it.
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Wait, D::Error> {
+        String::deserialize(d)?
+            .parse()
+            .map_err(serde::de::Error::custom)
+    }
+}
+
 /// What the peer sends back.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Mode {
     /// The ping carries the payload; the answer is a 32-byte acknowledgement.
@@ -239,7 +248,7 @@ impl std::str::FromStr for Mode {
 
 /// The benchmark matrix: every transport × wait × payload × mode is one case (one peer
 /// process, `warmup` unrecorded exchanges, then `samples` recorded ones).
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct TransportBenchConfig {
     /// Transports to measure.
     pub transports: Vec<Transport>,
@@ -328,7 +337,7 @@ impl TransportBenchConfig {
 }
 
 /// Latency distribution of one case, in nanoseconds.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct LatencyStats {
     /// Recorded values (= samples).
     pub count: u64,
@@ -365,7 +374,7 @@ impl LatencyStats {
 }
 
 /// The figures of one case (one row of the table). Serialises to JSON as is.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct TransportResult {
     /// Transport.
     pub transport: Transport,

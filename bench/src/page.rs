@@ -5,9 +5,10 @@
 
 use std::fmt::Write as _;
 
-use serde_json::Value;
-
+use crate::cli::Report;
+use crate::game::{GameFile, GameResult, GameTransport};
 use crate::report::bytes_label;
+use crate::{Mode, Transport, Wait};
 
 /// What the page says about the run besides the two JSON files.
 #[derive(Debug, Clone, Default)]
@@ -35,32 +36,33 @@ fn us(ns: f64) -> String {
     }
 }
 
-fn f(v: &Value) -> f64 {
-    v.as_f64().unwrap_or(f64::NAN)
-}
-
-/// The one-way p50 (ns) of iceoryx2/uds at `payload`, wait `block`, one-way mode.
-fn one_way(transport: &Value, t: &str, payload: u64, q: &str) -> Option<f64> {
-    transport["results"].as_array()?.iter().find_map(|r| {
-        (r["transport"] == t
-            && r["wait"] == "block"
-            && r["mode"] == "one-way"
-            && r["payload_bytes"].as_u64() == Some(payload))
-        .then(|| f(&r["one_way"][q]))
+/// The one-way p50 (ns) of transport `t` at `payload`, wait `block`, one-way mode.
+fn one_way(transport: &Report, t: Transport, payload: usize) -> Option<f64> {
+    transport.results.iter().find_map(|r| {
+        (r.transport == t
+            && r.wait == Wait::Block
+            && r.mode == Mode::OneWay
+            && r.payload_bytes == payload)
+            .then_some(r.one_way.p50_ns as f64)
     })
 }
 
-/// The game case of transport `t`, wait `w`, sensor `bytes`.
-fn case<'a>(game: &'a Value, t: &str, w: &str, bytes: u64) -> Option<&'a Value> {
-    game["results"].as_array()?.iter().find(|r| {
-        r["transport"] == t
-            && r["wait"].as_str().is_some_and(|x| x.starts_with(w))
-            && r["sensor_bytes"].as_u64() == Some(bytes)
-    })
+/// Median of hop `name` of case `c`, ns (NaN when the case has no such hop).
+fn p50(c: &GameResult, name: &str) -> f64 {
+    c.hops.get(name).map_or(f64::NAN, |h| h.p50_ns as f64)
 }
 
-fn hop(c: &Value, name: &str, q: &str) -> f64 {
-    f(&c["hops"][name][q])
+/// 99th percentile of hop `name` of case `c`, ns (NaN when the case has no such hop).
+fn p99(c: &GameResult, name: &str) -> f64 {
+    c.hops.get(name).map_or(f64::NAN, |h| h.p99_ns as f64)
+}
+
+/// How many times longer the uds tick `u` is than the iceoryx2 tick `i`: (p50, p99).
+fn uds_over_iceoryx2(u: &GameResult, i: &GameResult) -> (f64, f64) {
+    (
+        p50(u, "tick") / p50(i, "tick"),
+        p99(u, "tick") / p99(i, "tick"),
+    )
 }
 
 fn verdict(met: bool) -> &'static str {
@@ -72,9 +74,9 @@ fn verdict(met: bool) -> &'static str {
 }
 
 /// Render the page.
-pub fn render(transport: &Value, game: &Value, ctx: &PageContext) -> String {
+pub fn render(transport: &Report, game: &GameFile, ctx: &PageContext) -> String {
     let mut p = String::new();
-    let m = &game["machine"];
+    let m = &game.machine;
     let _ = writeln!(p, "# Benchmarks: transport and game latency (issue 6)\n");
     let _ = writeln!(
         p,
@@ -84,28 +86,28 @@ pub fn render(transport: &Value, game: &Value, ctx: &PageContext) -> String {
         ctx.date, ctx.commit
     );
     let _ = writeln!(p, "| machine | |\n|---|---|");
-    let _ = writeln!(p, "| CPU | {} |", m["cpu"].as_str().unwrap_or("?"));
-    let _ = writeln!(p, "| cores available | {} |", m["cpus"]);
-    let _ = writeln!(p, "| kernel | {} |", m["kernel"].as_str().unwrap_or("?"));
+    let _ = writeln!(p, "| CPU | {} |", m.cpu);
+    let _ = writeln!(p, "| cores available | {} |", m.cpus);
+    let _ = writeln!(p, "| kernel | {} |", m.kernel);
     let _ = writeln!(p, "| rustc | {} |", ctx.rustc);
     let _ = writeln!(
         p,
         "| load average (1, 5, 15 min) at the end of the transport / game benchmark | {} / {} |\n",
-        transport["machine"]["load_average"].as_str().unwrap_or("?"),
-        m["load_average"].as_str().unwrap_or("?")
+        transport.machine.load_average, m.load_average
     );
-    let load: f64 = m["load_average"]
-        .as_str()
-        .and_then(|l| l.split_whitespace().next())
+    let load: f64 = m
+        .load_average
+        .split_whitespace()
+        .next()
         .and_then(|l| l.parse().ok())
         .unwrap_or(0.0);
-    if load > m["cpus"].as_f64().unwrap_or(1.0) {
+    if load > m.cpus as f64 {
         let _ = writeln!(
             p,
             "**The machine was busy during this run** (load average {load:.1} on {} cores, from \
              other work): latencies include waiting for a core, tails most. Compare cases with \
              each other, and rerun on a quiet machine for absolute figures.\n",
-            m["cpus"]
+            m.cpus
         );
     }
     let _ = writeln!(p, "Commands:\n\n```sh");
@@ -116,9 +118,9 @@ pub fn render(transport: &Value, game: &Value, ctx: &PageContext) -> String {
 
     // ---- goals
     let _ = writeln!(p, "## Goals\n\n| goal | measured | |\n|---|---|---|");
-    let small = one_way(transport, "iceoryx2", 64, "p50_ns");
-    let big = one_way(transport, "iceoryx2", 1 << 20, "p50_ns");
-    let uds_big = one_way(transport, "uds", 1 << 20, "p50_ns");
+    let small = one_way(transport, Transport::Iceoryx2, 64);
+    let big = one_way(transport, Transport::Iceoryx2, 1 << 20);
+    let uds_big = one_way(transport, Transport::Uds, 1 << 20);
     if let (Some(s), Some(b)) = (small, big) {
         let r = b / s;
         let _ = writeln!(
@@ -139,13 +141,14 @@ pub fn render(transport: &Value, game: &Value, ctx: &PageContext) -> String {
             verdict(r >= 10.0)
         );
     }
-    let ice0 = case(game, "iceoryx2", "block", 0);
-    let uds0 = case(game, "uds", "block", 0);
-    let ice1m = case(game, "iceoryx2", "block", 1 << 20);
-    let uds1m = case(game, "uds", "block", 1 << 20);
-    let spin0 = case(game, "iceoryx2", "spin-then-block", 0);
+    let (ice, uds) = (GameTransport::Iceoryx2, GameTransport::Uds);
+    let ice0 = game.case(ice, "block", 0);
+    let uds0 = game.case(uds, "block", 0);
+    let ice1m = game.case(ice, "block", 1 << 20);
+    let uds1m = game.case(uds, "block", 1 << 20);
+    let spin0 = game.case(ice, "spin-then-block", 0);
     if let Some(c) = ice0 {
-        let t = hop(c, "tick", "p50_ns");
+        let t = p50(c, "tick");
         let _ = writeln!(
             p,
             "| game tick p50 ≤ 100 µs (iceoryx2, block, no frames) | {} ({:.2}× the goal) | {} |",
@@ -153,7 +156,7 @@ pub fn render(transport: &Value, game: &Value, ctx: &PageContext) -> String {
             t / 100_000.0,
             verdict(t <= 100_000.0)
         );
-        let rtf = f(&c["rtf_10ms"]);
+        let rtf = c.rtf_10ms;
         let _ = writeln!(
             p,
             "| real-time factor ≥ 100× at a 10 ms step | {rtf:.0}× | {} |",
@@ -161,8 +164,7 @@ pub fn render(transport: &Value, game: &Value, ctx: &PageContext) -> String {
         );
     }
     if let (Some(i), Some(u)) = (ice1m, uds1m) {
-        let r50 = hop(u, "tick", "p50_ns") / hop(i, "tick", "p50_ns");
-        let r99 = hop(u, "tick", "p99_ns") / hop(i, "tick", "p99_ns");
+        let (r50, r99) = uds_over_iceoryx2(u, i);
         let _ = writeln!(
             p,
             "| iceoryx2 game ≥ 1.5× faster per tick than uds with 1 MiB frames (p50 and p99) | uds/iceoryx2: p50 {r50:.2}×, p99 {r99:.2}× | {} |",
@@ -170,8 +172,7 @@ pub fn render(transport: &Value, game: &Value, ctx: &PageContext) -> String {
         );
     }
     if let (Some(i), Some(u)) = (ice0, uds0) {
-        let r50 = hop(u, "tick", "p50_ns") / hop(i, "tick", "p50_ns");
-        let r99 = hop(u, "tick", "p99_ns") / hop(i, "tick", "p99_ns");
+        let (r50, r99) = uds_over_iceoryx2(u, i);
         let _ = writeln!(
             p,
             "| iceoryx2 game no slower than uds without frames | uds/iceoryx2: p50 {r50:.2}×, p99 {r99:.2}× | {} |",
@@ -182,18 +183,20 @@ pub fn render(transport: &Value, game: &Value, ctx: &PageContext) -> String {
         let _ = writeln!(
             p,
             "| spin-then-block: how the tick changes, what it costs | tick p50 {} → {}, p99 {} → {}; CPU per tick {} → {} | (measured) |",
-            us(hop(b, "tick", "p50_ns")),
-            us(hop(s, "tick", "p50_ns")),
-            us(hop(b, "tick", "p99_ns")),
-            us(hop(s, "tick", "p99_ns")),
-            us(f(&b["cpu_ns_per_tick"])),
-            us(f(&s["cpu_ns_per_tick"]))
+            us(p50(b, "tick")),
+            us(p50(s, "tick")),
+            us(p99(b, "tick")),
+            us(p99(s, "tick")),
+            us(b.cpu_ns_per_tick),
+            us(s.cpu_ns_per_tick)
         );
     }
-    // Issue 10's goals: the tick against the machine's own wake-up, every frame size, CPU,
+    // Issue 10's goals: the tick against the machine's own wake-up (measured by the game
+    // benchmark itself, else the transport benchmark's 64-byte case), every frame size, CPU,
     // and lost wake-ups.
-    if let (Some(c), Some(w)) = (ice0, small) {
-        let (t50, t99) = (hop(c, "tick", "p50_ns"), hop(c, "tick", "p99_ns"));
+    let floor = game.floor(ice).map(|f| f.one_way_p50_ns as f64).or(small);
+    if let (Some(c), Some(w)) = (ice0, floor) {
+        let (t50, t99) = (p50(c, "tick"), p99(c, "tick"));
         let _ = writeln!(
             p,
             "| game tick p99 ≤ 200 µs (iceoryx2, block, no frames) | {} ({:.2}× the goal) | {} |",
@@ -212,11 +215,10 @@ pub fn render(transport: &Value, game: &Value, ctx: &PageContext) -> String {
     }
     for (bytes, label, goal) in [(0u64, "no frames", 1.0), (64 << 10, "64 KiB", 1.5)] {
         if let (Some(i), Some(u)) = (
-            case(game, "iceoryx2", "block", bytes),
-            case(game, "uds", "block", bytes),
+            game.case(ice, "block", bytes),
+            game.case(uds, "block", bytes),
         ) {
-            let r50 = hop(u, "tick", "p50_ns") / hop(i, "tick", "p50_ns");
-            let r99 = hop(u, "tick", "p99_ns") / hop(i, "tick", "p99_ns");
+            let (r50, r99) = uds_over_iceoryx2(u, i);
             let _ = writeln!(
                 p,
                 "| uds/iceoryx2 tick ≥ {goal}× at {label} (p50 and p99) | p50 {r50:.2}×, p99 {r99:.2}× | {} |",
@@ -225,8 +227,7 @@ pub fn render(transport: &Value, game: &Value, ctx: &PageContext) -> String {
         }
     }
     if let (Some(i), Some(u)) = (ice1m, uds1m) {
-        let r50 = hop(u, "tick", "p50_ns") / hop(i, "tick", "p50_ns");
-        let r99 = hop(u, "tick", "p99_ns") / hop(i, "tick", "p99_ns");
+        let (r50, r99) = uds_over_iceoryx2(u, i);
         let _ = writeln!(
             p,
             "| uds/iceoryx2 tick ≥ 3× at 1 MiB (p50 and p99) | p50 {r50:.2}×, p99 {r99:.2}× | {} |",
@@ -237,10 +238,10 @@ pub fn render(transport: &Value, game: &Value, ctx: &PageContext) -> String {
     let mut cpu_ok = true;
     for bytes in [0u64, 64 << 10, 1 << 20] {
         if let (Some(i), Some(u)) = (
-            case(game, "iceoryx2", "block", bytes),
-            case(game, "uds", "block", bytes),
+            game.case(ice, "block", bytes),
+            game.case(uds, "block", bytes),
         ) {
-            let (ci, cu) = (f(&i["cpu_ns_per_tick"]), f(&u["cpu_ns_per_tick"]));
+            let (ci, cu) = (i.cpu_ns_per_tick, u.cpu_ns_per_tick);
             cpu_ok &= ci <= cu;
             cpu_rows.push(format!("{} vs {}", us(ci), us(cu)));
         }
@@ -253,18 +254,14 @@ pub fn render(transport: &Value, game: &Value, ctx: &PageContext) -> String {
             verdict(cpu_ok)
         );
     }
-    let polled: u64 = game["results"].as_array().map_or(0, |r| {
-        r.iter()
-            .filter_map(|c| c["advanced_by_poll"].as_u64())
-            .sum()
-    });
+    let polled: u64 = game.results.iter().map(|c| c.advanced_by_poll).sum();
     let _ = writeln!(
         p,
         "| no tick advanced by the poll (every case; 1,000 runs: scripts/wakeups.sh) | {polled} ticks | {} |",
         verdict(polled == 0)
     );
-    let agree = game["hashes_agree"].as_bool().unwrap_or(false);
-    let seeds = game["seeds"].as_array().map_or(0, Vec::len);
+    let agree = game.hashes_agree;
+    let seeds = game.seeds.len();
     let _ = writeln!(
         p,
         "| the same game over every transport, wait and frame size | trajectory hashes {} over {seeds} seeds | {} |\n",
@@ -273,7 +270,7 @@ pub fn render(transport: &Value, game: &Value, ctx: &PageContext) -> String {
     );
 
     // ---- what the misses are made of
-    let per_tick = |c: &Value| -> Vec<(String, f64)> {
+    let per_tick = |c: &GameResult| -> Vec<(String, f64)> {
         let mut v: Vec<(String, f64)> = [
             "publish",
             "observation",
@@ -283,13 +280,13 @@ pub fn render(transport: &Value, game: &Value, ctx: &PageContext) -> String {
             "coordinator",
         ]
         .iter()
-        .map(|h| (h.to_string(), hop(c, h, "p50_ns")))
+        .map(|h| (h.to_string(), p50(c, h)))
         .filter(|(_, v)| !v.is_nan())
         .collect();
         v.sort_by(|a, b| b.1.total_cmp(&a.1));
         v
     };
-    if let Some(c) = ice0.filter(|c| hop(c, "tick", "p50_ns") > 100_000.0) {
+    if let Some(c) = ice0.filter(|c| p50(c, "tick") > 100_000.0) {
         let top: Vec<String> = per_tick(c)
             .iter()
             .take(3)
@@ -299,8 +296,9 @@ pub fn render(transport: &Value, game: &Value, ctx: &PageContext) -> String {
             p,
             "- **Tick goal missed** (iceoryx2, block, no frames): the largest hops (medians) are {}; the strategies' own `compute` is {} per agent and the whole in-process tick {}.",
             top.join(", "),
-            us(hop(c, "compute", "p50_ns")),
-            case(game, "inproc", "-", 0).map_or("?".into(), |i| us(hop(i, "tick", "p50_ns")))
+            us(p50(c, "compute")),
+            game.case(GameTransport::Inproc, "-", 0)
+                .map_or("?".into(), |i| us(p50(i, "tick")))
         );
     }
     for (name, i, u, factor) in [
@@ -308,25 +306,25 @@ pub fn render(transport: &Value, game: &Value, ctx: &PageContext) -> String {
         ("with 1 MiB frames", ice1m, uds1m, 1.5),
     ] {
         let (Some(i), Some(u)) = (i, u) else { continue };
-        let missed = hop(u, "tick", "p50_ns") / hop(i, "tick", "p50_ns") < factor
-            || hop(u, "tick", "p99_ns") / hop(i, "tick", "p99_ns") < factor;
+        let (r50, r99) = uds_over_iceoryx2(u, i);
+        let missed = r50 < factor || r99 < factor;
         if !missed {
             continue;
         }
         let worse: Vec<String> = per_tick(i)
             .iter()
             .filter_map(|(h, v)| {
-                let w = hop(u, h, "p50_ns");
+                let w = p50(u, h);
                 (*v > w).then(|| format!("`{h}` {} vs {}", us(*v), us(w)))
             })
             .collect();
         let _ = writeln!(
             p,
             "- **iceoryx2 against uds {name} missed**: tick p50 {} vs {}, p99 {} vs {}; hops where iceoryx2 is slower (median, iceoryx2 vs uds): {}.",
-            us(hop(i, "tick", "p50_ns")),
-            us(hop(u, "tick", "p50_ns")),
-            us(hop(i, "tick", "p99_ns")),
-            us(hop(u, "tick", "p99_ns")),
+            us(p50(i, "tick")),
+            us(p50(u, "tick")),
+            us(p99(i, "tick")),
+            us(p99(u, "tick")),
             if worse.is_empty() { "none (the difference is in the tails)".to_string() } else { worse.join(", ") }
         );
     }
@@ -340,24 +338,19 @@ pub fn render(transport: &Value, game: &Value, ctx: &PageContext) -> String {
          `sensor_read`, `compute` and `command` are per agent; the world waits for the slowest \
          agent and for the coordinator, so the hops do not add up to the tick.\n"
     );
-    let cols: Vec<(String, &Value)> = game["results"]
-        .as_array()
-        .map(|v| {
-            v.iter()
-                .filter(|r| r["wait"] == "block" || r["wait"] == "-")
-                .map(|r| {
-                    (
-                        format!(
-                            "{} {}",
-                            r["transport"].as_str().unwrap_or("?"),
-                            bytes_label(r["sensor_bytes"].as_u64().unwrap_or(0) as usize)
-                        ),
-                        r,
-                    )
-                })
-                .collect()
+    let cols: Vec<(String, &GameResult)> = game
+        .results
+        .iter()
+        .filter(|r| r.wait == "block" || r.wait == "-")
+        .map(|r| {
+            let name = format!(
+                "{} {}",
+                r.case_transport(),
+                bytes_label(r.sensor_bytes as usize)
+            );
+            (name, r)
         })
-        .unwrap_or_default();
+        .collect();
     let _ = write!(p, "| hop |");
     for (name, _) in &cols {
         let _ = write!(p, " {name} |");
@@ -370,7 +363,7 @@ pub fn render(transport: &Value, game: &Value, ctx: &PageContext) -> String {
     for h in pegsim_world::latency::HOPS {
         let _ = write!(p, "| {h} |");
         for (_, c) in &cols {
-            let v = hop(c, h, "p50_ns");
+            let v = p50(c, h);
             let cell = if v.is_nan() {
                 "–".to_string()
             } else {
@@ -382,11 +375,11 @@ pub fn render(transport: &Value, game: &Value, ctx: &PageContext) -> String {
     }
     let _ = write!(p, "| CPU per tick, all processes |");
     for (_, c) in &cols {
-        let _ = write!(p, " {:.1} |", f(&c["cpu_ns_per_tick"]) / 1000.0);
+        let _ = write!(p, " {:.1} |", c.cpu_ns_per_tick / 1000.0);
     }
     let _ = write!(p, "\n| real-time factor at 10 ms |");
     for (_, c) in &cols {
-        let _ = write!(p, " {:.0}× |", f(&c["rtf_10ms"]));
+        let _ = write!(p, " {:.0}× |", c.rtf_10ms);
     }
     p.push_str("\n\n");
     for (title, path) in &ctx.images {
@@ -399,27 +392,91 @@ pub fn render(transport: &Value, game: &Value, ctx: &PageContext) -> String {
 mod tests {
     use super::*;
 
+    use crate::cli::Machine;
+    use crate::{LatencyStats, TransportBenchConfig, TransportResult};
+    use pegsim_world::latency::HopStats;
+
+    fn machine() -> Machine {
+        Machine {
+            cpu: "X".into(),
+            cpus: 2,
+            kernel: "k".into(),
+            load_average: "1 1 1".into(),
+        }
+    }
+
+    /// A transport row: block, one-way, with one-way p50 `p50_ns`.
+    fn one_way_row(transport: Transport, payload_bytes: usize, p50_ns: u64) -> TransportResult {
+        let stats = LatencyStats {
+            count: 1,
+            min_ns: p50_ns,
+            p50_ns,
+            p90_ns: p50_ns,
+            p99_ns: p50_ns,
+            p999_ns: p50_ns,
+            max_ns: p50_ns,
+            mean_ns: p50_ns as f64,
+        };
+        TransportResult {
+            transport,
+            wait: Wait::Block,
+            mode: Mode::OneWay,
+            payload_bytes,
+            samples: 1,
+            warmup: 0,
+            pin: None,
+            one_way: stats,
+            one_way_read: stats,
+            round_trip: stats,
+            elapsed_s: 1.0,
+            messages_per_s: 1.0,
+            cpu_runner_ns: 0,
+            cpu_peer_ns: 0,
+            cpu_ns_per_msg: 0.0,
+        }
+    }
+
+    /// A game case whose tick has median `p50_ns` and p99 twice that.
+    fn case(transport: GameTransport, sensor_bytes: u64, p50_ns: u64) -> GameResult {
+        let mut c = GameResult::merge(transport, "block".into(), sensor_bytes, Vec::new());
+        let tick = HopStats {
+            count: 1,
+            p50_ns,
+            p99_ns: 2 * p50_ns,
+            ..HopStats::default()
+        };
+        c.hops.insert("tick".into(), tick);
+        c.rtf_10ms = 50.0;
+        c.cpu_ns_per_tick = 1000.0;
+        c
+    }
+
     #[test]
     fn goals_are_judged_from_the_figures() {
-        let transport = serde_json::json!({
-            "machine": {"load_average": "1 1 1"},
-            "results": [
-                {"transport": "iceoryx2", "wait": "block", "mode": "one-way", "payload_bytes": 64, "one_way": {"p50_ns": 8000}},
-                {"transport": "iceoryx2", "wait": "block", "mode": "one-way", "payload_bytes": 1048576, "one_way": {"p50_ns": 12000}},
-                {"transport": "uds", "wait": "block", "mode": "one-way", "payload_bytes": 1048576, "one_way": {"p50_ns": 60000}}
-            ]
-        });
-        let c = |t: &str, b: u64, p50: u64| {
-            serde_json::json!({"transport": t, "wait": "block", "sensor_bytes": b,
-                "rtf_10ms": 50.0, "cpu_ns_per_tick": 1000.0,
-                "hops": {"tick": {"p50_ns": p50, "p99_ns": 2 * p50}}})
+        let transport = Report {
+            machine: machine(),
+            config: TransportBenchConfig::default(),
+            results: vec![
+                one_way_row(Transport::Iceoryx2, 64, 8000),
+                one_way_row(Transport::Iceoryx2, 1 << 20, 12000),
+                one_way_row(Transport::Uds, 1 << 20, 60000),
+            ],
         };
-        let game = serde_json::json!({
-            "machine": {"cpu": "X", "cpus": 2, "kernel": "k", "load_average": "1 1 1"},
-            "seeds": [1, 2], "hashes_agree": true,
-            "results": [c("iceoryx2", 0, 150_000), c("uds", 0, 140_000),
-                        c("iceoryx2", 1 << 20, 300_000), c("uds", 1 << 20, 600_000)]
-        });
+        let (ice, uds) = (GameTransport::Iceoryx2, GameTransport::Uds);
+        let mut game = GameFile {
+            machine: machine(),
+            scenario: "paper".into(),
+            seeds: vec![1, 2],
+            wake_floor: Vec::new(),
+            hashes_agree: true,
+            hash_disagreements: Vec::new(),
+            results: vec![
+                case(ice, 0, 150_000),
+                case(uds, 0, 140_000),
+                case(ice, 1 << 20, 300_000),
+                case(uds, 1 << 20, 600_000),
+            ],
+        };
         let page = render(&transport, &game, &PageContext::default());
         // 12/8 = 1.5× flat: met; 60/12 = 5×: missed; 150 µs > 100 µs: missed.
         assert!(page.contains("(1.50×) | **met**"), "{page}");
@@ -446,5 +503,57 @@ mod tests {
         );
         assert!(page.contains("(0, 64 KiB, 1 MiB) | **met**"), "{page}");
         assert!(page.contains("| 0 ticks | **met**"), "{page}");
+
+        // The game's own floor, when it measured one, is the one the tick is judged against;
+        // and a case played with the user's programs is never taken for pegsim's own.
+        game.wake_floor.push(crate::game::WakeFloor {
+            transport: ice,
+            one_way_p50_ns: 75_000,
+            one_way_p99_ns: 90_000,
+            samples: 10,
+        });
+        game.results.insert(
+            0,
+            case(ice, 0, 1_000).with_user_agents(vec!["evader=python3 e.py".into()]),
+        );
+        let page = render(&transport, &game, &PageContext::default());
+        assert!(
+            page.contains("= 2.0 wake-ups of 75.0 µs | **met**"),
+            "{page}"
+        );
+        assert!(
+            page.contains("| 150.0 µs (1.50× the goal) | **missed**"),
+            "{page}"
+        );
+    }
+
+    /// The page reads back exactly what the benchmarks write: a renamed field fails here, not
+    /// silently on the page.
+    #[test]
+    fn the_reports_read_back_what_the_benchmarks_write() {
+        let game = GameFile {
+            machine: machine(),
+            scenario: "paper".into(),
+            seeds: vec![3],
+            wake_floor: Vec::new(),
+            hashes_agree: false,
+            hash_disagreements: vec!["seed 3".into()],
+            results: vec![case(GameTransport::Uds, 64, 5)],
+        };
+        let back: GameFile =
+            serde_json::from_str(&serde_json::to_string(&game).expect("JSON")).expect("reads");
+        assert_eq!(back.results[0].hops["tick"].p50_ns, 5);
+        assert_eq!(back.hash_disagreements, ["seed 3"]);
+        let report = Report {
+            machine: machine(),
+            config: TransportBenchConfig::default(),
+            results: vec![one_way_row(Transport::Tcp, 64, 7)],
+        };
+        let back: Report =
+            serde_json::from_str(&serde_json::to_string(&report).expect("JSON")).expect("reads");
+        assert_eq!(back.results[0].one_way.p50_ns, 7);
+        assert_eq!(back.config.waits, TransportBenchConfig::default().waits);
+        let err = serde_json::from_str::<GameFile>(r#"{"machine": {}}"#).expect_err("not a report");
+        assert!(err.to_string().contains("missing field"), "{err}");
     }
 }

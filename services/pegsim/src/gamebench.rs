@@ -16,8 +16,8 @@ use pegsim_geometry::LoadScenario;
 use std::path::PathBuf;
 
 use pegsim_bench::game::{
-    hashes_agree, hop_table, summary_table, svg_tick_cdf, svg_tick_vs_sensor, GameResult, GameRun,
-    GameTransport, WakeFloor,
+    hashes_agree, hop_table, summary_table, svg_tick_cdf, svg_tick_vs_sensor, GameFile, GameResult,
+    GameRun, GameTransport, WakeFloor,
 };
 use pegsim_coordinator::stamp_state;
 use pegsim_interfaces::scenario::Scenario;
@@ -28,7 +28,6 @@ use pegsim_transport::{sensor, WaitStrategy};
 use pegsim_world::latency::{HopRecorder, LatencyReport};
 use pegsim_world::service::{self, WorldLink};
 use pegsim_world::{GameSummary, World};
-use serde::Serialize;
 
 use crate::config::UserAgent;
 use crate::inproc::InMemoryTransport;
@@ -292,25 +291,6 @@ fn wake_floor(args: &GameArgs) -> anyhow::Result<Vec<WakeFloor>> {
     Ok(floors)
 }
 
-/// The file `game.json`.
-#[derive(Debug, Serialize)]
-pub struct GameReport<'a> {
-    /// The machine.
-    pub machine: pegsim_bench::cli::Machine,
-    /// The scenario.
-    pub scenario: &'a str,
-    /// The seeds.
-    pub seeds: &'a [u64],
-    /// The machine's one-way wake-up floor, measured in this run before the games.
-    pub wake_floor: &'a [WakeFloor],
-    /// Whether every case played the same game per seed.
-    pub hashes_agree: bool,
-    /// The disagreements, if any.
-    pub hash_disagreements: Vec<String>,
-    /// One entry per case.
-    pub results: &'a [GameResult],
-}
-
 /// Run `pegsim bench game`.
 pub fn run(args: &GameArgs) -> anyhow::Result<Vec<GameResult>> {
     let scenario = Scenario::resolve(&args.scenario).map_err(|e| anyhow::anyhow!("{e}"))?;
@@ -384,18 +364,23 @@ pub fn run(args: &GameArgs) -> anyhow::Result<Vec<GameResult>> {
         );
     }
     let agree = hashes_agree(&results);
-    let report = GameReport {
+    let report = GameFile {
         machine: pegsim_bench::cli::Machine::this(),
-        scenario: &args.scenario,
-        seeds: &args.seeds,
-        wake_floor: &floors,
+        scenario: args.scenario.clone(),
+        seeds: args.seeds.clone(),
+        wake_floor: floors,
         hashes_agree: agree.is_ok(),
         hash_disagreements: agree.clone().err().unwrap_or_default(),
-        results: &results,
+        results,
     };
     let json = serde_json::to_string_pretty(&report)?;
     std::fs::create_dir_all(&args.out)?;
     std::fs::write(args.out.join("game.json"), format!("{json}\n"))?;
+    let GameFile {
+        results,
+        wake_floor: floors,
+        ..
+    } = report;
     std::fs::write(args.out.join("game-tick.svg"), svg_tick_vs_sensor(&results))?;
     let mut sizes: Vec<u64> = results.iter().map(|r| r.sensor_bytes).collect();
     sizes.sort_unstable();
