@@ -68,6 +68,7 @@
 
 pub mod cli;
 pub mod game;
+mod game_report;
 mod ice;
 pub mod page;
 pub mod payload;
