@@ -11,7 +11,9 @@ use hdrhistogram::Histogram;
 use pegsim_world::latency::{histogram, HopStats, LatencyReport, HOPS};
 use serde::{Deserialize, Serialize};
 
-pub use crate::game_report::{hop_table, summary_table, svg_tick_cdf, svg_tick_vs_sensor};
+pub use crate::game_report::{
+    frame_cost_table, hop_table, summary_table, svg_tick_cdf, svg_tick_vs_sensor,
+};
 use crate::report::{bytes_label, Palette};
 
 /// How the processes of a game were connected.
@@ -79,6 +81,31 @@ pub struct WakeFloor {
     pub one_way_p99_ns: u64,
     /// Exchanges measured.
     pub samples: usize,
+}
+
+/// The machine's memory bandwidth for the two things a sensor frame costs, measured in the same
+/// run with the frames' own code (`pegsim_transport::sensor::fill` and `checksum`) over a
+/// buffer far larger than the caches: what a frame of N bytes costs at the least.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct MemoryBandwidth {
+    /// Size of the buffer measured, bytes.
+    pub buffer_bytes: u64,
+    /// Writing a frame (the world's side), GB/s (10⁹ bytes), best of the repeats.
+    pub write_gb_s: f64,
+    /// Reading a frame whole (the agent's checksum), GB/s, best of the repeats.
+    pub read_gb_s: f64,
+}
+
+impl MemoryBandwidth {
+    /// The least time, ns, to write `bytes` bytes at this bandwidth.
+    pub fn write_ns(&self, bytes: u64) -> f64 {
+        bytes as f64 / self.write_gb_s
+    }
+
+    /// The least time, ns, to read `bytes` bytes at this bandwidth.
+    pub fn read_ns(&self, bytes: u64) -> f64 {
+        bytes as f64 / self.read_gb_s
+    }
 }
 
 /// The tick p50 of `r` in units of its transport's one-way floor (`None` in process, or
@@ -319,6 +346,10 @@ pub struct GameFile {
     /// The machine's one-way wake-up floor, measured in this run before the games.
     #[serde(default)]
     pub wake_floor: Vec<WakeFloor>,
+    /// The machine's memory bandwidth for writing and reading frames, measured in this run
+    /// (none when no case had frames).
+    #[serde(default)]
+    pub memory: Option<MemoryBandwidth>,
     /// Whether every case played the same game per seed.
     pub hashes_agree: bool,
     /// The disagreements, if any.
@@ -412,6 +443,29 @@ mod tests {
             rusage_csw_per_tick: Some(ticks as f64),
             rusage_minflt_per_tick: None,
         }
+    }
+
+    #[test]
+    fn frames_are_costed_at_the_measured_bandwidth() {
+        let mut r = GameResult::merge(GameTransport::Iceoryx2, "block".into(), 1 << 20, vec![]);
+        r.hops.insert(
+            "sensor_read".into(),
+            HopStats {
+                count: 1,
+                p50_ns: 200_000,
+                ..HopStats::default()
+            },
+        );
+        let m = MemoryBandwidth {
+            buffer_bytes: 256 << 20,
+            write_gb_s: 10.0,
+            read_gb_s: 10.0,
+        };
+        // 1 MiB at 10 GB/s = 104.9 µs; read in 200 µs = 1.9× that.
+        assert!((m.read_ns(1 << 20) - 104_857.6).abs() < 1e-6);
+        let table = frame_cost_table(&[r.clone()], Some(&m));
+        assert!(table.contains("104.9") && table.contains("1.9×"), "{table}");
+        assert!(frame_cost_table(&[r], None).is_empty());
     }
 
     #[test]

@@ -5,7 +5,7 @@
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
 
-use crate::game::{tick_in_floors, GameResult, GameTransport, WakeFloor};
+use crate::game::{tick_in_floors, GameResult, GameTransport, MemoryBandwidth, WakeFloor};
 use crate::report::{bytes_label, decade_label, marker, polyline, table_text, us, xml_escape};
 use pegsim_world::latency::HOPS;
 
@@ -124,6 +124,50 @@ pub fn hop_table(results: &[GameResult]) -> String {
 /// A per-tick count for the tables (`-` where there is none).
 fn per_tick(v: Option<f64>) -> String {
     v.map_or("-".into(), |v| format!("{v:.2}"))
+}
+
+/// What the frames cost against the machine's memory bandwidth: per frame size, the least time
+/// to write and to read it at the bandwidth measured in the run, beside each case's measured
+/// `sensor_read` median (the agent reading its frame whole). Empty without frames.
+pub fn frame_cost_table(results: &[GameResult], memory: Option<&MemoryBandwidth>) -> String {
+    let Some(m) = memory else {
+        return String::new();
+    };
+    let header = [
+        "case",
+        "sensor",
+        "write at bandwidth",
+        "read at bandwidth",
+        "sensor_read p50",
+        "read / bandwidth",
+    ];
+    let rows: Vec<Vec<String>> = results
+        .iter()
+        .filter(|r| r.sensor_bytes > 0)
+        .map(|r| {
+            let read = r.hop("sensor_read").p50_ns as f64;
+            let floor = m.read_ns(r.sensor_bytes);
+            vec![
+                format!("{} {}", r.case_transport(), r.wait),
+                bytes_label(r.sensor_bytes as usize),
+                us(m.write_ns(r.sensor_bytes) as u64),
+                us(floor as u64),
+                us(read as u64),
+                format!("{:.1}×", read / floor),
+            ]
+        })
+        .collect();
+    let mut out = table_text(&header, &rows, 2);
+    let _ = writeln!(
+        out,
+        "µs; memory bandwidth of this run with the frames' own code over {}: write {:.1} GB/s, \
+         read {:.1} GB/s (main memory; a frame that still sits in a shared cache when the agent \
+         reads it can beat it, ratio below 1×)",
+        bytes_label(m.buffer_bytes as usize),
+        m.write_gb_s,
+        m.read_gb_s
+    );
+    out
 }
 
 /// Plot geometry shared by the two plots.

@@ -382,6 +382,14 @@ pub fn render(transport: &Report, game: &GameFile, ctx: &PageContext) -> String 
         let _ = write!(p, " {:.0}× |", c.rtf_10ms);
     }
     p.push_str("\n\n");
+    let frames = crate::game::frame_cost_table(&game.results, game.memory.as_ref());
+    if !frames.is_empty() {
+        let _ = writeln!(
+            p,
+            "What a sensor frame costs against the machine's memory bandwidth (measured in the \
+             game run with the frames' own write and checksum code):\n\n```text\n{frames}```\n"
+        );
+    }
     for (title, path) in &ctx.images {
         let _ = writeln!(p, "![{title}]({path})\n");
     }
@@ -468,6 +476,7 @@ mod tests {
             scenario: "paper".into(),
             seeds: vec![1, 2],
             wake_floor: Vec::new(),
+            memory: None,
             hashes_agree: true,
             hash_disagreements: Vec::new(),
             results: vec![
@@ -536,6 +545,7 @@ mod tests {
             scenario: "paper".into(),
             seeds: vec![3],
             wake_floor: Vec::new(),
+            memory: None,
             hashes_agree: false,
             hash_disagreements: vec!["seed 3".into()],
             results: vec![case(GameTransport::Uds, 64, 5)],

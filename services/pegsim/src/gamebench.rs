@@ -16,8 +16,8 @@ use pegsim_geometry::LoadScenario;
 use std::path::PathBuf;
 
 use pegsim_bench::game::{
-    hashes_agree, hop_table, summary_table, svg_tick_cdf, svg_tick_vs_sensor, GameFile, GameResult,
-    GameRun, GameTransport, WakeFloor,
+    frame_cost_table, hashes_agree, hop_table, summary_table, svg_tick_cdf, svg_tick_vs_sensor,
+    GameFile, GameResult, GameRun, GameTransport, MemoryBandwidth, WakeFloor,
 };
 use pegsim_coordinator::stamp_state;
 use pegsim_interfaces::scenario::Scenario;
@@ -240,6 +240,44 @@ fn process_game(
     })
 }
 
+/// The memory bandwidth of writing and reading a frame, with the frames' own code, over a
+/// 256 MiB buffer (far beyond any cache), best of five: the least a frame of N bytes costs.
+fn memory_bandwidth(quiet: bool) -> MemoryBandwidth {
+    const BYTES: usize = 256 << 20;
+    let mut buf = vec![0u8; BYTES];
+    // Touch every page first, so that the figure is bandwidth, not page faults.
+    sensor::fill(&mut buf, 1);
+    let best = |f: &mut dyn FnMut()| {
+        (0..5)
+            .map(|_| {
+                let start = std::time::Instant::now();
+                f();
+                start.elapsed().as_secs_f64()
+            })
+            .fold(f64::INFINITY, f64::min)
+    };
+    let mut base = 0;
+    let write_s = best(&mut || {
+        base += 1;
+        sensor::fill(std::hint::black_box(&mut buf), base);
+    });
+    let read_s = best(&mut || {
+        std::hint::black_box(sensor::checksum(std::hint::black_box(&buf)));
+    });
+    let m = MemoryBandwidth {
+        buffer_bytes: BYTES as u64,
+        write_gb_s: BYTES as f64 / write_s / 1e9,
+        read_gb_s: BYTES as f64 / read_s / 1e9,
+    };
+    if !quiet {
+        eprintln!(
+            "memory bandwidth (frame code, 256 MiB): write {:.1} GB/s, read {:.1} GB/s",
+            m.write_gb_s, m.read_gb_s
+        );
+    }
+    m
+}
+
 /// The one-way wake-up floor of each process transport the benchmark plays, measured now (so
 /// that the tick can be stated in units of it, on the same machine in the same state).
 fn wake_floor(args: &GameArgs) -> anyhow::Result<Vec<WakeFloor>> {
@@ -325,6 +363,7 @@ pub fn run(args: &GameArgs) -> anyhow::Result<Vec<GameResult>> {
         }
     }
     let floors = wake_floor(args)?;
+    let memory = (args.sensor_bytes.iter().any(|&b| b > 0)).then(|| memory_bandwidth(args.quiet));
     let total = cases.len() * args.seeds.len();
     let mut results = Vec::new();
     let mut done = 0;
@@ -369,6 +408,7 @@ pub fn run(args: &GameArgs) -> anyhow::Result<Vec<GameResult>> {
         scenario: args.scenario.clone(),
         seeds: args.seeds.clone(),
         wake_floor: floors,
+        memory,
         hashes_agree: agree.is_ok(),
         hash_disagreements: agree.clone().err().unwrap_or_default(),
         results,
@@ -379,6 +419,7 @@ pub fn run(args: &GameArgs) -> anyhow::Result<Vec<GameResult>> {
     let GameFile {
         results,
         wake_floor: floors,
+        memory,
         ..
     } = report;
     std::fs::write(args.out.join("game-tick.svg"), svg_tick_vs_sensor(&results))?;
@@ -404,9 +445,10 @@ pub fn run(args: &GameArgs) -> anyhow::Result<Vec<GameResult>> {
         println!("{json}");
     } else {
         print!(
-            "{}\n{}",
+            "{}\n{}\n{}",
             summary_table(&results, &floors),
-            hop_table(&results)
+            hop_table(&results),
+            frame_cost_table(&results, memory.as_ref())
         );
         match &agree {
             Ok(n) => println!(
