@@ -63,6 +63,87 @@ fn the_python_mirrors_have_the_rust_sizes_and_protocol_version() {
     }
 }
 
+/// Every field of every Python mirror sits at the offset, with the size, that docs/layouts.md
+/// gives (and interfaces/tests/layouts.rs proves the page is the compiler's), so a mirror with
+/// two fields swapped, or a field of the wrong width that another one makes up for, fails here
+/// even when the total size still matches.
+#[test]
+fn the_python_mirrors_put_every_field_where_the_documented_layout_does() {
+    let script = "import json, ctypes, pegsim_agent.messages as m\n\
+        out = {}\n\
+        for name in dir(m):\n\
+        \x20   cls = getattr(m, name)\n\
+        \x20   if isinstance(cls, type) and issubclass(cls, ctypes.Structure) and hasattr(cls, '_fields_'):\n\
+        \x20       out[name] = [[f[0], getattr(cls, f[0]).offset, getattr(cls, f[0]).size] for f in cls._fields_] + [['**total**', 0, ctypes.sizeof(cls)]]\n\
+        print(json.dumps(out))";
+    let out = Command::new(python())
+        .args(["-c", script])
+        .output()
+        .expect("python");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let python: std::collections::BTreeMap<String, Vec<(String, usize, usize)>> =
+        serde_json::from_slice(&out.stdout).expect("one JSON object");
+    let docs = std::fs::read_to_string(repo().join("docs/layouts.md")).expect("docs/layouts.md");
+    let documented = documented_layouts(&docs);
+    assert!(
+        documented.len() >= 10,
+        "docs/layouts.md should document every message: found {:?}",
+        documented.keys().collect::<Vec<_>>()
+    );
+    for (name, fields) in &documented {
+        let mirror = python
+            .get(name)
+            .unwrap_or_else(|| panic!("pegsim_agent.messages has no mirror of {name}"));
+        let mirror: Vec<_> = mirror
+            .iter()
+            // `from` is a Python keyword: the mirror calls it `from_` (PEP 8's convention).
+            .map(|(f, offset, size)| (f.trim_end_matches('_').to_string(), *offset, *size))
+            .collect();
+        assert_eq!(
+            &mirror, fields,
+            "{name}: the Python mirror against docs/layouts.md"
+        );
+    }
+}
+
+/// `message → [(field, offset, size)]` from the `<!-- layout NAME -->` tables of docs/layouts.md,
+/// padding rows left out and the total kept as `("**total**", 0, size)`.
+fn documented_layouts(
+    docs: &str,
+) -> std::collections::BTreeMap<String, Vec<(String, usize, usize)>> {
+    let mut layouts = std::collections::BTreeMap::new();
+    for section in docs.split("<!-- layout ").skip(1) {
+        let (name, rest) = section.split_once(" -->").expect("a named layout section");
+        let body = rest.split("<!-- /layout -->").next().unwrap_or_default();
+        let rows = body
+            .lines()
+            .filter_map(|line| {
+                let cells: Vec<&str> = line.split('|').map(str::trim).collect();
+                let [_, field, _, offset, size, _] = cells[..] else {
+                    return None;
+                };
+                let field = field.trim_matches('`');
+                if field == "(padding)" {
+                    return None;
+                }
+                let size = size.parse().ok()?;
+                let offset = if field == "**total**" {
+                    0
+                } else {
+                    offset.parse().ok()?
+                };
+                Some((field.to_string(), offset, size))
+            })
+            .collect();
+        layouts.insert(name.to_string(), rows);
+    }
+    layouts
+}
+
 #[test]
 fn a_python_evader_plays_a_whole_game_and_the_same_seed_gives_the_same_game() {
     let agent = evader_command("examples/python/evader.py");
@@ -178,4 +259,61 @@ fn a_python_pursuer_plays_beside_pegsims_own() {
             .any(|p| p["role"] == "pursuer2" && p["command"].as_str().is_some()),
         "{procs:?}"
     );
+}
+
+/// `pegsim bench game --agent evader=…` plays each iceoryx2 case twice, side by side: with
+/// pegsim's own evader and with the Python one; the Python rows carry the user's command and the
+/// evader's own compute hop, and each set of players agrees with itself across its cases.
+#[test]
+fn bench_game_puts_a_python_evader_in_the_loop_beside_pegsims_own() {
+    let out_dir = std::env::temp_dir().join(unique_run_id("bench-python"));
+    let agent = evader_command("examples/python/evader.py");
+    let out = Command::new(pegsim_e2e::bin("pegsim"))
+        .args(["bench", "game", "--seeds", "1", "--transport", "iceoryx2"])
+        .args([
+            "--sensor-bytes",
+            "0",
+            "--wait",
+            "block",
+            "--json",
+            "--quiet",
+        ])
+        .args(["--agent", &agent, "--out"])
+        .arg(&out_dir)
+        .output()
+        .expect("pegsim bench game");
+    let _ = std::fs::remove_dir_all(&out_dir);
+    assert!(
+        out.status.success(),
+        "pegsim bench game --agent failed:\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let report: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON report");
+    let results = report["results"].as_array().expect("results");
+    assert_eq!(
+        results.len(),
+        2,
+        "pegsim's own and the Python case: {report}"
+    );
+    let (own, python): (Vec<_>, Vec<_>) = results
+        .iter()
+        .partition(|r| r["user_agents"].as_array().is_some_and(|a| a.is_empty()));
+    assert_eq!((own.len(), python.len()), (1, 1), "{report}");
+    assert_eq!(python[0]["user_agents"][0], agent.as_str());
+    for case in [own[0], python[0]] {
+        let evader = &case["compute_by_agent"]["evader"];
+        let ticks = case["games"][0]["ticks"].as_u64().expect("ticks");
+        assert!(ticks > 0, "{case}");
+        assert!(
+            evader["count"].as_u64() >= Some(ticks),
+            "the evader's compute is measured every tick: {evader}"
+        );
+    }
+    // Both players must differ: the Python evader is not pegsim's (otherwise this would not
+    // show that the user's program was the one in the loop).
+    assert_ne!(
+        own[0]["games"][0]["trajectory_hash"], python[0]["games"][0]["trajectory_hash"],
+        "the Python evader played pegsim's own game"
+    );
+    assert_eq!(report["hashes_agree"], true, "{report}");
 }

@@ -16,8 +16,8 @@ use pegsim_geometry::LoadScenario;
 use std::path::PathBuf;
 
 use pegsim_bench::game::{
-    hashes_agree, hop_table, summary_table, svg_tick_cdf, svg_tick_vs_sensor, GameResult, GameRun,
-    GameTransport,
+    frame_cost_table, hashes_agree, hop_table, summary_table, svg_tick_cdf, svg_tick_vs_sensor,
+    GameFile, GameResult, GameRun, GameTransport, MemoryBandwidth, WakeFloor,
 };
 use pegsim_coordinator::stamp_state;
 use pegsim_interfaces::scenario::Scenario;
@@ -28,8 +28,8 @@ use pegsim_transport::{sensor, WaitStrategy};
 use pegsim_world::latency::{HopRecorder, LatencyReport};
 use pegsim_world::service::{self, WorldLink};
 use pegsim_world::{GameSummary, World};
-use serde::Serialize;
 
+use crate::config::UserAgent;
 use crate::inproc::InMemoryTransport;
 use crate::launcher::{self, RunConfig};
 
@@ -60,6 +60,15 @@ pub struct GameArgs {
     /// Print no progress on stderr.
     #[arg(long)]
     pub quiet: bool,
+    /// Exchanges of the same-run floor measurement (a 64-byte one-way wake-up between two
+    /// processes, iceoryx2 and uds, wait block) that the tick is stated against; 0 skips it.
+    #[arg(long, default_value_t = 5000)]
+    pub floor_samples: usize,
+    /// Put your own program in the loop: ROLE=COMMAND as for `pegsim run --agent` (repeatable).
+    /// Every iceoryx2 case is then played twice, side by side: with pegsim's own processes and
+    /// with yours, so the table shows what your robot costs per tick.
+    #[arg(long = "agent", value_name = "ROLE=COMMAND")]
+    pub agents: Vec<String>,
 }
 
 /// The in-memory transport of `pegsim sim`, with the stamps and sensor frames of the process
@@ -179,20 +188,35 @@ fn children_usage() -> [u64; 3] {
     })
 }
 
-/// Play one game with one process per robot.
-pub fn process_game(
+/// One case of the benchmark: how the processes of its games are connected and who plays.
+#[derive(Debug, Clone)]
+struct Case {
+    transport: GameTransport,
+    /// The processes' wait strategy (none in process).
+    wait: Option<WaitStrategy>,
+    sensor_bytes: u64,
+    /// Roles played by the user's programs (empty: pegsim's own processes only).
+    user_agents: Vec<UserAgent>,
+}
+
+/// Play one game with one process per robot, the user's programs in their roles.
+fn process_game(
     scenario: &str,
     seed: u64,
-    transport: GameTransport,
+    case: &Case,
     wait: WaitStrategy,
-    sensor_bytes: u64,
     index: usize,
 ) -> anyhow::Result<GameRun> {
     let cfg = RunConfig {
         wait,
         limit: std::time::Duration::from_secs(600),
-        transport: transport.to_string().parse().map_err(anyhow::Error::msg)?,
-        sensor_bytes,
+        transport: case
+            .transport
+            .to_string()
+            .parse()
+            .map_err(anyhow::Error::msg)?,
+        sensor_bytes: case.sensor_bytes,
+        user_agents: case.user_agents.clone(),
         ..RunConfig::new(
             format!("{}-g{index}", launcher::fresh_run_id()),
             scenario,
@@ -216,21 +240,93 @@ pub fn process_game(
     })
 }
 
-/// The file `game.json`.
-#[derive(Debug, Serialize)]
-pub struct GameReport<'a> {
-    /// The machine.
-    pub machine: pegsim_bench::cli::Machine,
-    /// The scenario.
-    pub scenario: &'a str,
-    /// The seeds.
-    pub seeds: &'a [u64],
-    /// Whether every case played the same game per seed.
-    pub hashes_agree: bool,
-    /// The disagreements, if any.
-    pub hash_disagreements: Vec<String>,
-    /// One entry per case.
-    pub results: &'a [GameResult],
+/// The memory bandwidth of writing and reading a frame, with the frames' own code, over a
+/// 256 MiB buffer (far beyond any cache), best of five: the least a frame of N bytes costs.
+fn memory_bandwidth(quiet: bool) -> MemoryBandwidth {
+    const BYTES: usize = 256 << 20;
+    let mut buf = vec![0u8; BYTES];
+    // Touch every page first, so that the figure is bandwidth, not page faults.
+    sensor::fill(&mut buf, 1);
+    let best = |f: &mut dyn FnMut()| {
+        (0..5)
+            .map(|_| {
+                let start = std::time::Instant::now();
+                f();
+                start.elapsed().as_secs_f64()
+            })
+            .fold(f64::INFINITY, f64::min)
+    };
+    let mut base = 0;
+    let write_s = best(&mut || {
+        base += 1;
+        sensor::fill(std::hint::black_box(&mut buf), base);
+    });
+    let read_s = best(&mut || {
+        std::hint::black_box(sensor::checksum(std::hint::black_box(&buf)));
+    });
+    let m = MemoryBandwidth {
+        buffer_bytes: BYTES as u64,
+        write_gb_s: BYTES as f64 / write_s / 1e9,
+        read_gb_s: BYTES as f64 / read_s / 1e9,
+    };
+    if !quiet {
+        eprintln!(
+            "memory bandwidth (frame code, 256 MiB): write {:.1} GB/s, read {:.1} GB/s",
+            m.write_gb_s, m.read_gb_s
+        );
+    }
+    m
+}
+
+/// The one-way wake-up floor of each process transport the benchmark plays, measured now (so
+/// that the tick can be stated in units of it, on the same machine in the same state).
+fn wake_floor(args: &GameArgs) -> anyhow::Result<Vec<WakeFloor>> {
+    let transports: Vec<(GameTransport, pegsim_bench::Transport)> = args
+        .transport
+        .iter()
+        .filter_map(|t| match t {
+            GameTransport::Iceoryx2 => Some((*t, pegsim_bench::Transport::Iceoryx2)),
+            GameTransport::Uds => Some((*t, pegsim_bench::Transport::Uds)),
+            GameTransport::Inproc => None,
+        })
+        .collect();
+    if args.floor_samples == 0 || transports.is_empty() {
+        return Ok(Vec::new());
+    }
+    let cfg = pegsim_bench::TransportBenchConfig {
+        transports: transports.iter().map(|(_, b)| *b).collect(),
+        payloads: vec![64],
+        waits: vec![pegsim_bench::Wait::Block],
+        modes: vec![pegsim_bench::Mode::OneWay],
+        samples: args.floor_samples,
+        warmup: (args.floor_samples / 10).max(10),
+        ..pegsim_bench::TransportBenchConfig::default()
+    };
+    let rows = pegsim_bench::run(&cfg).map_err(|e| anyhow::anyhow!("the wake-up floor: {e}"))?;
+    let floors: Vec<WakeFloor> = rows
+        .iter()
+        .filter_map(|row| {
+            let (game, _) = transports.iter().find(|(_, b)| *b == row.transport)?;
+            Some(WakeFloor {
+                transport: *game,
+                one_way_p50_ns: row.one_way.p50_ns,
+                one_way_p99_ns: row.one_way.p99_ns,
+                samples: row.samples,
+            })
+        })
+        .collect();
+    if !args.quiet {
+        for f in &floors {
+            eprintln!(
+                "wake-up floor {}: one-way p50 {:.1} µs, p99 {:.1} µs ({} exchanges)",
+                f.transport,
+                f.one_way_p50_ns as f64 / 1e3,
+                f.one_way_p99_ns as f64 / 1e3,
+                f.samples
+            );
+        }
+    }
+    Ok(floors)
 }
 
 /// Run `pegsim bench game`.
@@ -240,32 +336,53 @@ pub fn run(args: &GameArgs) -> anyhow::Result<Vec<GameResult>> {
         sensor::check_size(b as u64).map_err(|e| anyhow::anyhow!(e))?;
     }
     anyhow::ensure!(!args.seeds.is_empty(), "--seeds needs at least one seed");
-    let mut cases: Vec<(GameTransport, Option<WaitStrategy>, u64)> = Vec::new();
-    for &t in &args.transport {
+    let user_agents = UserAgent::parse_all(&args.agents).map_err(anyhow::Error::msg)?;
+    anyhow::ensure!(
+        user_agents.is_empty() || args.transport.contains(&GameTransport::Iceoryx2),
+        "--agent plays your program over iceoryx2 (docs/protocol.md): add iceoryx2 to --transport"
+    );
+    let mut cases = Vec::new();
+    for &transport in &args.transport {
         for &b in &args.sensor_bytes {
-            match t {
-                GameTransport::Inproc => cases.push((t, None, b as u64)),
-                _ => cases.extend(args.wait.iter().map(|&w| (t, Some(w), b as u64))),
+            let case = |wait, user_agents| Case {
+                transport,
+                wait,
+                sensor_bytes: b as u64,
+                user_agents,
+            };
+            if transport == GameTransport::Inproc {
+                cases.push(case(None, Vec::new()));
+                continue;
+            }
+            for &w in &args.wait {
+                cases.push(case(Some(w), Vec::new()));
+                if transport == GameTransport::Iceoryx2 && !user_agents.is_empty() {
+                    cases.push(case(Some(w), user_agents.clone()));
+                }
             }
         }
     }
+    let floors = wake_floor(args)?;
+    let memory = (args.sensor_bytes.iter().any(|&b| b > 0)).then(|| memory_bandwidth(args.quiet));
     let total = cases.len() * args.seeds.len();
     let mut results = Vec::new();
     let mut done = 0;
-    for (transport, wait, bytes) in cases {
+    for case in cases {
         let mut games = Vec::new();
         for &seed in &args.seeds {
-            let game = match wait {
-                None => inproc_game(&scenario, seed, bytes)?,
-                Some(w) => process_game(&args.scenario, seed, transport, w, bytes, done)?,
+            let game = match case.wait {
+                None => inproc_game(&scenario, seed, case.sensor_bytes)?,
+                Some(w) => process_game(&args.scenario, seed, &case, w, done)?,
             };
             done += 1;
             if !args.quiet {
                 let t = game.latency.hops.get("tick").cloned().unwrap_or_default();
                 eprintln!(
-                    "[{done}/{total}] {transport} {} {} seed {seed}: {} ticks, tick p50 {:.1} µs p99 {:.1} µs, hash {}",
-                    wait.map_or("-".to_string(), |w| w.to_string()),
-                    bytes,
+                    "[{done}/{total}] {}{} {} {} seed {seed}: {} ticks, tick p50 {:.1} µs p99 {:.1} µs, hash {}",
+                    case.transport,
+                    case.user_agents.iter().map(|a| format!(" +{}", a.role)).collect::<String>(),
+                    case.wait.map_or("-".to_string(), |w| w.to_string()),
+                    case.sensor_bytes,
                     game.ticks,
                     t.p50_ns as f64 / 1e3,
                     t.p99_ns as f64 / 1e3,
@@ -274,21 +391,37 @@ pub fn run(args: &GameArgs) -> anyhow::Result<Vec<GameResult>> {
             }
             games.push(game);
         }
-        let wait = wait.map_or("-".to_string(), |w| w.to_string());
-        results.push(GameResult::merge(transport, wait, bytes, games));
+        let wait = case.wait.map_or("-".to_string(), |w| w.to_string());
+        let specs = case
+            .user_agents
+            .iter()
+            .map(|a| format!("{}={}", a.role, a.command))
+            .collect();
+        results.push(
+            GameResult::merge(case.transport, wait, case.sensor_bytes, games)
+                .with_user_agents(specs),
+        );
     }
     let agree = hashes_agree(&results);
-    let report = GameReport {
+    let report = GameFile {
         machine: pegsim_bench::cli::Machine::this(),
-        scenario: &args.scenario,
-        seeds: &args.seeds,
+        scenario: args.scenario.clone(),
+        seeds: args.seeds.clone(),
+        wake_floor: floors,
+        memory,
         hashes_agree: agree.is_ok(),
         hash_disagreements: agree.clone().err().unwrap_or_default(),
-        results: &results,
+        results,
     };
     let json = serde_json::to_string_pretty(&report)?;
     std::fs::create_dir_all(&args.out)?;
     std::fs::write(args.out.join("game.json"), format!("{json}\n"))?;
+    let GameFile {
+        results,
+        wake_floor: floors,
+        memory,
+        ..
+    } = report;
     std::fs::write(args.out.join("game-tick.svg"), svg_tick_vs_sensor(&results))?;
     let mut sizes: Vec<u64> = results.iter().map(|r| r.sensor_bytes).collect();
     sizes.sort_unstable();
@@ -311,7 +444,12 @@ pub fn run(args: &GameArgs) -> anyhow::Result<Vec<GameResult>> {
     if args.json {
         println!("{json}");
     } else {
-        print!("{}\n{}", summary_table(&results), hop_table(&results));
+        print!(
+            "{}\n{}\n{}",
+            summary_table(&results, &floors),
+            hop_table(&results),
+            frame_cost_table(&results, memory.as_ref())
+        );
         match &agree {
             Ok(n) => println!(
                 "trajectory hashes agree: every case played the same game for each of the {n} seeds"
