@@ -13,8 +13,9 @@ use std::time::SystemTime;
 
 use iceoryx2::prelude::*;
 use pegsim_e2e::{
-    assert_run_gone, assert_same_game, bin, poll_until, project_python, repo, run_nodes, sim_json,
-    test_node, unique_run_id, Run, TruthMonitor, GAME, ROLES, STARTUP,
+    assert_run_gone, assert_same_game, bin, node_name, poll_until, project_python, repo, run_nodes,
+    sim_json, test_node, unique_run_id, wait_service_nodes, Run, TruthMonitor, GAME, ROLES,
+    STARTUP,
 };
 use pegsim_interfaces::names;
 use pegsim_interfaces::{AgentId, TeamMessage, WheelCommand, PROTOCOL_VERSION};
@@ -149,8 +150,11 @@ fn second_pursuer_1_is_refused(id: &str, transport: &str) {
 /// A program that opens the live run's `cmd/evader` as a second publisher (as in issue #14)
 /// gets no port: the service admits one writer, the evader's.
 fn a_second_writer_on_cmd_evader_is_refused(id: &str) {
-    let node = test_node(&format!("e2e-stray-{id}"));
     let service = names::command(id, AgentId::Evader);
+    // Once the evader has its port (its node may be up before its services are).
+    let both = [node_name(id, "evader"), node_name(id, "world")].into();
+    wait_service_nodes(&service, &both, STARTUP);
+    let node = test_node(&format!("e2e-stray-{id}"));
     let name = ServiceName::new(&service).expect("service name");
     let opened = node
         .service_builder(&name)
@@ -201,6 +205,17 @@ fn a_second_pursuer_1_is_refused_when_a_users_agent_plays_it() {
     let agent = python_agent("pursuer1", "examples/python/pursuer.py", "");
     let mut run = launch_paced(&id, &["--agent", &agent]);
     second_pursuer_1_is_refused(&id, "iceoryx2");
+    // A second Python pursuer 1 is refused the same way (pegsim_agent's DuplicateRole).
+    let live = six_alive(&id)["p1"];
+    let out = Command::new(project_python())
+        .arg(repo().join("examples/python/pursuer.py"))
+        .env("PEGSIM_RUN_ID", &id)
+        .env("PEGSIM_ROLE", "pursuer1")
+        .output()
+        .expect("a second Python pursuer 1");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    assert!(stderr.contains(&format!("live process {live}")), "{stderr}");
     let status = run
         .launcher()
         .expect_exit(GAME, "the run with a user's pursuer 1");

@@ -11,7 +11,7 @@ Short on purpose: it shows the protocol (pegsim_agent), not a strong strategy.
 import math
 import sys
 
-from pegsim_agent import Agent
+from pegsim_agent import Agent, DuplicateRole
 from pegsim_agent.steer import wall_push, wheels_towards
 
 
@@ -40,4 +40,8 @@ def main():
 
 
 if __name__ == "__main__":
-    main()
+    try:
+        main()
+    except DuplicateRole as refused:  # another live process plays this role: exit 2, as pegsim's own
+        print(f"evader: {refused}", file=sys.stderr)
+        sys.exit(2)

@@ -10,7 +10,7 @@ deterministic. Run it in a game:
 import math
 import sys
 
-from pegsim_agent import Agent
+from pegsim_agent import Agent, DuplicateRole
 from pegsim_agent.steer import wall_push, wheels_towards
 
 
@@ -32,4 +32,8 @@ def main():
 
 
 if __name__ == "__main__":
-    main()
+    try:
+        main()
+    except DuplicateRole as refused:  # another live process plays this role: exit 2, as pegsim's own
+        print(f"pursuer: {refused}", file=sys.stderr)
+        sys.exit(2)

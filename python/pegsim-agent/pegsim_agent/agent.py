@@ -94,7 +94,7 @@ def _live_namesakes(node_name, config, own_id=None):
         node_id = view.id
         if own_id is not None and node_id.value == own_id.value:
             continue
-        pids.append(node_id.pid)
+        pids.append(node_id.pid(iox2.ServiceType.Ipc))
     return pids
 
 
