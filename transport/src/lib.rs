@@ -11,7 +11,7 @@
 //!   a deadline, a wait strategy and a parent watch; SIGINT/SIGTERM end the wait;
 //! - [`policy`]: the run-wide choices (transport, wait strategy, loss policy);
 //! - [`agent`] (the agents' side of the tick), [`uds`] (the same tick over Unix sockets),
-//!   [`cli`] (what every process binary shares), [`sensor`], [`clock`].
+//!   [`sensor`], [`clock`]; the process binaries' flags and main live in `pegsim-process`.
 //!
 //! Data always travels in publish-subscribe samples; events only wake the reader, who then
 //! looks at its subscribers. A lost or duplicate wake-up therefore never loses or repeats data.
@@ -19,7 +19,6 @@
 #![warn(missing_docs)]
 
 pub mod agent;
-pub mod cli;
 pub mod clock;
 mod error;
 pub mod nodes;

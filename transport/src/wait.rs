@@ -18,7 +18,7 @@ use crate::{Svc, TransportError, WaitStrategy, EVENT_GAME_OVER};
 pub const POLL: Duration = Duration::from_millis(2);
 
 /// The parent process as it was when this process started (recorded by
-/// [`crate::cli::init_tracing`], the first call of every binary's `main`): a launcher that
+/// [`pegsim_process::init_tracing`], the first call of every binary's `main`): a launcher that
 /// dies during our start-up is noticed too.
 pub fn launcher_pid() -> u32 {
     *START_PARENT.get_or_init(std::os::unix::process::parent_id)

@@ -6,7 +6,7 @@ use std::time::Duration;
 
 use clap::Parser;
 use pegsim_coordinator::CoordinatorReport;
-use pegsim_transport::cli::{init_tracing, RunArgs};
+use pegsim_process::{init_tracing, RunArgs};
 use pegsim_transport::{TransportError, TransportKind};
 
 #[derive(Parser, Debug)]
@@ -63,6 +63,6 @@ fn main() -> ExitCode {
                 ExitCode::SUCCESS
             }
         }
-        Err(e) => pegsim_transport::cli::fail("pegsim-coordinator", &e),
+        Err(e) => pegsim_process::fail("pegsim-coordinator", &e),
     }
 }

@@ -4,7 +4,7 @@ use std::process::ExitCode;
 
 use clap::Parser;
 use pegsim_interfaces::AgentId;
-use pegsim_transport::cli::{agent_main, AgentArgs};
+use pegsim_process::{agent_main, AgentArgs};
 
 #[derive(Parser, Debug)]
 #[command(

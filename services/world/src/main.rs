@@ -10,7 +10,7 @@ use std::time::Duration;
 
 use clap::Parser;
 use pegsim_interfaces::scenario::{Scenario, SweepKind};
-use pegsim_transport::cli::{init_tracing, RunArgs};
+use pegsim_process::{init_tracing, RunArgs};
 use pegsim_transport::{listener, open_node, with_waiter, TransportKind};
 use pegsim_world::ipc::{IpcWorldLink, LinkError, MissedDeadline, Pacing};
 use pegsim_world::latency::LatencyReport;

@@ -5,13 +5,13 @@ use std::time::Duration;
 
 use pegsim_interfaces::AgentId;
 
-use crate::agent::{self, AgentExit, Decide};
-use crate::WaitStrategy;
+use pegsim_transport::agent::{self, AgentExit, Decide};
+use pegsim_transport::WaitStrategy;
 
 /// Log to stderr, filtered by `RUST_LOG` (default: warnings); iceoryx2 logs through `tracing`
 /// too, at the level `IOX2_LOG_LEVEL` names (default: warnings).
 pub fn init_tracing() {
-    let _ = crate::launcher_pid();
+    let _ = pegsim_transport::launcher_pid();
     iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Warn);
     let filter = tracing_subscriber::EnvFilter::try_from_default_env()
         .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn"));
@@ -35,10 +35,10 @@ pub struct RunArgs {
     pub idle_ms: u64,
     /// When a process misses its deadline: pause (hold the clock) or stall (run on).
     #[arg(long, default_value = "pause")]
-    pub policy: crate::LossPolicy,
+    pub policy: pegsim_transport::LossPolicy,
     /// How the processes talk: iceoryx2 (shared memory) or uds (Unix domain sockets).
     #[arg(long, default_value = "iceoryx2")]
-    pub transport: crate::TransportKind,
+    pub transport: pegsim_transport::TransportKind,
     /// Synthetic sensor frame the world sends each agent every tick, bytes (a multiple of 8;
     /// 0: none).
     #[arg(long, default_value_t = 0)]
@@ -56,7 +56,7 @@ impl RunArgs {
             );
             return Err(ExitCode::from(2));
         }
-        if let Err(e) = crate::sensor::check_size(self.sensor_bytes) {
+        if let Err(e) = pegsim_transport::sensor::check_size(self.sensor_bytes) {
             eprintln!("{program}: {e}");
             return Err(ExitCode::from(2));
         }
@@ -127,10 +127,10 @@ pub fn agent_main(
         };
     let run = &args.run;
     let idle = Duration::from_millis(run.idle_ms);
-    let team_patience = (run.policy == crate::LossPolicy::Stall)
+    let team_patience = (run.policy == pegsim_transport::LossPolicy::Stall)
         .then(|| Duration::from_millis(args.deadline_ms) / 2);
     let played = match run.transport {
-        crate::TransportKind::Iceoryx2 => agent::run(
+        pegsim_transport::TransportKind::Iceoryx2 => agent::run(
             &run.run_id,
             agent,
             run.wait,
@@ -139,9 +139,13 @@ pub fn agent_main(
             team_patience,
             &mut decide_and_corrupt,
         ),
-        crate::TransportKind::Uds => {
-            crate::uds::run_agent(&run.run_id, agent, run.wait, idle, &mut decide_and_corrupt)
-        }
+        pegsim_transport::TransportKind::Uds => pegsim_transport::uds::run_agent(
+            &run.run_id,
+            agent,
+            run.wait,
+            idle,
+            &mut decide_and_corrupt,
+        ),
     };
     match played {
         Ok(exit) => {
@@ -157,10 +161,10 @@ pub fn agent_main(
 
 /// Print why `program` failed and choose its exit code: 2 for a role another live process
 /// already plays (a usage error: nothing was done), 1 for anything else.
-pub fn fail(program: &str, e: &crate::TransportError) -> ExitCode {
+pub fn fail(program: &str, e: &pegsim_transport::TransportError) -> ExitCode {
     eprintln!("{program}: {e}");
     match e {
-        crate::TransportError::Duplicate { .. } => ExitCode::from(2),
+        pegsim_transport::TransportError::Duplicate { .. } => ExitCode::from(2),
         _ => ExitCode::FAILURE,
     }
 }
