@@ -1,13 +1,13 @@
 //! The studies of issue #13: the ablation (one row per reading, stillness accounted), the
-//! adversary search (CMA-ES over the evader family) and its held-out evaluation, and the
-//! stillness sink they rely on. Sizes are tiny: these check what the studies write and that
+//! stall account of the paper games, the adversary search (CMA-ES over the evader family) and
+//! its held-out evaluation, and the stillness sink they rely on. Sizes are tiny: these check what the studies write and that
 //! the pieces fit, not the figures (those are docs/results.md's).
 
 use pegsim_evader::adversary::{self, Params, BOUNDS};
 use pegsim_geometry::LoadScenario;
-use pegsim_interfaces::scenario::{EvaderStrategy, PursuerStrategy, Scenario};
+use pegsim_interfaces::scenario::{EvaderStrategy, PursuerStrategy, Scenario, SweepKind};
 use pegsim_lab::stillness::{Place, StillnessSink, STILL_S};
-use pegsim_lab::study::{ablation, adversary as adv, Common};
+use pegsim_lab::study::{ablation, adversary as adv, stall, Common};
 use pegsim_world::service::FrameSink;
 
 fn quiet(seed: u64) -> Common {
@@ -58,6 +58,65 @@ fn stillness_sink_finds_the_longest_stretch_and_where_it_was() {
         running.frame(&f).expect("frame");
     }
     assert_eq!(running.result(), None);
+}
+
+/// The paper evader in games where `pegsim study stall --runs 10000` found it standing still
+/// for more than 2 s before the fixes of the grazing wall, the rocking in a corner and the
+/// slide along the gate line (docs/strategy-notes.md, "Evader"): none stands still now.
+#[test]
+fn the_evaders_that_stood_still_in_10000_paper_games_keep_moving() {
+    let cases = [
+        // Straight at a grazing angle into the far wall: 117.8 s at (4.50, 5.40), timeout.
+        (SweepKind::Paper, 13_384_959_542_097_133_659u64),
+        // Rocking on the spot, wall-following near a corner: 17.2 s at (0.32, 4.74).
+        (SweepKind::Paper, 3_080_900_335_891_161_575),
+        // The same, 112.7 s at (6.03, 4.49), timeout.
+        (SweepKind::Paper, 3_463_290_623_159_798_050),
+        // Sliding along the gate line aimed exactly along it: 2.05 s at (1.82, 0.10).
+        (SweepKind::Default, 18_054_407_173_042_523_178),
+    ];
+    for (sweep, seed) in cases {
+        let mut scenario = Scenario::paper();
+        scenario.set_sweep(sweep);
+        let mut sink = StillnessSink::new(&scenario);
+        let game = pegsim_lab::simulate(scenario, seed, &mut sink).expect("game");
+        assert_eq!(
+            sink.result(),
+            None,
+            "{} sweep, seed {seed}: {}",
+            sweep.as_str(),
+            game.outcome
+        );
+        assert_ne!(game.outcome, "timeout", "seed {seed}");
+    }
+}
+
+#[test]
+fn stall_study_accounts_every_game_of_each_sweep() {
+    let report = stall::study(3, &quiet(1)).expect("study");
+    assert_eq!(report.name, "stall");
+    let csv = report.file("stall.csv").expect("csv");
+    let sweeps = report.json["sweeps"].as_array().expect("sweeps");
+    assert_eq!(sweeps.len(), 2, "both sweeps by default");
+    let mut listed = 0;
+    for s in sweeps {
+        assert_eq!(s["games"], 3);
+        let outcomes: u64 = s["outcomes"]
+            .as_array()
+            .expect("outcomes")
+            .iter()
+            .map(|v| v.as_u64().expect("count"))
+            .sum();
+        assert_eq!(outcomes, 3, "every game has one outcome");
+        listed += s["still"].as_array().expect("still").len();
+    }
+    assert_eq!(
+        csv.lines().count(),
+        1 + listed,
+        "one CSV row per still game"
+    );
+    assert!(report.markdown.contains("| default | 3 |"));
+    assert!(report.markdown.contains("| paper | 3 |"));
 }
 
 #[test]

@@ -441,48 +441,57 @@ fn still_section(results: &[RowResult]) -> String {
          Standing still: the evader's centre within 1 cm of where the stretch began; each \
          game counts once, by its longest stretch (where it was, the phase it began in).\n\n",
     );
-    let mut rows = Vec::new();
-    for r in results {
-        let mut by: std::collections::BTreeMap<String, usize> = Default::default();
-        for (_, _, s) in &r.still {
-            *by.entry(format!("{} ({})", s.place.as_str(), s.phase))
-                .or_default() += 1;
-        }
-        let what: Vec<String> = by.iter().map(|(k, n)| format!("{n} {k}")).collect();
-        rows.push(vec![
-            format!("`{}`", r.key),
-            r.still.len().to_string(),
-            if what.is_empty() {
-                "–".into()
-            } else {
-                what.join(", ")
-            },
-        ]);
-    }
+    let rows: Vec<Vec<String>> = results
+        .iter()
+        .map(|r| {
+            vec![
+                format!("`{}`", r.key),
+                r.still.len().to_string(),
+                by_place(&r.still),
+            ]
+        })
+        .collect();
     md += &md_table(&["reading", "games", "where (phase)"], &rows);
     if let Some(first) = results.first() {
         md += &format!("\nEvery such game of `{}`:\n\n", first.key);
         if first.still.is_empty() {
             md += "None.\n";
         } else {
-            md += &md_table(
-                &[
-                    "game",
-                    "still (s)",
-                    "from (s)",
-                    "at",
-                    "where",
-                    "phase",
-                    "outcome",
-                ],
-                &still_rows(&first.still),
-            );
+            md += &md_table(&STILL_HEADER, &still_rows(&first.still));
         }
     }
     md
 }
 
-fn still_rows(still: &[(usize, String, Still)]) -> Vec<Vec<String>> {
+/// "2 wall (pursuit), 1 corner (capture)": still games counted by place and phase, or "–".
+pub(super) fn by_place(still: &[(usize, String, Still)]) -> String {
+    let mut by: std::collections::BTreeMap<String, usize> = Default::default();
+    for (_, _, s) in still {
+        *by.entry(format!("{} ({})", s.place.as_str(), s.phase))
+            .or_default() += 1;
+    }
+    if by.is_empty() {
+        return "–".into();
+    }
+    by.iter()
+        .map(|(k, n)| format!("{n} {k}"))
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+/// The columns of [`still_rows`].
+pub(super) const STILL_HEADER: [&str; 7] = [
+    "game",
+    "still (s)",
+    "from (s)",
+    "at",
+    "where",
+    "phase",
+    "outcome",
+];
+
+/// One table row per still game: game, still (s), from (s), at, where, phase, outcome.
+pub(super) fn still_rows(still: &[(usize, String, Still)]) -> Vec<Vec<String>> {
     still
         .iter()
         .map(|(k, outcome, s)| {

@@ -12,6 +12,7 @@
 //! - [`degraded`]: capture with one or two pursuers lost at detection (under `stall`);
 //! - [`baselines`]: every pursuer strategy against every evader strategy;
 //! - [`ablation`]: one row per reading of the paper that decides how long the evader survives;
+//! - [`stall`]: every paper game with the evader still for more than 2 s, per sweep;
 //! - [`adversary`]: the strongest evader against each pursuer strategy (CMA-ES search, held-out
 //!   evaluation).
 //!
@@ -28,6 +29,7 @@ mod figures;
 pub mod map;
 pub mod params;
 pub mod rooms;
+pub mod stall;
 pub mod svg;
 pub mod table1;
 
@@ -69,7 +71,7 @@ pub struct StudyArgs {
     /// Print the study's figures as one JSON object instead of the Markdown table.
     #[arg(long, global = true)]
     pub json: bool,
-    /// Sweep(s) played by map, params, rooms and baselines (table1 always plays both).
+    /// Sweep(s) played by map, params, rooms, baselines and stall (table1 always plays both).
     #[arg(long, global = true, value_enum, default_value_t = SweepChoice::Both)]
     pub sweep: SweepChoice,
 }
@@ -116,6 +118,10 @@ pub enum StudyWhat {
     /// pursuers, speed matching, capture test), paper-literal pursuers, with the games where
     /// the evader stood still over 2 s.
     Ablation,
+    /// Every paper game (paper pursuers and evader, each sweep of --sweep) in which the
+    /// evader stands still for more than 2 s, counted from the games (default 10,000 per
+    /// sweep).
+    Stall,
     /// The strongest (gate-aware, rule-abiding) evader against paper, default, improved and
     /// voronoi pursuers on held-out seeds; `--search` finds them first (CMA-ES, training
     /// seeds) and writes their parameter files.
@@ -311,6 +317,7 @@ pub fn run(args: StudyArgs) -> anyhow::Result<()> {
         StudyWhat::Ablation => {
             ablation::study(args.runs.unwrap_or(ablation::DEFAULT_RUNS), &common)?
         }
+        StudyWhat::Stall => stall::study(args.runs.unwrap_or(stall::DEFAULT_RUNS), &common)?,
         StudyWhat::Adversary {
             search,
             against,

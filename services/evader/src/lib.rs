@@ -381,8 +381,12 @@ pub fn wanted_velocity_as(
         let offset = here - target;
         let depth = -offset.dot(&outward);
         let beside = (offset + outward * depth).norm();
+        // The slide aims a little inside r of the gate line: aimed exactly along the wall it
+        // touches, the body converged on that heading from the wall's side and the world
+        // stopped every step (default-sweep seed 18054407173042523178: 2.05 s at (1.82, 0.10)
+        // until caught).
         let aim = if beside > GATE_SLIDE_TOLERANCE && depth < 2.0 * params.radius + 0.05 {
-            target - outward * depth.max(params.radius)
+            target - outward * depth.max(params.radius + GATE_SLIDE_TOLERANCE)
         } else {
             target + outward * params.radius * 2.0
         };
@@ -422,16 +426,8 @@ pub fn wanted_velocity_as(
         memory.following_wall = true;
     }
     if memory.following_wall {
-        let hits = beam_hits(obs);
-        let nearest = hits
-            .iter()
-            .flatten()
-            .min_by(|a, b| (*a - here).norm().total_cmp(&(*b - here).norm()));
-        if let Some(hit) = nearest {
-            let away = here - hit;
-            let dist = away.norm();
+        if let Some((n, dist)) = nearest_wall(obs, here, &walls) {
             if dist > 1e-9 {
-                let n = away / dist;
                 // side +1: the wall on the left, i.e. clockwise round the room.
                 let tangent = if memory.side >= 0 {
                     Vec2::new(-n.y, n.x)
@@ -444,7 +440,44 @@ pub fn wanted_velocity_as(
             }
         }
     }
-    (unit(obs.pose.heading) * speed, Case::Straight)
+    // Straight on, but never into a wall it touches: heading along a wall at a grazing angle,
+    // beam 0 meets it beyond D (so case 1 never starts) and the world stops the body at the
+    // wall for good (paper-sweep seed 13384959542097133659: 117.8 s at (4.50, 5.40), timeout).
+    (
+        slide(unit(obs.pose.heading) * speed, here, &walls, margin),
+        Case::Straight,
+    )
+}
+
+/// The direction away from the nearest wall (unit, into the room) and the distance to it.
+///
+/// A wall line fixed by three beams gives both exactly, whatever the heading; the nearest
+/// single beam hit is used only where it is nearer than every such line. Taking the nearest
+/// beam hit alone made the answer depend on where the beams point: near a corner, turning by
+/// one tick's 0.05 rad moved the nearest hit from one wall to the other, the tangent to follow
+/// flipped, and the evader rocked on the spot (paper-sweep seed 3080900335891161575: 17.2 s at
+/// its start (0.32, 4.74); seed 3463290623159798050: 112.7 s at (6.03, 4.49), timeout).
+fn nearest_wall(
+    obs: &Observation,
+    here: Vec2,
+    walls: &[pegsim_geometry::walls::WallLine],
+) -> Option<(Vec2, f64)> {
+    let line = walls
+        .iter()
+        .map(|w| (v2(w.normal), w.distance(here)))
+        .min_by(|a, b| a.1.total_cmp(&b.1));
+    let hit = beam_hits(obs)
+        .into_iter()
+        .flatten()
+        .map(|h| here - h)
+        .filter(|away| away.norm() > 1e-9)
+        .map(|away| (away.normalize(), away.norm()))
+        .min_by(|a, b| a.1.total_cmp(&b.1));
+    match (line, hit) {
+        (Some(l), Some(h)) if h.1 < l.1 - 0.05 => Some(h),
+        (Some(l), _) => Some(l),
+        (None, h) => h,
+    }
 }
 
 /// The memory the world echoed, or a fresh one.
