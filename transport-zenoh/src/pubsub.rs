@@ -1,0 +1,134 @@
+//! Typed publishers and subscribers: one message type per key expression ([`Topic`]), the
+//! payload its bytes ([`crate::wire`]), receive blocking with a deadline.
+//!
+//! Publishers send reliably, blocking under congestion rather than dropping (the lockstep waits
+//! for every message of a tick; a dropped command would only become a missed deadline), and
+//! `express` (unbatched): a tick is one message each way, so batching would add latency and
+//! save nothing.
+
+use std::marker::PhantomData;
+use std::time::Instant;
+
+use zenoh::handlers::FifoChannelHandler;
+use zenoh::qos::CongestionControl;
+use zenoh::sample::Sample;
+use zenoh::{Session, Wait};
+
+use crate::error::ZenohError;
+use crate::keys::Topic;
+use crate::wire::{decode, Message};
+
+/// Publishes messages of type `T` on one key expression.
+pub struct Publisher<T> {
+    inner: zenoh::pubsub::Publisher<'static>,
+    key: String,
+    message: PhantomData<fn(T)>,
+}
+
+impl<T: Message> Publisher<T> {
+    /// Declare a publisher on `topic`.
+    pub fn declare(session: &Session, topic: &Topic<T>) -> Result<Publisher<T>, ZenohError> {
+        let key = topic.key().to_string();
+        let inner = session
+            .declare_publisher(key.clone())
+            .congestion_control(CongestionControl::Block)
+            .express(true)
+            .wait()
+            .map_err(|source| ZenohError::Declare {
+                what: "publisher",
+                key: key.clone(),
+                source,
+            })?;
+        Ok(Publisher {
+            inner,
+            key,
+            message: PhantomData,
+        })
+    }
+
+    /// Send `msg` (its bytes, as docs/layouts.md tables them).
+    pub fn put(&self, msg: &T) -> Result<(), ZenohError> {
+        self.put_bytes(msg.to_wire())
+    }
+
+    /// Send raw bytes on this key: for tests of the receivers' checks, and for relaying a
+    /// payload untouched.
+    pub fn put_bytes(&self, bytes: Vec<u8>) -> Result<(), ZenohError> {
+        self.inner
+            .put(bytes)
+            .wait()
+            .map_err(|source| ZenohError::Send {
+                key: self.key.clone(),
+                source,
+            })
+    }
+
+    /// The key expression.
+    pub fn key(&self) -> &str {
+        &self.key
+    }
+}
+
+/// Receives messages of type `T` on one key expression.
+pub struct Subscriber<T> {
+    inner: zenoh::pubsub::Subscriber<FifoChannelHandler<Sample>>,
+    key: String,
+    message: PhantomData<fn() -> T>,
+}
+
+impl<T: Message> Subscriber<T> {
+    /// Declare a subscriber on `topic`. Zenoh queues what arrives (a FIFO of 256 samples; a
+    /// full one holds the sender back rather than dropping) until it is received.
+    pub fn declare(session: &Session, topic: &Topic<T>) -> Result<Subscriber<T>, ZenohError> {
+        let key = topic.key().to_string();
+        let inner = session
+            .declare_subscriber(key.clone())
+            .wait()
+            .map_err(|source| ZenohError::Declare {
+                what: "subscriber",
+                key: key.clone(),
+                source,
+            })?;
+        Ok(Subscriber {
+            inner,
+            key,
+            message: PhantomData,
+        })
+    }
+
+    /// The next message, blocking (no spinning) until one arrives or `deadline` passes
+    /// (`Ok(None)`). A payload of another size or version is `Err(ZenohError::Refused)`, not
+    /// read; the subscriber stays usable, so a caller may log it and receive again.
+    pub fn recv_deadline(&self, deadline: Instant) -> Result<Option<T>, ZenohError> {
+        match self.inner.recv_deadline(deadline) {
+            Ok(Some(sample)) => self.read(&sample).map(Some),
+            Ok(None) => Ok(None),
+            Err(_) => Err(self.closed()),
+        }
+    }
+
+    /// The next message if one is waiting, without blocking.
+    pub fn try_recv(&self) -> Result<Option<T>, ZenohError> {
+        match self.inner.try_recv() {
+            Ok(Some(sample)) => self.read(&sample).map(Some),
+            Ok(None) => Ok(None),
+            Err(_) => Err(self.closed()),
+        }
+    }
+
+    /// The key expression.
+    pub fn key(&self) -> &str {
+        &self.key
+    }
+
+    fn read(&self, sample: &Sample) -> Result<T, ZenohError> {
+        let bytes = sample.payload().to_bytes();
+        Ok(decode(sample.key_expr().as_str(), &bytes)?)
+    }
+
+    fn closed(&self) -> ZenohError {
+        ZenohError::Closed {
+            key: self.key.clone(),
+        }
+    }
+}
