@@ -312,22 +312,21 @@ mod tests {
         }
     }
 
+    fn multicast(c: &Config) -> String {
+        c.get_json("scouting/multicast/enabled").expect("key")
+    }
+
     #[test]
     fn multicast_scouting_is_off_unless_the_file_turns_it_on() {
         let plain = ZenohArgs::default().config().expect("config");
-        assert_eq!(
-            plain.get_json("scouting/multicast/enabled").expect("key"),
-            "false"
-        );
+        assert_eq!(multicast(&plain), "false");
+        let retry = plain.get_json("connect/retry").expect("key");
+        assert!(retry.contains("100"), "{retry}");
         let on = file(
             "on.json5",
             "{ scouting: { multicast: { enabled: true } }, // a comment\n}",
         );
-        let c = with_file(on).config().expect("config");
-        assert_eq!(
-            c.get_json("scouting/multicast/enabled").expect("key"),
-            "true"
-        );
+        assert_eq!(multicast(&with_file(on).config().expect("config")), "true");
         // A file that sets other things keeps pegsim's default, and the flags replace its
         // endpoints.
         let other = file(
@@ -337,10 +336,7 @@ mod tests {
         let mut args = with_file(other);
         args.listen = vec!["tcp/127.0.0.1:0".parse().expect("endpoint")];
         let c = args.config().expect("config");
-        assert_eq!(
-            c.get_json("scouting/multicast/enabled").expect("key"),
-            "false"
-        );
+        assert_eq!(multicast(&c), "false");
         let listen = c.get_json("listen/endpoints").expect("key");
         assert!(
             listen.contains("127.0.0.1:0") && !listen.contains(":9\""),

@@ -8,17 +8,13 @@ use std::time::{Duration, Instant};
 
 use pegsim_interfaces::names::ProcessRole;
 use pegsim_interfaces::AgentId;
-use pegsim_zenoh::{AliveWatcher, Presence, ZenohArgs};
-use support::{args, free_port, run_id, Proc};
+use pegsim_zenoh::{AliveWatcher, Presence};
+use support::{args, listening_session, run_id, Proc};
 
 #[test]
 fn a_sigkilled_peer_is_seen_gone_through_its_liveliness_token() {
     let run = run_id("live");
-    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
-    let session = ZenohArgs::listening(&endpoint)
-        .expect("endpoint")
-        .open()
-        .expect("session");
+    let (endpoint, session) = listening_session();
     let watcher = AliveWatcher::watch(&session, &run).expect("watcher");
     let role = ProcessRole::Agent(AgentId::Pursuer(2));
     let mut peer = Proc::peer(
@@ -59,11 +55,7 @@ fn a_sigkilled_peer_is_seen_gone_through_its_liveliness_token() {
 fn a_peer_that_ends_is_seen_gone_and_other_runs_are_not_seen() {
     let run = run_id("end");
     let other = run_id("other");
-    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
-    let session = ZenohArgs::listening(&endpoint)
-        .expect("endpoint")
-        .open()
-        .expect("session");
+    let (endpoint, session) = listening_session();
     let watcher = AliveWatcher::watch(&session, &run).expect("watcher");
     let until = Instant::now() + Duration::from_secs(30);
     // A process of another run on the same Zenoh network, seen live by a watcher of its run

@@ -8,16 +8,12 @@ use std::time::{Duration, Instant};
 
 use pegsim_interfaces::{AgentId, WheelCommand, HELLO_TICK, PROTOCOL_VERSION};
 use pegsim_zenoh::wire::Refusal;
-use pegsim_zenoh::{keys, Subscriber, ZenohArgs, ZenohError};
-use support::{args, free_port, run_id, Proc};
+use pegsim_zenoh::{keys, Subscriber, ZenohError};
+use support::{args, listening_session, run_id, Proc};
 
 fn refused(corrupt: &str) -> (pegsim_zenoh::RefusedMessage, WheelCommand) {
     let run = run_id(corrupt);
-    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
-    let session = ZenohArgs::listening(&endpoint)
-        .expect("endpoint")
-        .open()
-        .expect("session");
+    let (endpoint, session) = listening_session();
     let topic = keys::command(&run, AgentId::Pursuer(1)).expect("key");
     let commands = Subscriber::<WheelCommand>::declare(&session, &topic).expect("subscriber");
     let _sender = Proc::peer(

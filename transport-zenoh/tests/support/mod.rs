@@ -30,6 +30,17 @@ pub fn free_port() -> u16 {
         .expect("a free port")
 }
 
+/// A session of the test process itself, listening on a free port of 127.0.0.1: the endpoint
+/// (for the peers' `--zenoh-connect`) and the session.
+pub fn listening_session() -> (String, zenoh::Session) {
+    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
+    let session = pegsim_zenoh::ZenohArgs::listening(&endpoint)
+        .expect("endpoint")
+        .open()
+        .expect("session");
+    (endpoint, session)
+}
+
 /// A child process, killed and reaped when dropped; its stdout arrives line by line.
 pub struct Proc {
     pub name: String,
