@@ -241,10 +241,14 @@ fn stall_without_the_coordinator_pursuers_act_on_their_own() {
             "coordinator",
             "--policy",
             "stall",
+            // The pursuers wait half the deadline for the team state, then act alone: the
+            // other half is their margin to answer before the world steps without them. 50 ms
+            // (25 ms of margin) was lost to scheduling on a 2-core CI machine running this
+            // file's six drills at once (36 processes); 200 ms keeps the race out of it.
             "--deadline-ms",
-            "50",
+            "200",
             "--backoff-ms",
-            "400",
+            "600",
             "--record-dir",
             dir.to_str().expect("utf-8 path"),
         ],
@@ -260,7 +264,7 @@ fn stall_without_the_coordinator_pursuers_act_on_their_own() {
     let waited = report["world_detection_ms"][0]
         .as_f64()
         .unwrap_or_else(|| panic!("the world never missed the coordinator: {report}"));
-    assert!(waited >= 50.0, "{report}");
+    assert!(waited >= 200.0, "{report}");
     // ... while every robot's command came every tick.
     let verdict = &report["games"][0]["recording"];
     assert_eq!(
