@@ -8,7 +8,7 @@
 use std::collections::{BTreeMap, BTreeSet};
 
 use hdrhistogram::Histogram;
-use pegsim_world::latency::{histogram, HopStats, LatencyReport, HOPS};
+use pegsim_world::latency::{histogram, HopStats, LatencyReport};
 use serde::{Deserialize, Serialize};
 
 pub use crate::game_report::{
@@ -188,9 +188,9 @@ fn merged(
     hops: impl Fn(&GameRun) -> &BTreeMap<String, HopStats>,
     each: &mut dyn FnMut(&str, &Histogram<u64>),
 ) -> BTreeMap<String, HopStats> {
-    let mut names: Vec<&String> = games.iter().flat_map(|g| hops(g).keys()).collect();
-    names.sort_by_key(|n| HOPS.iter().position(|h| h == n).unwrap_or(HOPS.len()));
-    names.dedup();
+    // Each name once, however many games have it (sorting by hop order and dropping adjacent
+    // repeats left an agent's name, outside HOPS, to be merged once per game).
+    let names: BTreeSet<&String> = games.iter().flat_map(|g| hops(g).keys()).collect();
     let mut out = BTreeMap::new();
     for name in names {
         let mut h = histogram();
