@@ -8,9 +8,8 @@ deterministic. Run it in a game:
 """
 
 import math
-import sys
 
-from pegsim_agent import Agent, DuplicateRole
+from pegsim_agent import run
 from pegsim_agent.steer import wall_push, wheels_towards
 
 
@@ -24,16 +23,5 @@ def decide(obs):
     return wheels_towards(obs, angle, obs.params.max_speed)
 
 
-def main():
-    with Agent.from_environment() as agent:
-        for obs in agent.observations():
-            agent.command(*decide(obs))
-        print(f"{agent.role}: {agent.exit_reason}", file=sys.stderr, flush=True)
-
-
 if __name__ == "__main__":
-    try:
-        main()
-    except DuplicateRole as refused:  # another live process plays this role: exit 2, as pegsim's own
-        print(f"pursuer: {refused}", file=sys.stderr)
-        sys.exit(2)
+    run(decide)

@@ -22,6 +22,7 @@ What the loop does for you, as pegsim's own agents do (`transport/src/agent.rs`)
 
 import ctypes
 import os
+import sys
 import time
 
 import iceoryx2 as iox2
@@ -344,3 +345,18 @@ class Agent:
     def __exit__(self, *exc):
         self.close()
         return False
+
+
+def run(decide):
+    """Play the role named in the environment (`pegsim run --agent`) with `decide(obs) ->
+    (left, right)` until the game ends, then say why on stderr; exit 2, as pegsim's own
+    processes do, when another live process already plays the role."""
+    role = os.environ.get("PEGSIM_ROLE", "agent")
+    try:
+        with Agent.from_environment() as agent:
+            for obs in agent.observations():
+                agent.command(*decide(obs))
+            print(f"{agent.role}: {agent.exit_reason}", file=sys.stderr, flush=True)
+    except DuplicateRole as refused:
+        print(f"{role}: {refused}", file=sys.stderr)
+        sys.exit(2)
