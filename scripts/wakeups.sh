@@ -2,7 +2,9 @@
 # Lost wake-ups (issue 10): play RUNS consecutive `pegsim run` games (release build, iceoryx2,
 # seeds cycling through SEEDS) and count, from each world's summary, the ticks that advanced
 # because some process polled instead of being woken (`advanced_by_poll`). Prints one line per
-# game that had any, then the totals; exits 1 if any tick advanced by the poll.
+# game that had any, then the totals; exits 1 if any tick advanced by the poll. Of those waits,
+# `lost` counts the ones whose poll found a notification that had not woken the process (a
+# lost wake-up proper); the others were late (the sample came before its notification).
 #
 # Environment: RUNS (default 1000), SEEDS (default 10: seeds 1..SEEDS), WAIT (default block),
 # PEGSIM (default target/release/pegsim; built if it is the default and missing).
@@ -17,19 +19,21 @@ if [ "$PEGSIM" = target/release/pegsim ]; then
     cargo build --release --quiet --workspace --bins
 fi
 
-games=0 polled_games=0 polled_ticks=0 ticks=0 slow=0
+games=0 polled_games=0 polled_ticks=0 lost_waits=0 ticks=0 slow=0
 for i in $(seq 0 $((RUNS - 1))); do
     seed=$((i % SEEDS + 1))
     summary=$("$PEGSIM" run --json --seed "$seed" --wait "$WAIT" --run-id "wakeups$$-$i")
     # The summary is large (latency histograms): it goes to python on stdin, not in argv.
-    read -r adv n median by < <(printf '%s' "$summary" | python3 -c '
+    read -r adv n median lost by < <(printf '%s' "$summary" | python3 -c '
 import json, sys
 s = json.load(sys.stdin)
 w = s
 lat = w.get("latency", {})
+lost = sum(lat.get("lost_wakeups_by", {}).values())
 print(w.get("advanced_by_poll", -1), w.get("tick_wall_us", {}).get("n", 0),
-      w.get("tick_wall_us", {}).get("median", 0),
-      json.dumps(lat.get("advanced_by_poll_by", {}), separators=(",", ":")))
+      w.get("tick_wall_us", {}).get("median", 0), lost,
+      json.dumps(lat.get("advanced_by_poll_by", {}), separators=(",", ":")) + " lost " +
+      json.dumps(lat.get("lost_wakeups_by", {}), separators=(",", ":")))
 ')
     if [ "$adv" -lt 0 ]; then
         echo "game $i (seed $seed): the summary has no advanced_by_poll" >&2
@@ -41,8 +45,9 @@ print(w.get("advanced_by_poll", -1), w.get("tick_wall_us", {}).get("n", 0),
     if [ "$adv" -gt 0 ]; then
         polled_games=$((polled_games + 1))
         polled_ticks=$((polled_ticks + adv))
+        lost_waits=$((lost_waits + lost))
         echo "game $i (seed $seed): $adv of $n ticks advanced by the poll $by; median tick ${median} us"
     fi
 done
-echo "games=$games ticks=$ticks games_with_polled_ticks=$polled_games ticks_advanced_by_poll=$polled_ticks games_with_median_tick_over_1ms=$slow wait=$WAIT load=\"$(cut -d' ' -f1-3 /proc/loadavg)\""
+echo "games=$games ticks=$ticks games_with_polled_ticks=$polled_games ticks_advanced_by_poll=$polled_ticks waits_that_found_a_lost_wakeup=$lost_waits games_with_median_tick_over_1ms=$slow wait=$WAIT load=\"$(cut -d' ' -f1-3 /proc/loadavg)\""
 [ "$polled_ticks" -eq 0 ]

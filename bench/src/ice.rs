@@ -338,7 +338,9 @@ fn serve_typed<P: Message, R: Message>(case: &Case, run_id: &str) -> Result<u64,
                         WaitOutcome::TimedOut => {
                             return Err(BenchError::Timeout(format!("ping {i}")))
                         }
-                        WaitOutcome::Terminated => return Err(BenchError::Interrupted),
+                        WaitOutcome::Terminated | WaitOutcome::GameOver => {
+                            return Err(BenchError::Interrupted)
+                        }
                         WaitOutcome::Orphaned => {
                             return Err(BenchError::Config("the runner is gone".into()))
                         }

@@ -29,6 +29,12 @@ use crate::{
 /// world counts such ticks (`advanced_by_poll`). The game never reads it.
 pub const POLLED: u8 = 1;
 
+/// The bit of [`WheelCommand::reserved`] an agent sets when, besides [`POLLED`], its wait
+/// found notifications waiting in its listener after a poll timeout: the notification had come
+/// but the WaitSet was not woken for it — a lost wake-up. A poll without it is a late one (the
+/// sample was there before its notification, e.g. the sender was preempted between the two).
+pub const FOUND_PENDING: u8 = 2;
+
 /// How often an agent repeats its hello until the world answers.
 const HELLO_EVERY: Duration = Duration::from_millis(50);
 
@@ -176,7 +182,7 @@ pub fn run(
             let mut last_hello: Option<Instant> = None;
             loop {
                 let until = Instant::now() + idle;
-                let polled_before = waiter.stats().advanced_by_poll;
+                let before = waiter.stats();
                 let outcome = loop {
                     if !greeted && last_hello.is_none_or(|t: Instant| t.elapsed() >= HELLO_EVERY) {
                         last_hello = Some(Instant::now());
@@ -193,7 +199,17 @@ pub fn run(
                             t.wake.wake(EVENT_DATA)?;
                         }
                     }
-                    let step = (Instant::now() + POLL).min(until);
+                    // Until the first observation the wait ends for the next hello; after it
+                    // only a notification (or the idle timeout) ends it. A pursuer with a
+                    // patience for the team state (`stall`) looks again every poll, since its
+                    // patience runs from an observation that may come in the middle of a wait.
+                    let step = match (greeted, last_hello) {
+                        _ if ports.is_some() && team_patience.is_some() => {
+                            (Instant::now() + POLL).min(until)
+                        }
+                        (false, Some(t)) => (t + HELLO_EVERY).min(until),
+                        _ => until,
+                    };
                     let outcome = waiter.wait_until(step, &mut || {
                         obs_in.drain_from(&mut from_world, |o| {
                             if o.version == PROTOCOL_VERSION
@@ -252,6 +268,7 @@ pub fn run(
                     WaitOutcome::Ready => {}
                     WaitOutcome::Terminated => return Ok(AgentExit::Terminated),
                     WaitOutcome::Orphaned => return Ok(AgentExit::Orphaned),
+                    WaitOutcome::GameOver => return Ok(AgentExit::GameOver),
                     WaitOutcome::TimedOut => return Ok(AgentExit::Idle),
                 }
                 // The first observation is waited for while saying hello on a timer: it is
@@ -266,8 +283,12 @@ pub fn run(
                 let team_in = team.input_for(obs.tick);
                 let (mut cmd, msg) = decide(&obs, &team_in);
                 stamp_command(&mut cmd, received_ns, frame.filter(|f| f.tick == obs.tick));
-                if greeted_before && waiter.stats().advanced_by_poll > polled_before {
+                let after = waiter.stats();
+                if greeted_before && after.advanced_by_poll > before.advanced_by_poll {
                     cmd.reserved |= POLLED;
+                    if after.pending_after_poll > before.pending_after_poll {
+                        cmd.reserved |= FOUND_PENDING;
+                    }
                 }
                 cmd_out.send(cmd)?;
                 world.wake(EVENT_DATA)?;

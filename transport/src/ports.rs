@@ -233,6 +233,11 @@ impl<T: ZeroCopySend + std::fmt::Debug + Copy + 'static> Receiver<T> {
     pub fn service(&self) -> &str {
         &self.service
     }
+
+    /// How many publishers the service has now.
+    pub fn publishers(&self) -> usize {
+        self.factory.dynamic_config().number_of_publishers()
+    }
 }
 
 /// A notifier that knows its service's name, for errors.
@@ -264,6 +269,7 @@ impl Waker {
             .borrow()
             .notify_with_custom_event_id(id)
             .map_err(|e| io(e.into()))?;
+
         if reached == 0 && self.factory.dynamic_config().number_of_listeners() > 0 {
             let fresh = self
                 .factory

@@ -9,12 +9,10 @@ use iceoryx2::prelude::*;
 
 use crate::{Svc, TransportError, WaitStrategy, EVENT_GAME_OVER};
 
-/// How often a wait wakes up at the latest, to check its condition, the parent process and
-/// signals. A poll that finds the condition true without a notification is counted
-/// ([`WaitStats::advanced_by_poll`]): it is a lost wake-up unless a process really was missing.
-/// After every poll timeout the listener is read, which clears a listener whose event state
-/// says "notified" with nothing left in its socket (seen under load); before, such a listener
-/// stayed that way and the whole run moved on this poll.
+/// How often a wait wakes up at the latest, to check the parent process (SIGINT/SIGTERM
+/// interrupt the wait themselves). After a poll timeout the listener is read: a notification
+/// found there (counted, [`WaitStats::advanced_by_poll`]) lets the wait look at its data; a
+/// poll that finds nothing does not, so the game never moves on the poll.
 pub const POLL: Duration = Duration::from_millis(2);
 
 /// The parent process as it was when this process started (recorded by
@@ -25,6 +23,65 @@ pub fn launcher_pid() -> u32 {
 }
 
 static START_PARENT: std::sync::OnceLock<u32> = std::sync::OnceLock::new();
+
+/// Take every notification waiting in `listener` (setting `game_over` if one is
+/// [`EVENT_GAME_OVER`]); returns how many activations there were.
+///
+/// It drains until a drain finds nothing, and that is what keeps wake-ups from being lost.
+/// iceoryx2 0.10's event (`UnixDatagramShmCountingBitSet`) keeps a shared flag beside the
+/// socket that wakes the listener: a notifier that finds the flag "notified" sends nothing on
+/// the socket, trusting the listener to look. One drain resets the flag, then empties the
+/// socket, then takes the event bits. A notifier that runs wholly inside that window (flag
+/// idle → it sends → its datagram is emptied with the others → it sets the flag) leaves the
+/// flag "notified" with the socket empty: its own bit is taken by this drain, but the next
+/// notifier sends nothing and the listener's WaitSet is not woken for it — a lost wake-up,
+/// which only the 2 ms poll used to end (about 1 tick in 10,000 under load; 1 round in 100,000
+/// in `transport/tests/wakeups.rs`). A second drain resets the flag again; every notifier
+/// that slipped into a drain's window has set its bit before that drain took the bits, so a
+/// drain that finds no bit left means no notifier was inside its window, and the flag and
+/// socket agree again (docs/bench-notes.md, "Lost wake-ups").
+fn drain_listener(listener: &Listener<Svc>, game_over: &mut bool) -> usize {
+    let mut total = 0;
+    loop {
+        let mut n = 0;
+        let _ = listener.try_wait(|e| {
+            n += 1;
+            if e.id == EVENT_GAME_OVER {
+                *game_over = true;
+            }
+        });
+        if n == 0 {
+            return total;
+        }
+        total += n;
+    }
+}
+
+/// What a wait's last look at the listener found, which decides whether to look at the data.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum LastLook {
+    /// The wait has only begun: its data may have come before it.
+    Start,
+    /// A notification woke the WaitSet (or was waiting before the block).
+    Woken,
+    /// The poll timed out and found event bits in the listener with its socket empty: the
+    /// next block tells whether their sender's write to the socket was only late.
+    Suspect,
+    /// A block after [`LastLook::Suspect`] timed out too: the wake-up was lost.
+    FoundAfterPoll,
+    /// The poll timed out with nothing in the listener: nothing to look at.
+    NothingCame,
+}
+
+/// Whether `listener`'s socket has a datagram waiting (looked at without waiting).
+fn socket_readable(listener: &Listener<Svc>) -> bool {
+    use std::os::fd::BorrowedFd;
+    // SAFETY: the descriptor belongs to `listener`, which outlives this call; it is only
+    // polled, never closed or read.
+    let fd = unsafe { BorrowedFd::borrow_raw(listener.file_descriptor().native_handle()) };
+    let mut fds = [nix::poll::PollFd::new(fd, nix::poll::PollFlags::POLLIN)];
+    nix::poll::poll(&mut fds, nix::poll::PollTimeout::ZERO).is_ok_and(|n| n > 0)
+}
 
 /// How a wait ended.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -37,6 +94,10 @@ pub enum WaitOutcome {
     Terminated,
     /// The parent process (the launcher) died: the process should end.
     Orphaned,
+    /// A game-over event ([`EVENT_GAME_OVER`]) has come (now or in an earlier wait) and the
+    /// condition does not hold: the game is over for this process. Only for a waiter that
+    /// asked for it ([`Waiter::end_on_game_over`]).
+    GameOver,
 }
 
 /// What a process's waits did, counted over its life (the wake-up accounting of the game
@@ -56,13 +117,22 @@ pub struct WaitStats {
     pub woken_in_vain: u64,
     /// Blocks that ended on the poll timeout ([`POLL`]) without a notification.
     pub polled: u64,
-    /// Waits whose condition was found true after a poll timeout with no notification: the
-    /// process moved on because it polled, not because it was woken — a lost wake-up, unless
-    /// what it waited for was a restart or a deadline.
+    /// Waits whose condition was found true on a notification that a poll timeout found in
+    /// the listener, its event bit set, its socket empty, and nothing coming in the next poll
+    /// either: the WaitSet had not been woken for it — a lost wake-up. The poll never moves a
+    /// wait on without a notification ([`Waiter::wait_until`]).
     pub advanced_by_poll: u64,
-    /// Notifications found pending in the listener after a poll timeout: they had arrived but
-    /// the WaitSet had not woken for them.
+    /// Notifications found in the listener after a poll timeout, with its socket empty and
+    /// none coming in the poll after: they had not woken the WaitSet (lost wake-ups).
     pub pending_after_poll: u64,
+    /// Notifications found after a poll timeout that were only late: the socket was readable
+    /// (they came between the timeout and the look), or their sender's write woke the next
+    /// block.
+    pub late_after_poll: u64,
+    /// Notifications found waiting in the listener right before a block (and taken, so that
+    /// they cannot wake it in vain): left by a wait that found its data without blocking, or
+    /// just arrived.
+    pub pending_before_block: u64,
 }
 
 /// Waits on one listener through a WaitSet; see [`with_waiter`].
@@ -73,6 +143,7 @@ pub struct Waiter<'a> {
     strategy: WaitStrategy,
     parent: u32,
     game_over: bool,
+    end_on_game_over: bool,
     stats: WaitStats,
 }
 
@@ -97,12 +168,20 @@ pub fn with_waiter<R>(
         strategy,
         parent: launcher_pid(),
         game_over: false,
+        end_on_game_over: false,
         stats: WaitStats::default(),
     };
     Ok(f(&mut waiter))
 }
 
 impl Waiter<'_> {
+    /// End every wait with [`WaitOutcome::GameOver`] once a game-over event has come (the
+    /// coordinator, whom the world tells so; agents learn it from their observation, and the
+    /// world ignores such events).
+    pub fn end_on_game_over(&mut self) {
+        self.end_on_game_over = true;
+    }
+
     /// Whether a game-over event has arrived.
     pub fn game_over(&self) -> bool {
         self.game_over
@@ -116,39 +195,43 @@ impl Waiter<'_> {
     /// Take every notification waiting in the listener; returns how many there were.
     fn drain_events(&mut self) -> usize {
         let mut over = false;
-        let mut n = 0;
-        let _ = self.listener.try_wait(|e| {
-            n += 1;
-            if e.id == EVENT_GAME_OVER {
-                over = true;
-            }
-        });
+        let n = drain_listener(self.listener, &mut over);
         self.game_over |= over;
         n
     }
 
     /// Wait until `ready()` returns true, the deadline passes, a signal arrives or the parent
-    /// dies. `ready` is called first, then after every wake-up; it should drain the process's
-    /// subscribers and say whether what it waits for has come.
+    /// dies. `ready` is called first, then after every notification; it should drain the
+    /// process's subscribers and say whether what it waits for has come.
+    ///
+    /// The poll ([`POLL`]) never moves a wait on by itself: after a poll timeout `ready` is
+    /// called only if the listener holds a notification that did not wake the WaitSet
+    /// ([`WaitStats::advanced_by_poll`] counts the waits that ended so). A sample whose
+    /// notification never comes (its sender killed between the two) is taken at the next
+    /// notification, or the wait runs into its deadline, where a missing process belongs.
     pub fn wait_until(
         &mut self,
         deadline: Instant,
         ready: &mut dyn FnMut() -> Result<bool, TransportError>,
     ) -> Result<WaitOutcome, TransportError> {
         self.stats.waits += 1;
-        // How the last block ended: with a notification, or on the poll timeout.
-        let mut last_block: Option<bool> = None;
+        let mut last = LastLook::Start;
         loop {
-            if ready()? {
-                match last_block {
-                    None => self.stats.ready_at_once += 1,
-                    Some(false) => self.stats.advanced_by_poll += 1,
-                    Some(true) => {}
+            if !matches!(last, LastLook::NothingCame | LastLook::Suspect) {
+                if ready()? {
+                    match last {
+                        LastLook::Start => self.stats.ready_at_once += 1,
+                        LastLook::FoundAfterPoll => self.stats.advanced_by_poll += 1,
+                        LastLook::Woken | LastLook::NothingCame | LastLook::Suspect => {}
+                    }
+                    return Ok(WaitOutcome::Ready);
                 }
-                return Ok(WaitOutcome::Ready);
-            }
-            if last_block == Some(true) {
-                self.stats.woken_in_vain += 1;
+                if matches!(last, LastLook::Woken | LastLook::FoundAfterPoll) {
+                    self.stats.woken_in_vain += 1;
+                }
+                if self.game_over && self.end_on_game_over {
+                    return Ok(WaitOutcome::GameOver);
+                }
             }
             if std::os::unix::process::parent_id() != self.parent {
                 return Ok(WaitOutcome::Orphaned);
@@ -172,6 +255,15 @@ impl Waiter<'_> {
                     return Ok(WaitOutcome::Ready);
                 }
             }
+            // Take what the listener already holds before blocking: notifications of samples
+            // the last `ready()` already took (a wait that found its data at once leaves them),
+            // which would wake this block in vain, and any flag state they left behind (see
+            // [`drain_listener`]). Something new among them is looked at first.
+            if self.drain_events() > 0 {
+                self.stats.pending_before_block += 1;
+                last = LastLook::Woken;
+                continue;
+            }
             let timeout = (deadline - Instant::now().min(deadline)).min(POLL);
             let listener = self.listener;
             let guard = &self.guard;
@@ -183,28 +275,45 @@ impl Waiter<'_> {
                     if id.has_event_from(guard) {
                         notified = true;
                         // Drain, or the WaitSet wakes again at once for the same events.
-                        let _ = listener.try_wait(|e| {
-                            if e.id == EVENT_GAME_OVER {
-                                over = true;
-                            }
-                        });
+                        drain_listener(listener, &mut over);
                     }
                     CallbackProgression::Continue
                 },
                 timeout,
             );
             self.game_over |= over;
-            if notified {
+            last = if notified {
                 self.stats.woken += 1;
+                if last == LastLook::Suspect {
+                    self.stats.late_after_poll += 1;
+                }
+                LastLook::Woken
             } else {
                 self.stats.polled += 1;
                 // A notification that came without waking the WaitSet is taken here, so that
-                // it cannot hold the listener's state for the next one.
-                if self.drain_events() > 0 {
-                    self.stats.pending_after_poll += 1;
+                // it cannot hold the listener's state for the next one. With its socket
+                // readable it came after the timeout (late, not lost); with the socket empty
+                // it had not woken anyone: a lost wake-up, or a sender caught between setting
+                // its event bit and writing to the socket.
+                //
+                // Bits with an empty socket are either a lost wake-up or a sender caught
+                // between its bit and its write to the socket: the wait blocks once more to
+                // tell which — the sender's write wakes it (late), a lost one never comes.
+                let late = socket_readable(self.listener);
+                match self.drain_events() {
+                    0 if last == LastLook::Suspect => {
+                        self.stats.pending_after_poll += 1;
+                        LastLook::FoundAfterPoll
+                    }
+                    0 => LastLook::NothingCame,
+                    _ if late => {
+                        // It would have woken the next block at once: a wake-up like any.
+                        self.stats.late_after_poll += 1;
+                        LastLook::Woken
+                    }
+                    _ => LastLook::Suspect,
                 }
-            }
-            last_block = Some(notified);
+            };
             match result {
                 // An interrupted wait (EINTR: a debugger attaching, any signal) is not an end by
                 // itself; SIGINT/SIGTERM are reported as a termination request on the next wait.

@@ -100,3 +100,63 @@ fn a_notification_sent_at_the_start_of_a_run_wakes_its_listener() {
         );
     }
 }
+
+/// The poll never moves a wait on by itself: a sample published without its notification
+/// (a sender killed between the two) is not taken on a poll timeout, so the wait runs into
+/// its deadline — where a missing process belongs — instead of hiding the missing wake-up
+/// behind the 2 ms poll. The same sample with its notification is taken at once.
+#[test]
+fn a_sample_without_its_notification_does_not_end_a_wait_on_the_poll() {
+    let run = format!("nopoll{}", std::process::id());
+    let (data, wake) = names(&run);
+    let node = open_node(&run, "listener").expect("node");
+    let rx = subscriber::<u64>(&node, &data).expect("subscriber");
+    let ear = listener(&node, &wake).expect("listener");
+    let sender = open_node(&run, "sender").expect("node");
+    let tx = publisher::<u64>(&sender, &data).expect("publisher");
+    let waker = notifier(&sender, &wake).expect("notifier");
+    with_waiter(&ear, WaitStrategy::Block, |waiter| {
+        let looks = std::cell::Cell::new(0u32);
+        let mut late = None;
+        let deadline = Instant::now() + Duration::from_millis(40);
+        let mut published = false;
+        let outcome = waiter
+            .wait_until(deadline, &mut || {
+                looks.set(looks.get() + 1);
+                if !published {
+                    // The wait's first look (before it blocks) finds nothing; the sample comes
+                    // now, with no notification, while the wait blocks and polls.
+                    published = true;
+                    tx.send(8)?;
+                    return Ok(false);
+                }
+                rx.drain(|v| late = Some(v))?;
+                Ok(late.is_some())
+            })
+            .expect("wait");
+        let stats = waiter.stats();
+        assert_eq!(
+            outcome,
+            WaitOutcome::TimedOut,
+            "the wait moved on without a notification: {stats:?}"
+        );
+        assert_eq!(
+            looks.get(),
+            1,
+            "the data was looked at on a poll: {stats:?}"
+        );
+        assert!(stats.polled >= 2, "the wait did not poll: {stats:?}");
+        // With its notification the sample ends the next wait at once.
+        waker.wake(EVENT_DATA).expect("wake");
+        let outcome = waiter
+            .wait_until(Instant::now() + Duration::from_secs(5), &mut || {
+                rx.drain(|v| late = Some(v))?;
+                Ok(late.is_some())
+            })
+            .expect("wait");
+        assert_eq!(outcome, WaitOutcome::Ready);
+        assert_eq!(late, Some(8));
+        assert_eq!(waiter.stats().advanced_by_poll, 0, "{:?}", waiter.stats());
+    })
+    .expect("waitset");
+}

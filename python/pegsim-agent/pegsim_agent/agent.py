@@ -276,7 +276,11 @@ class Agent:
             if not greeted and (last_hello is None or time.monotonic() - last_hello >= HELLO_EVERY_S):
                 last_hello = time.monotonic()
                 self._send_hello()
-            self._wake.timed_wait(iox2.Duration.from_secs_f64(POLL_S))
+            if self._wake.timed_wait(iox2.Duration.from_secs_f64(POLL_S)):
+                # Drain until nothing is left: one drain can leave iceoryx2's event flag
+                # "notified" with nothing to wake on (docs/bench-notes.md, "Lost wake-ups").
+                while self._wake.try_wait():
+                    pass
             self._drain()
             if self._obs is None:
                 if time.monotonic() > idle_until:

@@ -7,11 +7,14 @@ use pegsim_interfaces::names;
 use pegsim_interfaces::{TeamMessage, TeamState, HELLO_TICK, N_PURSUERS, PROTOCOL_VERSION};
 use pegsim_transport::{
     listener, node_name, notifier, open_node, publisher, subscriber, with_waiter, LossPolicy,
-    TransportError, WaitOutcome, WaitStrategy, Writers, EVENT_DATA, POLL,
+    TransportError, WaitOutcome, WaitStrategy, Writers, EVENT_DATA,
 };
 
 use crate::{stamp_state, Coordinator};
 use pegsim_transport::clock::now_ns;
+
+/// How often the coordinator repeats its hello until the first team message comes.
+const HELLO_EVERY: Duration = Duration::from_millis(50);
 
 /// How the coordinator's run ended.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -84,6 +87,8 @@ fn relay(
         &wake,
         strategy,
         |waiter| -> Result<CoordinatorExit, TransportError> {
+            // The world tells the coordinator that the game is over with an event.
+            waiter.end_on_game_over();
             let mut last: Option<u64> = None;
             let mut last_state: Option<TeamState> = None;
             let mut asked = false;
@@ -95,15 +100,17 @@ fn relay(
                 let until = Instant::now() + idle;
                 let mut current: Option<u64> = None;
                 let outcome = loop {
-                    if !greeted
-                        && last_hello
-                            .is_none_or(|t: Instant| t.elapsed() >= Duration::from_millis(50))
-                    {
+                    if !greeted && last_hello.is_none_or(|t: Instant| t.elapsed() >= HELLO_EVERY) {
                         last_hello = Some(Instant::now());
                         down.send(hello)?;
                         world.wake(EVENT_DATA)?;
                     }
-                    let step = (Instant::now() + POLL).min(until);
+                    // Until the first team message the wait ends for the next hello; after
+                    // it only a notification (or the idle timeout) ends it.
+                    let step = match (greeted, last_hello) {
+                        (false, Some(t)) => (t + HELLO_EVERY).min(until),
+                        _ => until,
+                    };
                     let outcome = waiter.wait_until(step, &mut || {
                         up.drain_from(pursuers, |m| {
                             if m.version != PROTOCOL_VERSION {
@@ -133,6 +140,7 @@ fn relay(
                     WaitOutcome::Ready => {}
                     WaitOutcome::Terminated => return Ok(CoordinatorExit::Terminated),
                     WaitOutcome::Orphaned => return Ok(CoordinatorExit::Orphaned),
+                    WaitOutcome::GameOver => return Ok(CoordinatorExit::GameOver),
                     WaitOutcome::TimedOut => return Ok(CoordinatorExit::Idle),
                 }
                 greeted = true;
@@ -183,6 +191,7 @@ fn relay(
                     match outcome {
                         WaitOutcome::Terminated => return Ok(CoordinatorExit::Terminated),
                         WaitOutcome::Orphaned => return Ok(CoordinatorExit::Orphaned),
+                        WaitOutcome::GameOver => return Ok(CoordinatorExit::GameOver),
                         WaitOutcome::Ready => waiting = false,
                         WaitOutcome::TimedOut if waiter.game_over() => {
                             return Ok(CoordinatorExit::GameOver)

@@ -238,6 +238,8 @@ impl<'w, 'a> IpcWorldLink<'w, 'a> {
             WaitOutcome::Ready => Ok(()),
             WaitOutcome::Terminated => Err(LinkError::Terminated),
             WaitOutcome::Orphaned => Err(LinkError::Orphaned),
+            // Only for a waiter that asked for it; the world does not.
+            WaitOutcome::GameOver => Err(LinkError::Terminated),
             WaitOutcome::TimedOut => Err(LinkError::Startup {
                 waited_ms: start.elapsed().as_millis() as u64,
                 missing: (0..=N_ROBOTS)
@@ -322,7 +324,7 @@ impl WorldLink for IpcWorldLink<'_, '_> {
         let mut team_ok = false;
         let started = self.tick_started.unwrap_or_else(Instant::now);
         let mut reported = false;
-        let polled_before = self.waiter.stats().advanced_by_poll;
+        let before = self.waiter.stats();
         loop {
             let commands = &self.commands;
             let writers = &mut self.command_writers;
@@ -379,6 +381,7 @@ impl WorldLink for IpcWorldLink<'_, '_> {
                 WaitOutcome::Ready => break,
                 WaitOutcome::Terminated => return Err(LinkError::Terminated),
                 WaitOutcome::Orphaned => return Err(LinkError::Orphaned),
+                WaitOutcome::GameOver => return Err(LinkError::Terminated),
                 WaitOutcome::TimedOut => {
                     let missing: Vec<String> = (0..N_ROBOTS)
                         .filter(|&i| pending[i].is_none())
@@ -409,8 +412,10 @@ impl WorldLink for IpcWorldLink<'_, '_> {
         if let Some(t) = self.tick_started.take() {
             self.tick_micros.push(t.elapsed().as_micros() as u64);
         }
-        if self.waiter.stats().advanced_by_poll > polled_before {
-            self.hops.advanced_by_poll("world");
+        let after = self.waiter.stats();
+        if after.advanced_by_poll > before.advanced_by_poll {
+            let lost = after.pending_after_poll > before.pending_after_poll;
+            self.hops.advanced_by_poll("world", lost);
         }
         self.hops.world_waits(self.waiter.stats());
         self.hops.collected();

@@ -134,6 +134,12 @@ pub struct LatencyReport {
     #[serde(default)]
     /// The same, by process (`world`, `evader`, `p1`..): waits that advanced on the poll.
     pub advanced_by_poll_by: BTreeMap<String, u64>,
+    #[serde(default)]
+    /// Of `advanced_by_poll_by`, the waits whose poll found a notification waiting in the
+    /// listener that had not woken it: lost wake-ups proper. The rest were late (the sample
+    /// came before its notification: a sender preempted between the two for longer than the
+    /// poll).
+    pub lost_wakeups_by: BTreeMap<String, u64>,
     /// What the world's waits did (iceoryx2 only): blocks, wake-ups, polls.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub world_waits: Option<pegsim_transport::WaitStats>,
@@ -184,6 +190,7 @@ pub struct HopRecorder {
     polled_this_tick: bool,
     advanced_by_poll: u64,
     advanced_by_poll_by: BTreeMap<String, u64>,
+    lost_wakeups_by: BTreeMap<String, u64>,
     world_waits: Option<pegsim_transport::WaitStats>,
 }
 
@@ -199,6 +206,15 @@ fn hop(name: &str) -> usize {
     HOPS.iter()
         .position(|h| *h == name)
         .unwrap_or_else(|| unreachable!("{name} is a hop"))
+}
+
+/// Every process that reports polls, at 0 until it polls, so that the report has the same
+/// shape in every run (docs/examples/run-report.json).
+fn polling_processes() -> BTreeMap<String, u64> {
+    std::iter::once("world".to_string())
+        .chain(pegsim_interfaces::AgentId::ALL.iter().map(|a| a.name()))
+        .map(|who| (who, 0))
+        .collect()
 }
 
 impl HopRecorder {
@@ -220,18 +236,20 @@ impl HopRecorder {
             advanced_by_poll: 0,
             // Every process that reports polls is listed, at 0 until it polls, so the report
             // has the same shape in every run (docs/examples/run-report.json).
-            advanced_by_poll_by: std::iter::once("world".to_string())
-                .chain(pegsim_interfaces::AgentId::ALL.iter().map(|a| a.name()))
-                .map(|who| (who, 0))
-                .collect(),
+            advanced_by_poll_by: polling_processes(),
+            lost_wakeups_by: polling_processes(),
             world_waits: None,
         }
     }
 
-    /// `who`'s wait of this tick moved on because it polled, not because it was woken.
-    pub fn advanced_by_poll(&mut self, who: &str) {
+    /// `who`'s wait of this tick moved on because it polled, not because it was woken;
+    /// `lost`: its poll found a notification that had not woken it.
+    pub fn advanced_by_poll(&mut self, who: &str, lost: bool) {
         self.polled_this_tick = true;
         *self.advanced_by_poll_by.entry(who.to_string()).or_default() += 1;
+        if lost {
+            *self.lost_wakeups_by.entry(who.to_string()).or_default() += 1;
+        }
     }
 
     /// The world's wait counters, for the report.
@@ -287,7 +305,8 @@ impl HopRecorder {
         self.record("command", cmd.sent_ns, received_ns);
         let name = pegsim_interfaces::AgentId::from_index(index).map_or("?".into(), |a| a.name());
         if cmd.reserved & pegsim_transport::agent::POLLED != 0 {
-            self.advanced_by_poll(&name);
+            let lost = cmd.reserved & pegsim_transport::agent::FOUND_PENDING != 0;
+            self.advanced_by_poll(&name, lost);
         }
         self.cpu
             .entry(name)
@@ -361,6 +380,7 @@ impl HopRecorder {
             sensor_mismatches: self.sensor_mismatches,
             advanced_by_poll: self.advanced_by_poll,
             advanced_by_poll_by: self.advanced_by_poll_by.clone(),
+            lost_wakeups_by: self.lost_wakeups_by.clone(),
             world_waits: self.world_waits,
             compute_by_agent: self
                 .compute_by_agent
@@ -457,7 +477,7 @@ mod tests {
             ..WheelCommand::default()
         };
         r.command(2, &polled, 10);
-        r.advanced_by_poll("world");
+        r.advanced_by_poll("world", false);
         r.collected();
         r.tick_started(2);
         r.collected();
