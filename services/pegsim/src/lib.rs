@@ -20,6 +20,7 @@ pub mod mcap_export;
 pub mod report;
 pub mod scene;
 pub mod signals;
+pub mod supervisor;
 pub mod watch;
 
 pub use pegsim_lab::{batch, bench_throughput, inproc, plot, stats, study};
