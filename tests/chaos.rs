@@ -13,10 +13,9 @@
 //! Each drill is `pegsim chaos --json`: its run ids are `chaos<its pid>-<game>`, its own.
 
 use std::path::{Path, PathBuf};
-use std::process::Command;
 
 use pegsim_e2e::{
-    assert_run_gone, assert_same_game, bin, node_name, parse_one_json, poll_until, run_nodes,
+    assert_run_gone, assert_same_game, node_name, parse_one_json, poll_until, run_nodes,
     run_process_alive, sim_json, unique_run_id, ChildGuard, Direct, Run, Signal, TruthMonitor,
     Value, EXIT, GAME, STARTUP,
 };
@@ -26,7 +25,7 @@ use pegsim_world::recording::read_file;
 #[track_caller]
 fn chaos(label: &str, args: &[&str]) -> Value {
     let dir = scratch(&format!("{label}-log"));
-    let mut cmd = Command::new(bin("pegsim"));
+    let mut cmd = pegsim_e2e::command(pegsim_e2e::bin("pegsim"));
     cmd.arg("chaos").arg("--json").args(args);
     let mut child = ChildGuard::spawn(label, cmd, &dir);
     // A drill restarts processes; allow for each of its games and restarts.
@@ -356,7 +355,7 @@ fn restarted_pursuer_cleans_its_dead_predecessor_and_joins() {
             _ => Err(format!("{nodes:?}")),
         }
     });
-    let mut again = Command::new(bin("pegsim-pursuer"));
+    let mut again = pegsim_e2e::command(pegsim_e2e::bin("pegsim-pursuer"));
     again
         .args(["--run-id", &run_id, "--wait", "block", "--id", "2"])
         .env("RUST_LOG", "pegsim_transport=info");

@@ -194,7 +194,24 @@ fn children_exit_when_the_launcher_is_killed() {
     let pids: Vec<u32> = children.into_iter().collect();
     all_exit(&id, &pids, "every child of the killed launcher to exit");
     drop(monitor);
-    // They exited by themselves (the launcher was gone), so they removed their nodes.
+    // They exited by themselves (the launcher was gone), so they removed their own nodes; what
+    // is left is the killed launcher's own (its supervisor node, dead, and the ground truth it
+    // held open), which the next launcher in the domain removes as an abandoned run. In a
+    // domain shared with other tests, their launchers used to do that unseen.
+    let supervisor = node_name(&id, "supervisor");
+    poll_until(
+        EXIT,
+        "every node but the killed launcher's to be gone",
+        || {
+            let left = run_nodes(&id);
+            if left.iter().all(|n| n.name == supervisor && !n.alive) {
+                Ok(())
+            } else {
+                Err(format!("{left:?}"))
+            }
+        },
+    );
+    pegsim_e2e::domain().cleanup_abandoned_runs();
     run_gone(&id, "the orphaned run's nodes and services to be gone");
 }
 
@@ -263,4 +280,84 @@ fn world_finishes_a_game_with_a_nan_evader() {
         p.expect_success(EXIT, &format!("{label} at game over"));
     }
     assert_run_gone(&id, "after the game with a NaN evader");
+}
+
+/// Each test works in an iceoryx2 domain of its own (tests/support, `PEGSIM_IOX2_DOMAIN`): a
+/// live run in this test's domain is listed there, and is invisible from another domain, even
+/// for a role of the same run id, and from iceoryx2's default domain (which no test touches).
+#[test]
+fn a_run_in_one_iceoryx2_domain_is_invisible_from_another() {
+    let id = unique_run_id("domains");
+    let mut run = Run::launch(&id, &["--seed", "2", "--realtime", "--speed", "4"]);
+    let ours = pegsim_e2e::domain();
+    let alive = six_alive(&id);
+    let mut monitor = TruthMonitor::open(&id);
+    monitor.wait_tick(1, STARTUP);
+    let of_run = |names: Vec<String>, prefix: &str| -> Vec<String> {
+        names
+            .into_iter()
+            .filter(|n| n.starts_with(prefix))
+            .collect()
+    };
+    let node_prefix = format!("pegsim-{id}-");
+    let service_prefix = format!("{}/", names::run_prefix(&id));
+    // Seen in the test's own domain, through pegsim_transport's listings of that domain...
+    let here = of_run(ours.node_names(), &node_prefix);
+    for role in alive.keys() {
+        assert!(
+            here.contains(&node_name(&id, role)),
+            "{role} not listed in the test's domain {}: {here:?}",
+            ours.prefix()
+        );
+    }
+    assert!(
+        of_run(ours.service_names(), &service_prefix).contains(&names::truth(&id)),
+        "the run's ground truth is not listed in the test's domain"
+    );
+    // ...and nowhere else.
+    let other = pegsim_transport::Domain::scratch("other");
+    for (what, domain) in [
+        ("another domain", &*other),
+        (
+            "iceoryx2's default domain",
+            &pegsim_transport::Domain::iceoryx2_default(),
+        ),
+    ] {
+        assert_ne!(domain.prefix(), ours.prefix());
+        assert_eq!(
+            of_run(domain.node_names(), &node_prefix),
+            Vec::<String>::new(),
+            "{what}"
+        );
+        assert_eq!(
+            of_run(domain.service_names(), &service_prefix),
+            Vec::<String>::new(),
+            "{what}"
+        );
+    }
+    // The role of the live world is refused in its own domain, and free in another one.
+    match ours.open_node(&id, "world") {
+        Err(pegsim_transport::TransportError::Duplicate { pid, .. }) => {
+            assert_eq!(pid, alive["world"])
+        }
+        Err(e) => panic!("another error in the run's domain: {e}"),
+        Ok(_) => panic!("a second world was let into the run's own domain"),
+    }
+    let elsewhere = other
+        .open_node(&id, "world")
+        .unwrap_or_else(|e| panic!("a world of the same run id in another domain: {e}"));
+    assert_eq!(
+        of_run(ours.node_names(), &node_prefix).len(),
+        here.len(),
+        "the other domain's node showed up in the run's"
+    );
+    drop(elsewhere);
+    assert_eq!(
+        of_run(other.node_names(), &node_prefix),
+        Vec::<String>::new()
+    );
+    drop(monitor);
+    run.launcher().signal(Signal::Term);
+    run.launcher().expect_exit(EXIT, "SIGTERM ends the run");
+    assert_run_gone(&id, "after SIGTERM");
 }

@@ -6,7 +6,6 @@
 //! (scripts/python-env.sh, from PyPI's iceoryx2 0.10.0).
 
 use std::path::PathBuf;
-use std::process::Command;
 
 use pegsim_e2e::{
     assert_run_gone, assert_same_game, project_python, repo, unique_run_id, Run, GAME,
@@ -38,7 +37,7 @@ fn play(seed: u64, agent: &str, test: &str) -> (serde_json::Value, String) {
 
 #[test]
 fn the_python_mirrors_have_the_rust_sizes_and_protocol_version() {
-    let out = Command::new(python())
+    let out = pegsim_e2e::command(python())
         .args([
             "-c",
             "import json, pegsim_agent as p; print(json.dumps({'sizes': p.SIZES, 'version': p.PROTOCOL_VERSION}))",
@@ -76,7 +75,7 @@ fn the_python_mirrors_put_every_field_where_the_documented_layout_does() {
         \x20   if isinstance(cls, type) and issubclass(cls, ctypes.Structure) and hasattr(cls, '_fields_'):\n\
         \x20       out[name] = [[f[0], getattr(cls, f[0]).offset, getattr(cls, f[0]).size] for f in cls._fields_] + [['**total**', 0, ctypes.sizeof(cls)]]\n\
         print(json.dumps(out))";
-    let out = Command::new(python())
+    let out = pegsim_e2e::command(python())
         .args(["-c", script])
         .output()
         .expect("python");
@@ -268,7 +267,7 @@ fn a_python_pursuer_plays_beside_pegsims_own() {
 fn bench_game_puts_a_python_evader_in_the_loop_beside_pegsims_own() {
     let out_dir = std::env::temp_dir().join(unique_run_id("bench-python"));
     let agent = evader_command("examples/python/evader.py");
-    let out = Command::new(pegsim_e2e::bin("pegsim"))
+    let out = pegsim_e2e::command(pegsim_e2e::bin("pegsim"))
         .args(["bench", "game", "--seeds", "1", "--transport", "iceoryx2"])
         .args([
             "--sensor-bytes",

@@ -191,7 +191,7 @@ fn sigterm_while_a_killed_world_is_restarted() {
 fn sigterm_ends_a_chaos_drill_mid_game() {
     let _alone = one_at_a_time();
     let mut run = Run::new(&unique_run_id("sig-chaos"));
-    let mut cmd = std::process::Command::new(pegsim_e2e::bin("pegsim"));
+    let mut cmd = pegsim_e2e::command(pegsim_e2e::bin("pegsim"));
     cmd.args([
         "chaos",
         "--runs",

@@ -3,10 +3,8 @@
 //! frame is read whole, the world's latency report covers every tick, and a uds run leaves no
 //! process, node, service or socket file behind.
 
-use std::process::Command;
-
 use pegsim_e2e::{
-    assert_run_gone, assert_same_game, bin, processes, run_json, run_process_alive, sim_json,
+    assert_run_gone, assert_same_game, processes, run_json, run_process_alive, sim_json,
     unique_run_id, Value,
 };
 
@@ -126,7 +124,7 @@ fn uds_refuses_restarts_and_bad_frame_sizes() {
         (vec!["--sensor-bytes", "100"], "multiple of 8"),
         (vec!["--transport", "tcp"], "iceoryx2 or uds"),
     ] {
-        let out = Command::new(bin("pegsim"))
+        let out = pegsim_e2e::command(pegsim_e2e::bin("pegsim"))
             .arg("run")
             .args(&args)
             .output()

@@ -102,7 +102,7 @@ fn agent_flags_that_cannot_work_are_usage_errors() {
         ("pilot=foo", "unknown process role \"pilot\""),
         ("evader=  ", "the command is empty"),
     ] {
-        let out = std::process::Command::new(bin("pegsim"))
+        let out = pegsim_e2e::command(pegsim_e2e::bin("pegsim"))
             .args(["run", "--agent", flag])
             .output()
             .expect("pegsim");
@@ -110,7 +110,7 @@ fn agent_flags_that_cannot_work_are_usage_errors() {
         assert_eq!(out.status.code(), Some(2), "--agent {flag}: {err}");
         assert!(err.contains(want), "--agent {flag}: {err}");
     }
-    let out = std::process::Command::new(bin("pegsim"))
+    let out = pegsim_e2e::command(pegsim_e2e::bin("pegsim"))
         .args(["run", "--agent", "evader=a", "--agent", "evader=b"])
         .output()
         .expect("pegsim");

@@ -8,12 +8,11 @@
 use std::collections::BTreeMap;
 use std::os::unix::fs::{FileTypeExt, MetadataExt, PermissionsExt};
 use std::path::{Path, PathBuf};
-use std::process::Command;
 use std::time::SystemTime;
 
 use iceoryx2::prelude::*;
 use pegsim_e2e::{
-    assert_run_gone, assert_same_game, bin, node_name, poll_until, project_python, repo, run_nodes,
+    assert_run_gone, assert_same_game, node_name, poll_until, project_python, repo, run_nodes,
     sim_json, test_node, unique_run_id, wait_service_nodes, Run, TruthMonitor, GAME, ROLES,
     STARTUP,
 };
@@ -134,7 +133,7 @@ fn forged_writers_on_cmd_evader_and_team_up_are_ignored_counted_and_change_nothi
 /// naming the live pursuer 1's pid.
 fn second_pursuer_1_is_refused(id: &str, transport: &str) {
     let live = six_alive(id);
-    let out = Command::new(bin("pegsim-pursuer"))
+    let out = pegsim_e2e::command(pegsim_e2e::bin("pegsim-pursuer"))
         .args(["--id", "1", "--run-id", id, "--transport", transport])
         .output()
         .expect("start a second pursuer 1");
@@ -207,7 +206,7 @@ fn a_second_pursuer_1_is_refused_when_a_users_agent_plays_it() {
     second_pursuer_1_is_refused(&id, "iceoryx2");
     // A second Python pursuer 1 is refused the same way (pegsim_agent's DuplicateRole).
     let live = six_alive(&id)["p1"];
-    let out = Command::new(project_python())
+    let out = pegsim_e2e::command(project_python())
         .arg(repo().join("examples/python/pursuer.py"))
         .env("PEGSIM_RUN_ID", &id)
         .env("PEGSIM_ROLE", "pursuer1")
@@ -269,7 +268,8 @@ fn owner_only(path: &Path, meta: &std::fs::Metadata) -> Result<(), String> {
 
 /// The iceoryx2 files (shared memory, sockets, directories) changed since `since`.
 fn iceoryx2_files_since(since: SystemTime) -> Vec<(PathBuf, std::fs::Metadata)> {
-    let config = pegsim_transport::config();
+    let domain = pegsim_e2e::domain();
+    let config = domain.config();
     let prefix = config.global.prefix.as_str().to_string();
     let mut found = Vec::new();
     let mut walk = vec![PathBuf::from(config.global.root_path().as_str())];
@@ -342,8 +342,18 @@ fn the_runs_shared_memory_and_sockets_are_the_users_alone() {
             .any(|(p, m)| m.is_file() && p.starts_with("/dev/shm")),
         "the run has shared memory: {files:?}"
     );
+    // But one: iceoryx2's global management segment of the domain (a node counter, made with
+    // the domain's first node and never removed), which iceoryx2 opens to every user on
+    // purpose (docs/threat-model.md). The test's domain is new, so it was made just now.
+    let suffix = pegsim_e2e::domain()
+        .config()
+        .global
+        .node
+        .global_mgmt_suffix
+        .to_string();
     let open: Vec<String> = files
         .iter()
+        .filter(|(p, _)| !p.to_string_lossy().ends_with(&suffix))
         .filter_map(|(p, m)| owner_only(p, m).err())
         .collect();
     assert!(open.is_empty(), "open to other users: {open:#?}");
@@ -362,14 +372,14 @@ fn over_uds_a_first_command_of_another_version_ends_the_run_at_once() {
     let id = unique_run_id("uds-wrong-version");
     let mut run = Run::new(&id);
     let common = ["--run-id", id.as_str(), "--transport", "uds"];
-    let mut world = Command::new(bin("pegsim-world"));
+    let mut world = pegsim_e2e::command(pegsim_e2e::bin("pegsim-world"));
     world.args(common).args(["--seed", "1"]);
     run.spawn("world", world);
-    let mut coordinator = Command::new(bin("pegsim-coordinator"));
+    let mut coordinator = pegsim_e2e::command(pegsim_e2e::bin("pegsim-coordinator"));
     coordinator.args(common);
     run.spawn("coordinator", coordinator);
     for n in 1..=3 {
-        let mut p = Command::new(bin("pegsim-pursuer"));
+        let mut p = pegsim_e2e::command(pegsim_e2e::bin("pegsim-pursuer"));
         p.args(common).args(["--id", &n.to_string()]);
         run.spawn(&format!("pursuer{n}"), p);
     }

@@ -51,7 +51,8 @@ fn file_label(label: &str) -> String {
 /// and everything it started, even what was re-parented after its parent died), reaps the
 /// process, and, if it had to kill anything, removes the stale iceoryx2 resources that the
 /// killed processes left if their run is now wholly dead
-/// ([`pegsim_transport::cleanup_abandoned_runs`]; a [`Run`] cleans its own run's on drop), so
+/// ([`pegsim_transport::Domain::cleanup_abandoned_runs`] in the test's [`domain`]; a [`Run`]
+/// cleans its own run's on drop), so
 /// that a failed test leaves neither processes nor shared memory behind, and never cleans up
 /// a dead process of another test's live run.
 pub struct ChildGuard {
@@ -64,8 +65,8 @@ pub struct ChildGuard {
 }
 
 impl ChildGuard {
-    /// Start `cmd` (stdin is /dev/null); its output goes to `<log_dir>/<label>.stdout` and
-    /// `.stderr`.
+    /// Start `cmd` (stdin is /dev/null) in the test's iceoryx2 domain ([`in_test_domain`]); its
+    /// output goes to `<log_dir>/<label>.stdout` and `.stderr`.
     ///
     /// # Panics
     /// If it cannot be started.
@@ -75,7 +76,8 @@ impl ChildGuard {
         let file = |p: &Path| {
             fs::File::create(p).unwrap_or_else(|e| panic!("cannot create {}: {e}", p.display()))
         };
-        cmd.stdin(Stdio::null())
+        in_test_domain(&mut cmd)
+            .stdin(Stdio::null())
             .stdout(file(&stdout))
             .stderr(file(&stderr))
             .process_group(0);
@@ -239,7 +241,7 @@ impl ChildGuard {
 impl Drop for ChildGuard {
     fn drop(&mut self) {
         if self.kill() {
-            pegsim_transport::cleanup_abandoned_runs();
+            domain().cleanup_abandoned_runs();
         }
     }
 }

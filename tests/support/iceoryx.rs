@@ -58,7 +58,7 @@ pub fn service_node_infos(service: &str, pattern: MessagingPattern) -> Option<Ve
     let name = ServiceName::new(service)
         .unwrap_or_else(|e| panic!("{service:?} is not a service name: {e:?}"));
     let details = retry(&format!("details of {service}"), || {
-        ipc::Service::details(&name, pegsim_transport::config(), pattern)
+        ipc::Service::details(&name, domain().config(), pattern)
     })?;
     let mut nodes: Vec<NodeInfo> = details
         .dynamic_details
@@ -110,11 +110,7 @@ pub fn service_payload_type(service: &str) -> Option<String> {
     let name = ServiceName::new(service)
         .unwrap_or_else(|e| panic!("{service:?} is not a service name: {e:?}"));
     let details = retry(&format!("details of {service}"), || {
-        ipc::Service::details(
-            &name,
-            pegsim_transport::config(),
-            MessagingPattern::PublishSubscribe,
-        )
+        ipc::Service::details(&name, domain().config(), MessagingPattern::PublishSubscribe)
     })?;
     Some(
         details
@@ -132,7 +128,7 @@ fn services_with_prefix(prefix: &str) -> Vec<(String, &'static str)> {
     let mut found = Vec::new();
     retry("listing services", || {
         found.clear();
-        ipc::Service::list(pegsim_transport::config(), |svc| {
+        ipc::Service::list(domain().config(), |svc| {
             let name = svc.static_details.name().as_str();
             if name.starts_with(prefix) {
                 let pattern = match svc.static_details.messaging_pattern() {
@@ -186,7 +182,7 @@ pub fn run_nodes(run_id: &str) -> Vec<NodeInfo> {
     let mut found = Vec::new();
     retry("listing nodes", || {
         found.clear();
-        Node::<ipc::Service>::list(pegsim_transport::config(), |state| {
+        Node::<ipc::Service>::list(domain().config(), |state| {
             if let Some(info) = node_info(&state) {
                 if info
                     .name
@@ -226,17 +222,17 @@ pub fn assert_run_gone(run_id: &str, when: &str) {
     );
 }
 
-/// The config of the test process's own nodes: pegsim's domain
-/// ([`pegsim_transport::config`]), which has iceoryx2's automatic dead-node cleanup (on node
-/// creation, node destruction and service open) turned off, so that the tests observe what
-/// pegsim's processes clean up, rather than clean up for them.
-pub fn observer_config() -> &'static iceoryx2::config::Config {
-    let c = pegsim_transport::config();
+/// The config of the test process's own nodes: pegsim's configuration of the test's domain
+/// ([`domain`]), which has iceoryx2's automatic dead-node cleanup (on node creation, node
+/// destruction and service open) turned off, so that the tests observe what pegsim's
+/// processes clean up, rather than clean up for them.
+pub fn observer_config() -> iceoryx2::config::Config {
+    let c = domain().config().clone();
     debug_assert!(!c.global.node.cleanup_dead_nodes_on_creation);
     c
 }
 
-/// An iceoryx2 node of the test process itself, in pegsim's domain, named `name` (choose a
+/// An iceoryx2 node of the test process itself, in the test's domain, named `name` (choose a
 /// name that is not `pegsim-<run-id>-…`, so that it is not counted as one of a run's nodes).
 /// It installs no signal handler and never cleans up dead nodes ([`observer_config`]).
 pub fn test_node(name: &str) -> IpcNode {
@@ -244,7 +240,7 @@ pub fn test_node(name: &str) -> IpcNode {
         NodeName::new(name).unwrap_or_else(|e| panic!("{name:?} is not a node name: {e:?}"));
     NodeBuilder::new()
         .name(&node_name)
-        .config(observer_config())
+        .config(&observer_config())
         .signal_handling_mode(SignalHandlingMode::Disabled)
         .create::<ipc::Service>()
         .unwrap_or_else(|e| panic!("cannot create the test node {name}: {e:?}"))

@@ -10,8 +10,10 @@
 //! - [`wait_exit`] waits for a process to end with a deadline, blocking on the exit itself
 //!   (no sleeping); [`poll_until`] waits with a deadline for a condition that has no event to
 //!   block on (e.g. "the service now lists 6 nodes");
+//! - [`domain`] is the running test's own iceoryx2 domain: every process a test starts here
+//!   works in it ([`command`], [`ChildGuard`]), and every listing and cleanup here looks in it;
 //! - [`service_nodes`], [`run_services`], [`run_nodes`] list what iceoryx2 knows about a run,
-//!   with the same [`pegsim_transport::config`] every pegsim process uses;
+//!   with pegsim's configuration of the test's domain;
 //! - [`sim_json`] and [`run_json`] run the CLI and parse the one JSON object it prints;
 //! - [`TruthMonitor`] follows a live run's ground truth (to act "mid-game"), and [`test_node`]
 //!   gives a test its own iceoryx2 node; both observe without cleaning up dead nodes
@@ -21,8 +23,8 @@
 //! package under test only): `cargo test --workspace` builds them, or `cargo build --workspace
 //! --bins` before `cargo test -p pegsim-e2e`. A missing binary is a test failure that says so.
 //!
-//! The modules, one concern each (everything is re-exported here): `binaries` (binaries, run
-//! ids, node names), `procfs` (signals, `/proc`), `child` ([`ChildGuard`]), `run` ([`Run`],
+//! The modules, one concern each (everything is re-exported here): `domain` (the test's
+//! iceoryx2 domain, [`command`]), `binaries` (binaries, run ids, node names), `procfs` (signals, `/proc`), `child` ([`ChildGuard`]), `run` ([`Run`],
 //! [`Direct`]), `json` (the CLI's JSON, [`key_paths`]), `waiting` ([`poll_until`]), `iceoryx`
 //! (nodes, services, [`TruthMonitor`]).
 //!
@@ -35,6 +37,7 @@
 
 mod binaries;
 mod child;
+mod domain;
 mod iceoryx;
 mod json;
 mod procfs;
@@ -43,6 +46,7 @@ mod waiting;
 
 pub use binaries::*;
 pub use child::*;
+pub use domain::*;
 pub use iceoryx::*;
 pub use json::*;
 pub use procfs::*;

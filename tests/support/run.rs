@@ -176,7 +176,7 @@ impl Drop for Run {
             // cleaning the same dead nodes at the same moment, so check, and retry.
             let run_id = self.run_id.clone();
             let _ = try_poll_until(EXIT, || {
-                pegsim_transport::cleanup_run_dead_nodes(&run_id);
+                domain().cleanup_run_dead_nodes(&run_id);
                 if run_nodes(&run_id).is_empty() && run_services(&run_id).is_empty() {
                     Ok(())
                 } else {

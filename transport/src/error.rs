@@ -49,6 +49,14 @@ pub enum TransportError {
         /// The live process's pid.
         pid: u32,
     },
+    /// The iceoryx2 domain asked for (`PEGSIM_IOX2_DOMAIN`) is not a valid name (exit 2).
+    #[error("{env}={value:?} {reason}", env = crate::nodes::DOMAIN_ENV)]
+    Domain {
+        /// The value given.
+        value: String,
+        /// What is wrong with it.
+        reason: String,
+    },
     /// A port was asked for something it cannot do (e.g. a frame length that is not a
     /// multiple of 8 bytes); nothing was sent.
     #[error("{service}: {reason}")]
@@ -84,7 +92,9 @@ impl TransportError {
             TransportError::Node { source, .. }
             | TransportError::Service { source, .. }
             | TransportError::Io { source, .. } => source.as_ref(),
-            TransportError::Refused { .. } | TransportError::Duplicate { .. } => return None,
+            TransportError::Refused { .. }
+            | TransportError::Duplicate { .. }
+            | TransportError::Domain { .. } => return None,
         };
         source
             .downcast_ref::<std::io::Error>()

@@ -1,7 +1,8 @@
 //! pegsim-transport: the iceoryx2 wiring every pegsim process shares.
 //!
-//! - [`nodes`]: pegsim's iceoryx2 configuration, a node per run and role ([`open_node`]),
-//!   and the scoped cleanup of what dead nodes leave behind;
+//! - [`nodes`]: pegsim's iceoryx2 configuration of a [`Domain`] (the process's own from
+//!   [`DOMAIN_ENV`], or one given), a node per run and role ([`open_node`]), and the scoped
+//!   cleanup of what dead nodes leave behind;
 //! - `services` and [`ports`]: every service of a run is opened with one set of settings
 //!   (retrying a creation race), so that any process may create it and any other open it, in
 //!   any order; [`publisher`], [`subscriber`], [`notifier`], [`listener`] and the sensor-frame
@@ -35,7 +36,7 @@ use iceoryx2::prelude::*;
 pub use error::{Cause, TransportError};
 pub use nodes::{
     cleanup_abandoned_runs, cleanup_dead_nodes_where, cleanup_run_dead_nodes, config, node_name,
-    node_names, open_node, run_of_node, service_names,
+    node_names, open_node, run_of_node, service_names, Domain, ScratchDomain, DOMAIN_ENV,
 };
 pub use policy::{LossPolicy, TransportKind, WaitStrategy};
 pub use ports::{

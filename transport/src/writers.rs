@@ -33,6 +33,8 @@ pub struct Writers {
     /// Publishers judged so far, by publisher id.
     judged: Vec<(u128, Verdict)>,
     foreign: u64,
+    /// Where the writers' nodes are looked up: the process's domain unless told otherwise.
+    domain: Option<crate::Domain>,
 }
 
 impl Writers {
@@ -43,7 +45,15 @@ impl Writers {
             nodes,
             judged: Vec::new(),
             foreign: 0,
+            domain: None,
         }
+    }
+
+    /// Look the writers' nodes up in `domain` instead of the process's own (a test that
+    /// works in a domain of its own).
+    pub fn in_domain(mut self, domain: &crate::Domain) -> Writers {
+        self.domain = Some(domain.clone());
+        self
     }
 
     /// Accept only the node of `node_role` in run `run_id` (`pegsim-<run>-<node_role>`).
@@ -86,7 +96,12 @@ impl Writers {
             CallbackProgression::Continue
         });
         let node = node?;
-        let name = node_name_of(&node);
+        let name = match &self.domain {
+            Some(d) => node_name_of(d, &node),
+            None => crate::Domain::of_process()
+                .ok()
+                .and_then(|d| node_name_of(d, &node)),
+        };
         let verdict = match &name {
             Some(n) if self.nodes.iter().any(|own| own == n) => Verdict::Own,
             _ => Verdict::Foreign,
@@ -109,9 +124,12 @@ impl Writers {
 pub(crate) type Visit<'a> = dyn FnMut(&PublisherDetails) -> CallbackProgression + 'a;
 
 /// The name of the node `id` (alive or dead), if it has one.
-fn node_name_of(id: &iceoryx2::identifiers::UniqueNodeId) -> Option<String> {
+fn node_name_of(
+    domain: &crate::Domain,
+    id: &iceoryx2::identifiers::UniqueNodeId,
+) -> Option<String> {
     let mut name = None;
-    let _ = Node::<Svc>::list(crate::config(), |state| {
+    let _ = Node::<Svc>::list(domain.config(), |state| {
         let (node_id, details) = match &state {
             NodeState::Alive(v) => (*v.id(), v.details().clone()),
             NodeState::Dead(v) => (*v.id(), v.details().clone()),

@@ -11,8 +11,8 @@ use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use pegsim_transport::{
-    listener, notifier, open_node, publisher, subscriber, with_waiter, WaitOutcome, WaitStrategy,
-    EVENT_DATA,
+    listener, notifier, open_node, publisher, subscriber, with_waiter, Domain, WaitOutcome,
+    WaitStrategy, DOMAIN_ENV, EVENT_DATA,
 };
 
 const CHILD: &str = "PEGSIM_WAKE_CHILD";
@@ -25,7 +25,7 @@ fn names(run: &str) -> (String, String) {
     )
 }
 
-/// The child: create the notifier and the publisher, say so, wait (with a deadline) until
+/// The child (in the domain the parent gave it, as its process domain): create the notifier and the publisher, say so, wait (with a deadline) until
 /// the listener exists, then publish one sample and notify once.
 fn child(run: &str) {
     let (data, wake) = names(run);
@@ -53,6 +53,8 @@ fn a_notification_sent_at_the_start_of_a_run_wakes_its_listener() {
         child(&run);
         return;
     }
+    // The test's own domain, the child's through the environment.
+    let domain = Domain::scratch("wakeups");
     for round in 0..ROUNDS {
         let run = format!("wake{}x{round}", std::process::id());
         let (data, wake) = names(&run);
@@ -63,6 +65,7 @@ fn a_notification_sent_at_the_start_of_a_run_wakes_its_listener() {
                 "--test-threads=1",
             ])
             .env(CHILD, &run)
+            .env(DOMAIN_ENV, domain.prefix())
             .stdout(Stdio::piped())
             .spawn()
             .expect("child");
@@ -77,7 +80,7 @@ fn a_notification_sent_at_the_start_of_a_run_wakes_its_listener() {
                 "child ended early"
             );
         }
-        let node = open_node(&run, "listener").expect("node");
+        let node = domain.open_node(&run, "listener").expect("node");
         let rx = subscriber::<u64>(&node, &data).expect("subscriber");
         let ear = listener(&node, &wake).expect("listener");
         let (outcome, stats, got) = with_waiter(&ear, WaitStrategy::Block, |waiter| {

@@ -4,16 +4,18 @@
 
 use iceoryx2::prelude::*;
 use pegsim_interfaces::{names, AgentId, WheelCommand};
-use pegsim_transport::{open_node, publisher, subscriber, Writers};
+use pegsim_transport::{publisher, subscriber, Domain, Writers};
 
 #[test]
 fn only_the_roles_own_node_is_read_and_the_others_are_counted() {
     let run = format!("writers-unit-{}", std::process::id());
+    // The test's own domain: no other test's nodes, and none of its own left for them.
+    let domain = Domain::scratch("writers");
     let service = names::command(&run, AgentId::Evader);
     // A forger creates the service first, with room for one more writer than the role has.
     let forger = NodeBuilder::new()
         .name(&NodeName::new("forger").expect("name"))
-        .config(pegsim_transport::config())
+        .config(domain.config())
         .create::<ipc::Service>()
         .expect("forger node");
     let forged = forger
@@ -30,11 +32,11 @@ fn only_the_roles_own_node_is_read_and_the_others_are_counted() {
         .publisher_builder()
         .create()
         .expect("the forger's publisher");
-    let world = open_node(&run, "world").expect("world node");
-    let evader = open_node(&run, "evader").expect("evader node");
+    let world = domain.open_node(&run, "world").expect("world node");
+    let evader = domain.open_node(&run, "evader").expect("evader node");
     let rx = subscriber::<WheelCommand>(&world, &service).expect("the world's subscriber");
     let tx = publisher::<WheelCommand>(&evader, &service).expect("the evader's publisher");
-    let mut writers = Writers::role(&service, &run, "evader");
+    let mut writers = Writers::role(&service, &run, "evader").in_domain(&domain);
 
     for tick in 0..3 {
         forged
@@ -58,7 +60,7 @@ fn only_the_roles_own_node_is_read_and_the_others_are_counted() {
     assert_eq!(writers.foreign(), 3, "the forger's counted");
 
     // A second process for the evader's role is refused while the first lives.
-    match open_node(&run, "evader") {
+    match domain.open_node(&run, "evader") {
         Err(pegsim_transport::TransportError::Duplicate { pid, .. }) => {
             assert_eq!(pid, std::process::id())
         }

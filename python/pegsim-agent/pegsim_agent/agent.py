@@ -99,11 +99,33 @@ def _live_namesakes(node_name, config, own_id=None):
     return pids
 
 
+#: The environment variable naming the iceoryx2 domain (iceoryx2's prefix) of a run, as for
+#: pegsim's own processes (transport/src/nodes.rs, ``DOMAIN_ENV``): unset or empty, iceoryx2's
+#: default domain.
+DOMAIN_ENV = "PEGSIM_IOX2_DOMAIN"
+
+
+def _domain_prefix(value):
+    """The iceoryx2 prefix of the domain ``value`` names, checked as pegsim checks it."""
+    if not value:
+        return None
+    ok = all(c.isascii() and (c.isalnum() or c in "_-") for c in value)
+    if not ok or len(value) > 64:
+        raise ValueError(
+            f"{DOMAIN_ENV}={value!r}: must be 1 to 64 ASCII letters, digits, '_' or '-'"
+        )
+    return value
+
+
 def pegsim_config():
-    """pegsim's iceoryx2 configuration: iceoryx2's defaults, except that nobody removes every
-    dead node of the domain on creation, destruction or open (pegsim removes dead nodes on
-    purpose, per run; see transport/src/lib.rs)."""
+    """pegsim's iceoryx2 configuration: iceoryx2's defaults in the domain ``PEGSIM_IOX2_DOMAIN``
+    names (the launcher passes it on; unset: iceoryx2's default domain), except that nobody
+    removes every dead node of the domain on creation, destruction or open (pegsim removes dead
+    nodes on purpose, per run; see transport/src/nodes.rs)."""
     config = iox2.config.default()
+    prefix = _domain_prefix(os.environ.get(DOMAIN_ENV, ""))
+    if prefix is not None:
+        config.global_cfg.prefix = iox2.FileName.new(prefix)
     config.global_cfg.node.cleanup_dead_nodes_on_creation = False
     config.global_cfg.node.cleanup_dead_nodes_on_destruction = False
     config.global_cfg.service.cleanup_dead_nodes_on_open = False

@@ -3,8 +3,11 @@
 use std::process::Command;
 
 fn run(args: &[&str]) -> (i32, String) {
+    let domain = pegsim_transport::Domain::scratch("cli");
     let out = Command::new(env!("CARGO_BIN_EXE_pegsim-evader"))
         .args(args)
+        // A domain of its own: what it may open is no other test's business.
+        .env(pegsim_transport::DOMAIN_ENV, domain.prefix())
         .output()
         .expect("runs");
     (

@@ -226,6 +226,7 @@ pub fn run(args: ChaosArgs) -> anyhow::Result<()> {
         pegsim_world::limits::check_ms("--backoff-ms", args.backoff_ms, 0, MAX_BACKOFF_MS)
             .map_err(usage)?;
     let scenario = Scenario::resolve(&args.scenario).map_err(|e| usage(e.to_string()))?;
+    pegsim_transport::Domain::of_process().map_err(|e| usage(e.to_string()))?;
     if let Some(dir) = &args.record_dir {
         std::fs::create_dir_all(dir)
             .map_err(|e| anyhow::anyhow!("cannot create {}: {e}", dir.display()))?;

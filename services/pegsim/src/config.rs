@@ -291,6 +291,8 @@ impl RunConfig {
                 flags.transport
             )));
         }
+        // The iceoryx2 domain the run's processes inherit (PEGSIM_IOX2_DOMAIN).
+        pegsim_transport::Domain::of_process().map_err(|e| usage(e.to_string()))?;
         let run_id = flags.run_id.unwrap_or_else(crate::launcher::fresh_run_id);
         if !pegsim_interfaces::names::valid_run_id(&run_id) {
             return Err(usage(format!(

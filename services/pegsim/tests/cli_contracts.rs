@@ -5,8 +5,11 @@
 use std::process::Command;
 
 fn pegsim(args: &[&str]) -> (Option<i32>, String) {
+    let domain = pegsim_transport::Domain::scratch("cli");
     let out = Command::new(env!("CARGO_BIN_EXE_pegsim"))
         .args(args)
+        // A domain of its own: what it may open is no other test's business.
+        .env(pegsim_transport::DOMAIN_ENV, domain.prefix())
         .output()
         .expect("pegsim runs");
     (

@@ -21,8 +21,21 @@ fn root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
 }
 
+thread_local! {
+    /// The running test's own iceoryx2 domain (libtest runs each test in a thread of its own):
+    /// the game and the Python clients that follow it work in it, and no other test does.
+    static DOMAIN: pegsim_transport::ScratchDomain = pegsim_transport::Domain::scratch("py");
+}
+
+/// `program`, in the running test's iceoryx2 domain.
+fn in_domain(program: impl AsRef<std::ffi::OsStr>) -> Command {
+    let mut cmd = Command::new(program);
+    DOMAIN.with(|d| cmd.env(pegsim_transport::DOMAIN_ENV, d.prefix()));
+    cmd
+}
+
 fn pegsim() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_pegsim"))
+    in_domain(env!("CARGO_BIN_EXE_pegsim"))
 }
 
 /// The project's Python (creating the environment on first use; safe when tests race).
@@ -102,7 +115,7 @@ fn python_checks_and_reads_the_mcap_file_of_a_real_game() {
 
     let report = ok(
         "python/check_mcap.py",
-        Command::new(&python)
+        in_domain(&python)
             .arg(root().join("python/check_mcap.py"))
             .arg(&mcap)
             .args(["--dt", "0.01", "--schemas"])
@@ -119,7 +132,7 @@ fn python_checks_and_reads_the_mcap_file_of_a_real_game() {
 
     let read: Value = serde_json::from_str(&ok(
         "examples/python/read_mcap.py",
-        Command::new(&python)
+        in_domain(&python)
             .arg(root().join("examples/python/read_mcap.py"))
             .arg(&mcap)
             .arg("--json")
@@ -165,7 +178,7 @@ fn the_iceoryx2_python_monitor_follows_a_live_run_to_its_end() {
     let python = python();
     let run = run_id("mon");
     // The monitor starts first and waits (up to --quiet-s) for the run's ground truth.
-    let monitor = Command::new(&python)
+    let monitor = in_domain(&python)
         .arg(root().join("examples/python/monitor.py"))
         .args(["--run-id", &run, "--quiet-s", "30", "--json"])
         .stdout(Stdio::piped())
@@ -241,7 +254,7 @@ fn a_websocket_client_receives_tf_from_a_live_run() {
         }
     }
     let url = url.unwrap_or_else(|| panic!("no address announced:\n{said}"));
-    let client = Command::new(&python)
+    let client = in_domain(&python)
         .arg(root().join("examples/python/foxglove_client.py"))
         .arg(&url)
         .args(["--count", "20", "--timeout-s", "20"])

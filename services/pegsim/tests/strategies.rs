@@ -172,8 +172,10 @@ fn the_random_walk_is_a_walk_and_the_same_for_the_same_seed() {
 }
 
 fn pegsim(args: &[&str]) -> std::process::Output {
+    let domain = pegsim_transport::Domain::scratch("cli");
     std::process::Command::new(env!("CARGO_BIN_EXE_pegsim"))
         .args(args)
+        .env(pegsim_transport::DOMAIN_ENV, domain.prefix())
         .output()
         .unwrap()
 }

@@ -160,11 +160,13 @@ pub fn agent_main(
 }
 
 /// Print why `program` failed and choose its exit code: 2 for a role another live process
-/// already plays (a usage error: nothing was done), 1 for anything else.
+/// already plays or a bad `PEGSIM_IOX2_DOMAIN` (usage errors: nothing was done), 1 for
+/// anything else.
 pub fn fail(program: &str, e: &pegsim_transport::TransportError) -> ExitCode {
     eprintln!("{program}: {e}");
     match e {
-        pegsim_transport::TransportError::Duplicate { .. } => ExitCode::from(2),
+        pegsim_transport::TransportError::Duplicate { .. }
+        | pegsim_transport::TransportError::Domain { .. } => ExitCode::from(2),
         _ => ExitCode::FAILURE,
     }
 }

@@ -88,7 +88,8 @@ fn run(args: Args) -> Result<(), (ExitCode, String)> {
     // The role first, before anything else is touched (a recording, a socket): a second world
     // for a live run is refused here, naming the live one.
     let node = open_node(&args.run.run_id, "world").map_err(|e| match e {
-        pegsim_transport::TransportError::Duplicate { .. } => usage(e.to_string()),
+        pegsim_transport::TransportError::Duplicate { .. }
+        | pegsim_transport::TransportError::Domain { .. } => usage(e.to_string()),
         e => fail(e.to_string()),
     })?;
     let speed = limits::check_speed(args.speed).map_err(usage)?;
