@@ -1,28 +1,26 @@
-//! The agent side of the lockstep tick, for the evader and the pursuers alike.
+//! The agent side of the lockstep tick, for the evader and the pursuers alike, written once
+//! for every transport ([`lockstep`] over some [`AgentPorts`]).
 //!
-//! An agent subscribes to its own observation service only (never the ground truth), waits for
-//! observation k (pursuers also for the team state of k−1), decides, and publishes its command
-//! k (pursuers also their team message k), then wakes the world (and the coordinator). Until
-//! its first observation it repeats a hello command so the world knows it is up.
+//! An agent hears its own observations only (never the ground truth), waits for observation k
+//! (pursuers also for the team state of k−1), decides, and sends its command k (pursuers also
+//! their team message k). Until its first observation it repeats a hello (on transports whose
+//! hellos are messages) so the world knows it is up.
 //!
-//! With a sensor frame (`--sensor-bytes`), the agent also waits for the frame of tick k on its
-//! own service, reads it whole in shared memory and returns its checksum. Every command carries
-//! the agent's benchmark stamps (observation in, frame read, command out, CPU time), which the
-//! world turns into the per-hop latencies of the game benchmark.
+//! With a sensor frame (`--sensor-bytes`), the agent also waits for the frame of tick k, reads
+//! it whole and returns its checksum. Every command carries the agent's benchmark stamps
+//! (observation in, frame read, command out, CPU time), which the world turns into the per-hop
+//! latencies of the game benchmark. The iceoryx2 ports are [`crate::ipc_agent`], the
+//! Unix-socket ports [`crate::uds`].
 
 use std::collections::VecDeque;
 use std::time::{Duration, Instant};
 
-use pegsim_interfaces::names;
 use pegsim_interfaces::{
-    AgentId, Observation, TeamMessage, TeamState, WheelCommand, HELLO_TICK, PROTOCOL_VERSION,
+    Observation, TeamMessage, TeamState, WheelCommand, HELLO_TICK, PROTOCOL_VERSION,
 };
 
 use crate::clock::{now_ns, process_cpu_ns};
-use crate::{
-    frame_subscriber, listener, notifier, open_node, publisher, sensor, subscriber, with_waiter,
-    Receiver, Sender, TransportError, WaitOutcome, WaitStrategy, Waker, Writers, EVENT_DATA, POLL,
-};
+use crate::{TransportError, WaitOutcome, WaitStats, POLL};
 
 /// The bit of [`WheelCommand::reserved`] an agent sets when its wait for the tick's
 /// observation (and team state) moved on because it polled, not because it was woken: the
@@ -47,13 +45,6 @@ pub enum AgentExit {
     Orphaned,
     /// No observation came for the idle timeout.
     Idle,
-}
-
-struct TeamPorts {
-    up: Sender<TeamMessage>,
-    down: Receiver<TeamState>,
-    wake: Waker,
-    from_coordinator: Writers,
 }
 
 /// What an agent read of its sensor frame.
@@ -121,163 +112,221 @@ impl TeamHistory {
     }
 }
 
-/// Run agent `agent` of run `run_id` until the game ends. `idle` bounds the wait for the next
-/// observation (a world that never comes); `sensor_bytes > 0` subscribes to the agent's
-/// sensor frames (before the hello, so the world's first frame reaches it); `team_patience`,
-/// if set (the `stall` policy), bounds the wait of a pursuer for the team state once its
-/// observation has come: after it, the pursuer decides on its own observations alone.
-pub fn run(
-    run_id: &str,
-    agent: AgentId,
-    strategy: WaitStrategy,
+/// What the agent's lockstep makes of the messages that arrive during a wait.
+pub trait AgentInbox {
+    /// The world's observation, received at `received_ns`.
+    fn observation(&mut self, obs: Observation, received_ns: u64);
+    /// Whether an observation is in (frames are read only then, so that a frame's read time
+    /// is never counted in the observation's hop).
+    fn has_observation(&self) -> bool;
+    /// The sensor frame, read whole.
+    fn frame(&mut self, frame: FrameRead);
+    /// The coordinator's team state.
+    fn team(&mut self, state: TeamState);
+    /// The team channel is gone (its peer closed at the end of the game): stop waiting for it.
+    fn team_closed(&mut self);
+    /// Whether what the wait is for has come.
+    fn ready(&self) -> bool;
+}
+
+/// What a transport gives an agent's lockstep.
+pub trait AgentPorts {
+    /// Say hello: a hello command to the world and, for a pursuer, a hello team message to
+    /// the coordinator (which answers with the last team state, relayed before it existed).
+    fn send_hello(
+        &mut self,
+        hello: &WheelCommand,
+        team_hello: Option<&TeamMessage>,
+    ) -> Result<(), TransportError> {
+        self.send_command(hello)?;
+        match team_hello {
+            Some(m) => self.send_team(m),
+            None => Ok(()),
+        }
+    }
+
+    /// Send the command of the tick and wake the world.
+    fn send_command(&mut self, cmd: &WheelCommand) -> Result<(), TransportError>;
+
+    /// Send the pursuer's team message and wake the coordinator.
+    fn send_team(&mut self, msg: &TeamMessage) -> Result<(), TransportError>;
+
+    /// Block until `inbox.ready()` holds or `until` passes, handing over what arrived from the
+    /// world and the coordinator (only from them).
+    fn wait(
+        &mut self,
+        until: Instant,
+        inbox: &mut dyn AgentInbox,
+    ) -> Result<WaitOutcome, TransportError>;
+
+    /// Whether this agent reads team states (a pursuer).
+    fn has_team(&self) -> bool;
+
+    /// Whether this agent reads sensor frames.
+    fn has_frames(&self) -> bool;
+
+    /// The process's wait-up accounting so far, for transports that keep one.
+    fn wait_stats(&self) -> Option<WaitStats> {
+        None
+    }
+
+    /// Whether the agent's hellos are messages (repeated until the world answers) and it
+    /// survives a restart of its peers; a transport whose connection is the hello says no.
+    fn says_hello(&self) -> bool {
+        true
+    }
+}
+
+/// An agent's state between waits.
+struct Tick {
+    pursuer: bool,
+    frames: bool,
+    latest: Option<(Observation, u64)>,
+    frame: Option<FrameRead>,
+    team: TeamHistory,
+    last_tick: Option<u64>,
+    observed_at: Instant,
+    team_patience: Option<Duration>,
+}
+
+impl AgentInbox for Tick {
+    fn observation(&mut self, o: Observation, received_ns: u64) {
+        if o.version == PROTOCOL_VERSION
+            && self
+                .last_tick
+                .is_none_or(|t| o.tick >= t || o.game_over == 1)
+        {
+            tracing::trace!(tick = o.tick, game_over = o.game_over, "observation");
+            if self.latest.is_none() {
+                self.observed_at = Instant::now();
+            }
+            self.latest = Some((o, received_ns));
+        } else if o.version != PROTOCOL_VERSION {
+            tracing::warn!(version = o.version, "observation refused");
+        }
+    }
+
+    fn has_observation(&self) -> bool {
+        self.latest.is_some()
+    }
+
+    fn frame(&mut self, frame: FrameRead) {
+        self.frame = Some(frame);
+    }
+
+    fn team(&mut self, s: TeamState) {
+        if s.version == PROTOCOL_VERSION && s.tick != HELLO_TICK && s.valid == 1 {
+            self.team.push(s);
+        }
+    }
+
+    fn team_closed(&mut self) {
+        self.pursuer = false;
+    }
+
+    fn ready(&self) -> bool {
+        let Some((o, _)) = &self.latest else {
+            return false;
+        };
+        let given_up = self
+            .team_patience
+            .is_some_and(|p| self.observed_at.elapsed() >= p);
+        let team_ready = team_ready(self.pursuer, o, self.team.latest_tick()) || given_up;
+        let frame_ready = o.sensor_bytes == 0
+            || !self.frames
+            || o.game_over == 1
+            || self.frame.is_some_and(|f| f.tick == o.tick);
+        team_ready && frame_ready
+    }
+}
+
+/// Play agent `index`'s side of the lockstep over `ports` until the game ends. `idle` bounds
+/// the wait for the next observation (a world that never comes); `team_patience`, if set (the
+/// `stall` policy), bounds the wait of a pursuer for the team state once its observation has
+/// come: after it, the pursuer decides on its own observations alone.
+pub fn lockstep<P: AgentPorts>(
+    ports: &mut P,
+    index: u8,
     idle: Duration,
-    sensor_bytes: u64,
     team_patience: Option<Duration>,
     decide: &mut Decide,
 ) -> Result<AgentExit, TransportError> {
-    let node = open_node(run_id, &agent.name())?;
-    let obs_in: Receiver<Observation> = subscriber(&node, &names::observation(run_id, agent))?;
-    // Observations and team states count only from the world and the coordinator.
-    let mut from_world = Writers::role(obs_in.service(), run_id, "world");
-    let frames_in = match sensor_bytes {
-        0 => None,
-        _ => Some(frame_subscriber(&node, &names::sensor(run_id, agent))?),
-    };
-    let cmd_out: Sender<WheelCommand> = publisher(&node, &names::command(run_id, agent))?;
-    let world = notifier(&node, &names::wake(run_id, "world"))?;
-    let mut ports = match agent {
-        AgentId::Pursuer(_) => Some(TeamPorts {
-            up: publisher(&node, &names::team_up(run_id))?,
-            down: subscriber(&node, &names::team_down(run_id))?,
-            wake: notifier(&node, &names::wake(run_id, "coordinator"))?,
-            from_coordinator: Writers::role(&names::team_down(run_id), run_id, "coordinator"),
-        }),
-        AgentId::Evader => None,
-    };
-    let wake = listener(&node, &names::wake(run_id, &agent.name()))?;
-    let index = agent.index() as u8;
     let hello = WheelCommand {
         version: PROTOCOL_VERSION,
         agent: index,
         tick: HELLO_TICK,
         ..WheelCommand::default()
     };
-
-    with_waiter(
-        &wake,
-        strategy,
-        |waiter| -> Result<AgentExit, TransportError> {
-            let mut latest: Option<(Observation, u64)> = None;
-            let mut frame: Option<FrameRead> = None;
-            let mut team = TeamHistory::default();
-            let mut last_tick: Option<u64> = None;
-            let mut observed_at = Instant::now();
-            let mut greeted = false;
-            let mut last_hello: Option<Instant> = None;
-            loop {
-                let until = Instant::now() + idle;
-                let polled_before = waiter.stats().advanced_by_poll;
-                let outcome = loop {
-                    if !greeted && last_hello.is_none_or(|t: Instant| t.elapsed() >= HELLO_EVERY) {
-                        last_hello = Some(Instant::now());
-                        cmd_out.send(hello)?;
-                        world.wake(EVENT_DATA)?;
-                        // A (re)started pursuer also asks the coordinator for the last team
-                        // state, which was relayed before it existed.
-                        if let Some(t) = &ports {
-                            t.up.send(TeamMessage {
-                                from: index,
-                                tick: HELLO_TICK,
-                                ..TeamMessage::default()
-                            })?;
-                            t.wake.wake(EVENT_DATA)?;
-                        }
-                    }
-                    let step = (Instant::now() + POLL).min(until);
-                    let outcome = waiter.wait_until(step, &mut || {
-                        obs_in.drain_from(&mut from_world, |o| {
-                            if o.version == PROTOCOL_VERSION
-                                && last_tick.is_none_or(|t| o.tick >= t || o.game_over == 1)
-                            {
-                                tracing::trace!(
-                                    tick = o.tick,
-                                    game_over = o.game_over,
-                                    "observation"
-                                );
-                                if latest.is_none() {
-                                    observed_at = Instant::now();
-                                }
-                                latest = Some((o, now_ns()));
-                            }
-                        })?;
-                        // The frame is read once its observation is in, so that the frame's
-                        // read time is never counted in the observation's hop.
-                        if let (Some(rx), Some(_)) = (&frames_in, &latest) {
-                            rx.drain(|tick, bytes| {
-                                let sum = sensor::checksum(bytes);
-                                frame = Some(FrameRead {
-                                    tick,
-                                    sum,
-                                    done_ns: now_ns(),
-                                });
-                            })?;
-                        }
-                        if let Some(t) = ports.as_mut() {
-                            t.down.drain_from(&mut t.from_coordinator, |s| {
-                                if s.version == PROTOCOL_VERSION
-                                    && s.tick != HELLO_TICK
-                                    && s.valid == 1
-                                {
-                                    team.push(s);
-                                }
-                            })?;
-                        }
-                        let Some((o, _)) = &latest else {
-                            return Ok(false);
-                        };
-                        let given_up = team_patience.is_some_and(|p| observed_at.elapsed() >= p);
-                        let team_ready =
-                            team_ready(ports.is_some(), o, team.latest_tick()) || given_up;
-                        let frame_ready = o.sensor_bytes == 0
-                            || frames_in.is_none()
-                            || o.game_over == 1
-                            || frame.is_some_and(|f| f.tick == o.tick);
-                        Ok(team_ready && frame_ready)
-                    })?;
-                    if outcome != WaitOutcome::TimedOut || Instant::now() >= until {
-                        break outcome;
-                    }
-                };
-                match outcome {
-                    WaitOutcome::Ready => {}
-                    WaitOutcome::Terminated => return Ok(AgentExit::Terminated),
-                    WaitOutcome::Orphaned => return Ok(AgentExit::Orphaned),
-                    WaitOutcome::TimedOut => return Ok(AgentExit::Idle),
-                }
-                // The first observation is waited for while saying hello on a timer: it is
-                // not a lockstep wait, so it is not counted.
-                let greeted_before = std::mem::replace(&mut greeted, true);
-                let Some((obs, received_ns)) = latest.take() else {
-                    continue;
-                };
-                if obs.game_over == 1 {
-                    return Ok(AgentExit::GameOver);
-                }
-                let team_in = team.input_for(obs.tick);
-                let (mut cmd, msg) = decide(&obs, &team_in);
-                stamp_command(&mut cmd, received_ns, frame.filter(|f| f.tick == obs.tick));
-                if greeted_before && waiter.stats().advanced_by_poll > polled_before {
-                    cmd.reserved |= POLLED;
-                }
-                cmd_out.send(cmd)?;
-                world.wake(EVENT_DATA)?;
-                if let (Some(t), Some(mut m)) = (&ports, msg) {
-                    m.sent_ns = now_ns();
-                    t.up.send(m)?;
-                    t.wake.wake(EVENT_DATA)?;
-                }
-                last_tick = Some(obs.tick);
+    let team_hello = ports.has_team().then_some(TeamMessage {
+        from: index,
+        tick: HELLO_TICK,
+        ..TeamMessage::default()
+    });
+    let says_hello = ports.says_hello();
+    let mut state = Tick {
+        pursuer: ports.has_team(),
+        frames: ports.has_frames(),
+        latest: None,
+        frame: None,
+        team: TeamHistory::default(),
+        last_tick: None,
+        observed_at: Instant::now(),
+        team_patience,
+    };
+    // Over a transport whose connection is the hello, the agent is greeted already.
+    let mut greeted = !says_hello;
+    let mut last_hello: Option<Instant> = None;
+    loop {
+        let until = Instant::now() + idle;
+        let polled_before = ports.wait_stats().map(|s| s.advanced_by_poll);
+        let outcome = loop {
+            if !greeted && last_hello.is_none_or(|t: Instant| t.elapsed() >= HELLO_EVERY) {
+                last_hello = Some(Instant::now());
+                ports.send_hello(&hello, team_hello.as_ref())?;
             }
-        },
-    )?
+            // Transports that say hello by message wait in steps, to repeat the hello; the
+            // others wait once.
+            let step = if says_hello {
+                (Instant::now() + POLL).min(until)
+            } else {
+                until
+            };
+            let outcome = ports.wait(step, &mut state)?;
+            if outcome != WaitOutcome::TimedOut || Instant::now() >= until {
+                break outcome;
+            }
+        };
+        match outcome {
+            WaitOutcome::Ready => {}
+            WaitOutcome::Terminated => return Ok(AgentExit::Terminated),
+            WaitOutcome::Orphaned => return Ok(AgentExit::Orphaned),
+            WaitOutcome::TimedOut => return Ok(AgentExit::Idle),
+        }
+        // The first observation is waited for while saying hello on a timer: it is not a
+        // lockstep wait, so it is not counted.
+        let greeted_before = std::mem::replace(&mut greeted, true);
+        let Some((obs, received_ns)) = state.latest.take() else {
+            continue;
+        };
+        if obs.game_over == 1 {
+            return Ok(AgentExit::GameOver);
+        }
+        let team_in = state.team.input_for(obs.tick);
+        let (mut cmd, msg) = decide(&obs, &team_in);
+        stamp_command(
+            &mut cmd,
+            received_ns,
+            state.frame.filter(|f| f.tick == obs.tick),
+        );
+        let polled_after = ports.wait_stats().map(|s| s.advanced_by_poll);
+        if greeted_before && polled_after > polled_before {
+            cmd.reserved |= POLLED;
+        }
+        ports.send_command(&cmd)?;
+        if let Some(mut m) = msg.filter(|_| state.pursuer) {
+            m.sent_ns = now_ns();
+            ports.send_team(&m)?;
+        }
+        state.last_tick = Some(obs.tick);
+    }
 }

@@ -10,7 +10,8 @@
 //! - [`wait`]: [`Waiter`] blocks on the process's one wake-up listener through a WaitSet, with
 //!   a deadline, a wait strategy and a parent watch; SIGINT/SIGTERM end the wait;
 //! - [`policy`]: the run-wide choices (transport, wait strategy, loss policy);
-//! - [`agent`] (the agents' side of the tick), [`uds`] (the same tick over Unix sockets),
+//! - [`agent`] (the agents' side of the tick, written once over a transport's ports),
+//!   [`ipc_agent`] (its iceoryx2 ports), [`uds`] (the same tick over Unix sockets),
 //!   [`sensor`], [`clock`]; the process binaries' flags and main live in `pegsim-process`.
 //!
 //! Data always travels in publish-subscribe samples; events only wake the reader, who then
@@ -21,6 +22,7 @@
 pub mod agent;
 pub mod clock;
 mod error;
+pub mod ipc_agent;
 pub mod nodes;
 pub mod policy;
 pub mod ports;

@@ -29,12 +29,12 @@ use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 use nix::poll::{poll, PollFd, PollFlags, PollTimeout};
-use pegsim_interfaces::{AgentId, Observation, TeamState, N_PURSUERS, PROTOCOL_VERSION};
+use pegsim_interfaces::{AgentId, Observation, TeamMessage, TeamState, WheelCommand, N_PURSUERS};
 use zerocopy::{FromBytes, Immutable, IntoBytes};
 
-use crate::agent::{stamp_command, team_ready, AgentExit, Decide, FrameRead, TeamHistory};
+use crate::agent::{lockstep, AgentExit, AgentInbox, AgentPorts, Decide, FrameRead};
 use crate::clock::now_ns;
-use crate::{sensor, TransportError, WaitStrategy};
+use crate::{sensor, TransportError, WaitOutcome, WaitStrategy};
 
 /// The byte the coordinator says hello with on the world's socket.
 pub const ROLE_COORDINATOR: u8 = 4;
@@ -398,9 +398,9 @@ fn read_observation(
     Ok(Some((obs, received, frame)))
 }
 
-/// Run agent `agent` of run `run_id` over Unix sockets until the game ends: the same tick as
-/// [`crate::agent::run`] (observation k, for pursuers also team state k−1, then command k and
-/// team message k).
+/// Run agent `agent` of run `run_id` over Unix sockets until the game ends: the same
+/// lockstep as over iceoryx2 ([`crate::agent::lockstep`]: observation k, for pursuers also
+/// team state k−1, then command k and team message k), over [`UdsAgentPorts`].
 pub fn run_agent(
     run_id: &str,
     agent: AgentId,
@@ -412,8 +412,8 @@ pub fn run_agent(
     // same role is refused (and how the supervisor's tools see the process), as over iceoryx2.
     let _seat = crate::open_node(run_id, &agent.name())?;
     let index = agent.index() as u8;
-    let mut world = connect(&socket_path(run_id, "world"), index, "world", idle)?;
-    let mut coordinator = match agent {
+    let world = connect(&socket_path(run_id, "world"), index, "world", idle)?;
+    let coordinator = match agent {
         AgentId::Pursuer(n) => Some(connect(
             &socket_path(run_id, "coordinator"),
             n,
@@ -422,68 +422,105 @@ pub fn run_agent(
         )?),
         AgentId::Evader => None,
     };
-    let mut frame_buf = Vec::new();
-    let mut team = TeamHistory::default();
-    let mut latest: Option<(Observation, u64, Option<FrameRead>)> = None;
-    loop {
-        // Wait for observation k (and, for a pursuer, team state k−1).
-        let until = Instant::now() + idle;
-        loop {
-            if let Some((o, _, _)) = &latest {
-                if team_ready(coordinator.is_some(), o, team.latest_tick()) {
-                    break;
-                }
-            }
-            let fds: Vec<BorrowedFd> = std::iter::once(world.fd())
-                .chain(coordinator.as_ref().map(Conn::fd))
+    let mut ports = UdsAgentPorts {
+        world,
+        coordinator,
+        pursuer: matches!(agent, AgentId::Pursuer(_)),
+        strategy,
+        frame_buf: Vec::new(),
+    };
+    lockstep(&mut ports, index, idle, None, decide)
+}
+
+/// An agent's connections: the world's stream (observations in, each followed by its sensor
+/// frame; commands out) and a pursuer's to the coordinator (team states in, messages out).
+/// No fault tolerance: the world closing its stream mid-game is an error.
+pub struct UdsAgentPorts {
+    world: Conn,
+    coordinator: Option<Conn>,
+    pursuer: bool,
+    strategy: WaitStrategy,
+    frame_buf: Vec<u8>,
+}
+
+impl AgentPorts for UdsAgentPorts {
+    /// The connection is the hello.
+    fn send_hello(
+        &mut self,
+        _: &WheelCommand,
+        _: Option<&TeamMessage>,
+    ) -> Result<(), TransportError> {
+        Ok(())
+    }
+
+    fn send_command(&mut self, cmd: &WheelCommand) -> Result<(), TransportError> {
+        self.world.send(cmd)
+    }
+
+    fn send_team(&mut self, msg: &TeamMessage) -> Result<(), TransportError> {
+        match self.coordinator.as_mut() {
+            Some(c) => c.send(msg),
+            None => Ok(()),
+        }
+    }
+
+    fn wait(
+        &mut self,
+        until: Instant,
+        inbox: &mut dyn AgentInbox,
+    ) -> Result<WaitOutcome, TransportError> {
+        while !inbox.ready() {
+            let fds: Vec<BorrowedFd> = std::iter::once(self.world.fd())
+                .chain(self.coordinator.as_ref().map(Conn::fd))
                 .collect();
-            let which = match wait_readable(&fds, strategy, until)? {
+            let which = match wait_readable(&fds, self.strategy, until)? {
                 Readable::Ready(which) => which,
-                Readable::TimedOut => return Ok(AgentExit::Idle),
-                Readable::Orphaned => return Ok(AgentExit::Orphaned),
+                Readable::TimedOut => return Ok(WaitOutcome::TimedOut),
+                Readable::Orphaned => return Ok(WaitOutcome::Orphaned),
             };
             drop(fds);
             if which.contains(&0) {
-                match read_observation(&mut world, &mut frame_buf)? {
-                    Some(got) if got.0.version == PROTOCOL_VERSION => latest = Some(got),
-                    Some(got) => tracing::warn!(version = got.0.version, "observation refused"),
-                    None => {
-                        return Err(io_err(
-                            "receive",
-                            "world",
-                            "the world closed the connection",
-                        ))
-                    }
+                let Some((obs, received, frame)) =
+                    read_observation(&mut self.world, &mut self.frame_buf)?
+                else {
+                    return Err(io_err(
+                        "receive",
+                        "world",
+                        "the world closed the connection",
+                    ));
+                };
+                inbox.observation(obs, received);
+                if let Some(f) = frame {
+                    inbox.frame(f);
                 }
             }
             if which.contains(&1) {
-                if let Some(c) = coordinator.as_mut() {
+                if let Some(c) = self.coordinator.as_mut() {
                     match c.recv::<TeamState>()? {
-                        Some(s) if s.version == PROTOCOL_VERSION && s.valid == 1 => {
-                            team.push(s);
+                        Some(s) => inbox.team(s),
+                        // The coordinator ends after the world: the game-over observation is
+                        // on its way.
+                        None => {
+                            self.coordinator = None;
+                            inbox.team_closed();
                         }
-                        Some(_) => {}
-                        // The coordinator ends after the world: the game-over observation
-                        // is on its way.
-                        None => coordinator = None,
                     }
                 }
             }
         }
-        let Some((obs, received_ns, frame)) = latest.take() else {
-            continue;
-        };
-        if obs.game_over == 1 {
-            return Ok(AgentExit::GameOver);
-        }
-        let team_in = team.input_for(obs.tick);
-        let (mut cmd, msg) = decide(&obs, &team_in);
-        stamp_command(&mut cmd, received_ns, frame);
-        world.send(&cmd)?;
-        if let (Some(c), Some(mut m)) = (coordinator.as_mut(), msg) {
-            m.sent_ns = now_ns();
-            c.send(&m)?;
-        }
+        Ok(WaitOutcome::Ready)
+    }
+
+    fn has_team(&self) -> bool {
+        self.pursuer
+    }
+
+    fn has_frames(&self) -> bool {
+        true
+    }
+
+    fn says_hello(&self) -> bool {
+        false
     }
 }
 

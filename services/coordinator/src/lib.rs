@@ -9,6 +9,7 @@
 #![forbid(unsafe_code)]
 
 pub mod ipc;
+pub mod relay;
 pub mod uds;
 
 use pegsim_interfaces::{TeamMessage, TeamState, N_PURSUERS, PROTOCOL_VERSION};

@@ -57,7 +57,7 @@ fn main() -> ExitCode {
         Ok(exit) => {
             tracing::info!(?exit, "coordinator done");
             // Like the agents: giving up for want of input is not a clean end.
-            if exit == pegsim_coordinator::ipc::CoordinatorExit::Idle {
+            if exit == pegsim_coordinator::relay::CoordinatorExit::Idle {
                 ExitCode::from(3)
             } else {
                 ExitCode::SUCCESS

@@ -1,26 +1,20 @@
-//! The coordinator over Unix domain sockets (`--transport uds`, see
-//! [`pegsim_transport::uds`]): listen for the three pursuers, connect to the world, and each
-//! tick relay every pursuer's team message as the team state, to the pursuers first, then the
-//! world. The world closing its connection is the end of the game. No fault tolerance: a
-//! pursuer that leaves before the end, or a tick that does not complete within the deadline,
-//! is an error.
+//! The coordinator's ports over Unix domain sockets (`--transport uds`, see
+//! [`pegsim_transport::uds`]): listen for the three pursuers, connect to the world, and relay
+//! each tick's team state to the pursuers first, then the world, through the same
+//! [`crate::relay::relay`] as over iceoryx2. The world closing its connection is the end of
+//! the game. No fault tolerance ([`CoordinatorPorts::tolerates_faults`] is false): a tick that
+//! does not complete within the deadline is an error; a pursuer leaves only at the end.
 
 use std::os::fd::BorrowedFd;
 use std::time::{Duration, Instant};
 
-use pegsim_interfaces::{TeamMessage, N_PURSUERS, PROTOCOL_VERSION};
-use pegsim_transport::clock::now_ns;
+use pegsim_interfaces::{TeamMessage, TeamState};
 use pegsim_transport::uds::{
     connect, pursuer_roles, socket_path, wait_readable, Conn, Listener, Readable, ROLE_COORDINATOR,
 };
-use pegsim_transport::{TransportError, WaitStrategy};
+use pegsim_transport::{LossPolicy, TransportError, WaitOutcome, WaitStrategy};
 
-use crate::ipc::CoordinatorExit;
-use crate::{stamp_state, Coordinator};
-
-fn protocol(what: String) -> TransportError {
-    TransportError::io("relay", "coordinator", what)
-}
+use crate::relay::{relay, CoordinatorExit, CoordinatorPorts, Inbox};
 
 /// Run the coordinator of run `run_id` over Unix sockets. `deadline` bounds the wait for a
 /// tick's messages once the first has come; `idle` the start-up and the wait for a tick.
@@ -33,87 +27,102 @@ pub fn run(
     // The role first: a second coordinator must not replace the live one's socket.
     let _seat = pegsim_transport::open_node(run_id, "coordinator")?;
     let listener = Listener::bind(&socket_path(run_id, "coordinator"))?;
-    let mut world = connect(
+    let world = connect(
         &socket_path(run_id, "world"),
         ROLE_COORDINATOR,
         "world",
         idle,
     )?;
-    let mut pursuers: Vec<Option<Conn>> = listener
+    let pursuers = listener
         .accept_roles(&pursuer_roles(), |n| format!("p{n}"), idle)?
         .into_iter()
         .map(Some)
         .collect();
-    let core = Coordinator::new();
-    let mut pending: Vec<TeamMessage> = Vec::new();
-    let mut tick_began: Option<Instant> = None;
-    loop {
-        // Relay every tick whose messages are all in (oldest first).
-        while let Some(tick) = pending.iter().map(|m| m.tick).min() {
-            let mut slots: [Option<TeamMessage>; N_PURSUERS] = [None; N_PURSUERS];
-            for m in pending.iter().filter(|m| m.tick == tick) {
-                if let Some(slot) = (m.from as usize)
-                    .checked_sub(1)
-                    .and_then(|i| slots.get_mut(i))
-                {
-                    *slot = Some(*m);
-                }
-            }
-            if slots.iter().any(Option::is_none) {
-                break;
-            }
-            let state = stamp_state(core.relay(tick, &slots), now_ns());
-            for p in pursuers.iter_mut().flatten() {
-                p.send(&state)?;
-            }
-            world.send(&state)?;
-            pending.retain(|m| m.tick > tick);
-            tick_began = None;
+    let mut ports = UdsCoordinatorPorts {
+        world,
+        pursuers,
+        strategy,
+        world_closed: false,
+    };
+    // Without fault tolerance the policy changes nothing: every tick is whole or an error.
+    relay(&mut ports, LossPolicy::Pause, deadline, idle)
+}
+
+/// The coordinator's connections.
+struct UdsCoordinatorPorts {
+    world: Conn,
+    /// By pursuer slot; `None` once it left.
+    pursuers: Vec<Option<Conn>>,
+    strategy: WaitStrategy,
+    world_closed: bool,
+}
+
+impl CoordinatorPorts for UdsCoordinatorPorts {
+    fn send_state(&mut self, state: &TeamState) -> Result<(), TransportError> {
+        for p in self.pursuers.iter_mut().flatten() {
+            p.send(state)?;
         }
-        let until = match tick_began {
-            Some(t) => t + deadline,
-            None => Instant::now() + idle,
-        };
-        let fds: Vec<BorrowedFd> = std::iter::once(world.fd())
-            .chain(pursuers.iter().flatten().map(Conn::fd))
-            .collect();
-        let which = match wait_readable(&fds, strategy, until)? {
-            Readable::Ready(which) => which,
-            Readable::Orphaned => return Ok(CoordinatorExit::Orphaned),
-            Readable::TimedOut if tick_began.is_some() => {
-                return Err(protocol(format!(
-                    "team messages of tick {:?} missing after {} ms (the uds transport has no fault tolerance)",
-                    pending.iter().map(|m| m.tick).min(),
-                    deadline.as_millis()
-                )))
-            }
-            Readable::TimedOut => return Ok(CoordinatorExit::Idle),
-        };
-        drop(fds);
-        // Positions in the poll set: 0 the world, then the pursuers still connected.
-        let live: Vec<usize> = (0..pursuers.len())
-            .filter(|&i| pursuers[i].is_some())
-            .collect();
-        for w in which {
-            if w == 0 {
-                // The world sends the coordinator nothing; readable means it closed: the game
-                // is over.
-                return Ok(CoordinatorExit::GameOver);
-            }
-            let slot = live[w - 1];
-            let Some(conn) = pursuers[slot].as_mut() else {
-                continue;
+        self.world.send(state)
+    }
+
+    /// The connection is the hello.
+    fn send_hello(&mut self, _: &TeamState) -> Result<(), TransportError> {
+        Ok(())
+    }
+
+    /// Ends as timed out, with [`Self::game_over`] true, once the world closed its socket.
+    fn wait(
+        &mut self,
+        until: Instant,
+        inbox: &mut dyn Inbox,
+    ) -> Result<WaitOutcome, TransportError> {
+        while !inbox.ready() {
+            let fds: Vec<BorrowedFd> = std::iter::once(self.world.fd())
+                .chain(self.pursuers.iter().flatten().map(Conn::fd))
+                .collect();
+            let which = match wait_readable(&fds, self.strategy, until)? {
+                Readable::Ready(which) => which,
+                Readable::Orphaned => return Ok(WaitOutcome::Orphaned),
+                Readable::TimedOut => return Ok(WaitOutcome::TimedOut),
             };
-            match conn.recv::<TeamMessage>()? {
-                Some(m) if m.version == PROTOCOL_VERSION && m.from as usize == slot + 1 => {
-                    tick_began.get_or_insert_with(Instant::now);
-                    pending.push(m);
+            drop(fds);
+            // Positions in the poll set: 0 the world, then the pursuers still connected.
+            let live: Vec<usize> = (0..self.pursuers.len())
+                .filter(|&i| self.pursuers[i].is_some())
+                .collect();
+            for w in which {
+                if w == 0 {
+                    // The world sends the coordinator nothing; readable means it closed: the
+                    // game is over.
+                    self.world_closed = true;
+                    return Ok(WaitOutcome::TimedOut);
                 }
-                Some(m) => tracing::warn!(from = m.from, "team message refused"),
-                // A pursuer leaves when it has the game-over observation; the world's
-                // closing follows.
-                None => pursuers[slot] = None,
+                let slot = live[w - 1];
+                let Some(conn) = self.pursuers[slot].as_mut() else {
+                    continue;
+                };
+                match conn.recv::<TeamMessage>()? {
+                    Some(m) if m.from as usize == slot + 1 => inbox.arrived(m),
+                    Some(m) => tracing::warn!(from = m.from, "team message refused"),
+                    // A pursuer leaves when it has the game-over observation; the world's
+                    // closing follows.
+                    None => self.pursuers[slot] = None,
+                }
+            }
+            if let Some(state) = inbox.take_reply() {
+                for p in self.pursuers.iter_mut().flatten() {
+                    p.send(&state)?;
+                }
             }
         }
+        Ok(WaitOutcome::Ready)
+    }
+
+    fn game_over(&self) -> bool {
+        self.world_closed
+    }
+
+    fn tolerates_faults(&self) -> bool {
+        false
     }
 }

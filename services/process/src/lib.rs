@@ -5,7 +5,7 @@ use std::time::Duration;
 
 use pegsim_interfaces::AgentId;
 
-use pegsim_transport::agent::{self, AgentExit, Decide};
+use pegsim_transport::agent::{AgentExit, Decide};
 use pegsim_transport::WaitStrategy;
 
 /// Log to stderr, filtered by `RUST_LOG` (default: warnings); iceoryx2 logs through `tracing`
@@ -130,7 +130,7 @@ pub fn agent_main(
     let team_patience = (run.policy == pegsim_transport::LossPolicy::Stall)
         .then(|| Duration::from_millis(args.deadline_ms) / 2);
     let played = match run.transport {
-        pegsim_transport::TransportKind::Iceoryx2 => agent::run(
+        pegsim_transport::TransportKind::Iceoryx2 => pegsim_transport::ipc_agent::run(
             &run.run_id,
             agent,
             run.wait,

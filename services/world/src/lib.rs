@@ -14,6 +14,7 @@ pub mod ipc;
 pub mod kinematics;
 pub mod latency;
 pub mod limits;
+pub mod lockstep;
 pub mod recording;
 pub mod sensing;
 pub mod service;

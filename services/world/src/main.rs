@@ -12,15 +12,15 @@ use clap::Parser;
 use pegsim_interfaces::scenario::{Scenario, SweepKind};
 use pegsim_process::{init_tracing, RunArgs};
 use pegsim_transport::{listener, open_node, with_waiter, TransportKind};
-use pegsim_world::ipc::{IpcWorldLink, LinkError, MissedDeadline, Pacing};
+use pegsim_world::ipc::IpcWorldPorts;
 use pegsim_world::latency::LatencyReport;
+use pegsim_world::lockstep::{LinkError, Lockstep, MissedDeadline, Pacing, Settings, WorldPorts};
 use pegsim_world::recording::{Header, Recorder, FORMAT_VERSION};
 use pegsim_world::service::{self, FrameSink, LoopError};
 use pegsim_world::summary::{
-    json_line, no_foreign_samples, ForeignSamples, StartupRefusal, TickWall, WorldReport,
-    EXIT_REFUSED,
+    json_line, ForeignSamples, StartupRefusal, TickWall, WorldReport, EXIT_REFUSED,
 };
-use pegsim_world::uds::UdsWorldLink;
+use pegsim_world::uds::UdsWorldPorts;
 use pegsim_world::{limits, GameSummary, World};
 
 #[derive(Parser, Debug)]
@@ -139,27 +139,25 @@ fn run(args: Args) -> Result<(), (ExitCode, String)> {
         Some(r) => r,
         None => &mut (),
     };
+    let settings = Settings {
+        deadline,
+        pacing,
+        policy: args.run.policy,
+        sensor_bytes: args.run.sensor_bytes,
+    };
     let outcome: Result<Played, LoopError<LinkError>> = match args.run.transport {
         TransportKind::Uds => (|| {
-            let mut link = UdsWorldLink::open(
+            let ports = UdsWorldPorts::open(
                 &node,
                 &args.run.run_id,
                 args.run.wait,
-                deadline,
                 startup,
-                pacing,
                 args.run.sensor_bytes,
             )
             .map_err(LoopError::Link)?;
             // The game-over observations tell the agents; closing the sockets (dropping the
             // link) tells the coordinator.
-            service::run(&mut world, &mut link, sink)?;
-            Ok((
-                std::mem::take(&mut link.tick_micros),
-                Vec::new(),
-                link.hops.report(),
-                no_foreign_samples(),
-            ))
+            play(Lockstep::new(ports, settings), &mut world, sink, None)
         })(),
         TransportKind::Iceoryx2 => {
             let wake = listener(
@@ -168,7 +166,13 @@ fn run(args: Args) -> Result<(), (ExitCode, String)> {
             )
             .map_err(|e| fail(e.to_string()))?;
             with_waiter(&wake, args.run.wait, |waiter| {
-                play_ipc(&args, &node, waiter, &mut world, sink, resuming, pacing)
+                let ports =
+                    IpcWorldPorts::open(&node, &args.run.run_id, waiter, args.run.sensor_bytes)
+                        .map_err(|e| LoopError::Link(e.into()))?;
+                // A resumed world's agents are (mostly) still there and waiting; one that is
+                // not says hello and is handed its observation again (see Lockstep::collect).
+                let hellos = (!resuming).then_some(startup);
+                play(Lockstep::new(ports, settings), &mut world, sink, hellos)
             })
             .map_err(|e| fail(e.to_string()))?
         }
@@ -210,44 +214,25 @@ fn run(args: Args) -> Result<(), (ExitCode, String)> {
     Ok(())
 }
 
-/// Play the game over iceoryx2 (the waiter blocks on the world's wake-up listener).
-fn play_ipc(
-    args: &Args,
-    node: &pegsim_transport::IpcNode,
-    waiter: &mut pegsim_transport::Waiter<'_>,
+/// Play the game over `link`: wait for every hello first (within `hellos`, for transports
+/// whose hellos are messages), then tell the run's processes that it ended — also when the
+/// world stops on a signal mid-game (the last observations flagged), so every process ends.
+fn play<P: WorldPorts>(
+    mut link: Lockstep<P>,
     world: &mut World,
     sink: &mut dyn FrameSink,
-    resuming: bool,
-    pacing: Option<Pacing>,
+    hellos: Option<Duration>,
 ) -> Result<Played, LoopError<LinkError>> {
-    let deadline = Duration::from_millis(args.deadline_ms);
-    let mut link = IpcWorldLink::open(
-        node,
-        &args.run.run_id,
-        waiter,
-        deadline,
-        pacing,
-        args.run.policy,
-        args.run.sensor_bytes,
-    )
-    .map_err(|e| LoopError::Link(e.into()))?;
-    // A resumed world's agents are (mostly) still there and waiting; one that is not says
-    // hello and is handed its observation again (see IpcWorldLink::collect).
-    if !resuming {
-        link.await_hellos(Duration::from_millis(args.startup_ms))
-            .map_err(LoopError::Link)?;
+    if let Some(timeout) = hellos {
+        link.await_hellos(timeout).map_err(LoopError::Link)?;
     }
     let played = service::run(world, &mut link, sink);
-    let told = match &played {
-        // Stopped by a signal mid-game: flag the last observations so every process of the
-        // run ends too.
-        Err(LoopError::Link(LinkError::Terminated)) => {
-            link.announce_stop(service::observations(world))
+    if link.ports().tolerates_faults() {
+        let stopped = matches!(&played, Err(LoopError::Link(LinkError::Terminated)));
+        let last = stopped.then(|| service::observations(world));
+        if let Err(e) = link.announce_end(last) {
+            tracing::warn!(error = %e, "could not tell the run's processes that it ended");
         }
-        _ => link.announce_game_over(),
-    };
-    if let Err(e) = told {
-        tracing::warn!(error = %e, "could not tell the run's processes that it ended");
     }
     played?;
     Ok((

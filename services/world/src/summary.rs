@@ -192,7 +192,7 @@ pub struct WorldReport {
     /// How many ticks had a missed deadline.
     pub missed_deadline_ticks: usize,
     /// Every missed deadline (tick, who, how long the world waited).
-    pub missed_deadlines: Vec<crate::ipc::MissedDeadline>,
+    pub missed_deadlines: Vec<crate::lockstep::MissedDeadline>,
     /// The processes' wait strategy.
     pub wait: String,
     /// Ticks whose lockstep moved on because a wait polled, not because a notification woke

@@ -1,0 +1,285 @@
+//! The coordinator's relay, written once for every transport: wait for the first team
+//! message of a new tick (saying hello to the world until one comes, on transports whose
+//! hellos are messages), then for every live pursuer's message of that tick (or, under
+//! `stall`, what came by half the deadline), relay them as the team state of the tick, and
+//! answer a restarted pursuer's hello with the last team state. What a transport must give it
+//! is [`CoordinatorPorts`]; the iceoryx2 ports are [`crate::ipc`], the Unix-socket ports
+//! [`crate::uds`].
+//!
+//! A transport without fault tolerance (uds, [`CoordinatorPorts::tolerates_faults`] false)
+//! connects its peers once, says no hello, and a tick not complete within the deadline ends
+//! the coordinator with an error, whatever the loss policy.
+
+use std::time::{Duration, Instant};
+
+use pegsim_interfaces::{TeamMessage, TeamState, HELLO_TICK, N_PURSUERS, PROTOCOL_VERSION};
+use pegsim_transport::clock::now_ns;
+use pegsim_transport::{LossPolicy, TransportError, WaitOutcome, POLL};
+
+use crate::{stamp_state, Coordinator};
+
+/// How the coordinator's run ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum CoordinatorExit {
+    /// The world said the game is over.
+    GameOver,
+    /// SIGINT or SIGTERM.
+    Terminated,
+    /// The launcher died.
+    Orphaned,
+    /// Nothing came for the idle timeout.
+    Idle,
+}
+
+/// What the relay makes of the team messages that arrive during a wait.
+pub trait Inbox {
+    /// Take one message.
+    fn arrived(&mut self, msg: TeamMessage);
+    /// The team state to send the pursuers again, once (a restarted pursuer asked for it).
+    fn take_reply(&mut self) -> Option<TeamState>;
+    /// Whether what the wait is for has come.
+    fn ready(&self) -> bool;
+}
+
+/// What a transport gives the coordinator's relay.
+pub trait CoordinatorPorts {
+    /// Send a team state to the pursuers and the world, and wake them.
+    fn send_state(&mut self, state: &TeamState) -> Result<(), TransportError>;
+
+    /// Say hello to the world (transports whose hellos are messages).
+    fn send_hello(&mut self, hello: &TeamState) -> Result<(), TransportError>;
+
+    /// Block until `inbox.ready()` holds or `until` passes. Every team message that arrived
+    /// from one of the run's pursuers goes to [`Inbox::arrived`]; after each round the ports
+    /// send the pursuers the state [`Inbox::take_reply`] gives (a restarted pursuer asked for
+    /// it), then ask [`Inbox::ready`].
+    fn wait(
+        &mut self,
+        until: Instant,
+        inbox: &mut dyn Inbox,
+    ) -> Result<WaitOutcome, TransportError>;
+
+    /// Whether the world said that the game is over.
+    fn game_over(&self) -> bool;
+
+    /// Whether this transport survives a pursuer that dies or is late, and says hello by
+    /// message (see the module doc).
+    fn tolerates_faults(&self) -> bool {
+        true
+    }
+}
+
+/// What the relay is waiting for.
+#[derive(Debug, Clone, Copy)]
+enum Phase {
+    /// The first message of a new tick.
+    First,
+    /// Every live pursuer's message of `tick`; `resent`: it was relayed before.
+    Tick {
+        tick: u64,
+        resent: bool,
+        alive: [bool; N_PURSUERS],
+    },
+}
+
+/// The relay's state between waits.
+struct Gather {
+    phase: Phase,
+    /// The last tick relayed, and its state.
+    last: Option<u64>,
+    last_state: Option<TeamState>,
+    /// A restarted pursuer asked for the last team state.
+    asked: bool,
+    pending: Vec<TeamMessage>,
+}
+
+impl Gather {
+    fn complete(&self, tick: u64, alive: &[bool; N_PURSUERS]) -> bool {
+        (0..N_PURSUERS).all(|i| {
+            !alive[i]
+                || self
+                    .pending
+                    .iter()
+                    .any(|m| m.tick == tick && m.from as usize == i + 1)
+        })
+    }
+}
+
+impl Inbox for Gather {
+    fn arrived(&mut self, m: TeamMessage) {
+        if m.version != PROTOCOL_VERSION {
+        } else if m.tick == HELLO_TICK {
+            self.asked = true;
+        } else {
+            let keep = match self.phase {
+                Phase::First => self.last.is_none_or(|t| m.tick >= t),
+                Phase::Tick { tick, .. } => m.tick >= tick,
+            };
+            if keep {
+                self.pending.push(m);
+            }
+        }
+    }
+
+    fn take_reply(&mut self) -> Option<TeamState> {
+        std::mem::take(&mut self.asked)
+            .then_some(self.last_state)
+            .flatten()
+    }
+
+    fn ready(&self) -> bool {
+        match self.phase {
+            Phase::First => !self.pending.is_empty(),
+            Phase::Tick {
+                tick,
+                resent,
+                alive,
+            } => {
+                let moved_on = resent && self.pending.iter().any(|m| m.tick > tick);
+                self.complete(tick, &alive) || moved_on
+            }
+        }
+    }
+}
+
+/// How often a coordinator says hello until the first tick begins.
+const HELLO_EVERY: Duration = Duration::from_millis(50);
+
+/// Relay team messages over `ports` until the game ends. `deadline` bounds the wait for the
+/// rest of a tick's messages once the first has come; `idle` the wait for a tick to begin.
+pub fn relay<P: CoordinatorPorts>(
+    ports: &mut P,
+    policy: LossPolicy,
+    deadline: Duration,
+    idle: Duration,
+) -> Result<CoordinatorExit, TransportError> {
+    let hello = TeamState {
+        tick: HELLO_TICK,
+        valid: 0,
+        ..TeamState::default()
+    };
+    let core = Coordinator::new();
+    let tolerant = ports.tolerates_faults();
+    let mut gather = Gather {
+        phase: Phase::First,
+        last: None,
+        last_state: None,
+        asked: false,
+        pending: Vec::new(),
+    };
+    // Over a transport whose connection is the hello, the coordinator is greeted already.
+    let mut greeted = !tolerant;
+    let mut last_hello: Option<Instant> = None;
+    loop {
+        // Wait for the first message of a new tick (saying hello until one comes).
+        gather.phase = Phase::First;
+        let until = Instant::now() + idle;
+        let outcome = loop {
+            if !greeted && last_hello.is_none_or(|t: Instant| t.elapsed() >= HELLO_EVERY) {
+                last_hello = Some(Instant::now());
+                ports.send_hello(&hello)?;
+            }
+            // Transports that say hello by message wait in steps, to repeat the hello and to
+            // look at the game-over event; the others wait once.
+            let step = if tolerant {
+                (Instant::now() + POLL).min(until)
+            } else {
+                until
+            };
+            let outcome = ports.wait(step, &mut gather)?;
+            if ports.game_over() {
+                return Ok(CoordinatorExit::GameOver);
+            }
+            if outcome != WaitOutcome::TimedOut || Instant::now() >= until {
+                break outcome;
+            }
+        };
+        match outcome {
+            WaitOutcome::Ready => {}
+            WaitOutcome::Terminated => return Ok(CoordinatorExit::Terminated),
+            WaitOutcome::Orphaned => return Ok(CoordinatorExit::Orphaned),
+            WaitOutcome::TimedOut => return Ok(CoordinatorExit::Idle),
+        }
+        greeted = true;
+        let Some(tick) = gather.pending.iter().map(|m| m.tick).min() else {
+            continue;
+        };
+        // Then for every live pursuer's message of that tick. A tick relayed before comes
+        // again when a restarted world publishes it anew (every pursuer answers again,
+        // identically) or when the world hands a restarted pursuer its observation again
+        // (only that one answers). It is waited for one deadline at most, never held:
+        // relayed again if it is whole by then, or once a later tick begins, else dropped
+        // (the world already has its team state).
+        let resent = gather.last == Some(tick);
+        let alive = core.alive();
+        gather.phase = Phase::Tick {
+            tick,
+            resent,
+            alive,
+        };
+        // Under stall the world waits `deadline` for this tick's team state too: give up on
+        // a missing pursuer in half of it, so the relay of the others still lands in time
+        // (else every tick without that pursuer would miss the team state too).
+        let patience = match policy {
+            LossPolicy::Stall if tolerant => deadline / 2,
+            _ => deadline,
+        };
+        let mut waiting = true;
+        while waiting {
+            let outcome = ports.wait(Instant::now() + patience, &mut gather)?;
+            match outcome {
+                WaitOutcome::Terminated => return Ok(CoordinatorExit::Terminated),
+                WaitOutcome::Orphaned => return Ok(CoordinatorExit::Orphaned),
+                WaitOutcome::Ready => waiting = false,
+                WaitOutcome::TimedOut if ports.game_over() => {
+                    return Ok(CoordinatorExit::GameOver)
+                }
+                WaitOutcome::TimedOut if !tolerant => {
+                    return Err(TransportError::io(
+                        "relay",
+                        "coordinator",
+                        format!(
+                            "team messages of tick {tick} missing after {} ms (the uds transport has no fault tolerance)",
+                            deadline.as_millis()
+                        ),
+                    ))
+                }
+                WaitOutcome::TimedOut if resent => waiting = false,
+                WaitOutcome::TimedOut if policy == LossPolicy::Pause => {
+                    tracing::warn!(tick, "team messages missing; holding the tick (pause)")
+                }
+                WaitOutcome::TimedOut => {
+                    tracing::warn!(tick, "team messages missing; relaying what came (stall)");
+                    waiting = false;
+                }
+            }
+        }
+        if resent && !gather.complete(tick, &alive) {
+            gather.pending.retain(|m| m.tick > tick);
+            continue;
+        }
+        let gathered_ns = now_ns();
+        let mut slots: [Option<TeamMessage>; N_PURSUERS] = [None; N_PURSUERS];
+        for m in gather.pending.iter().filter(|m| m.tick == tick) {
+            if let Some(slot) = (m.from as usize)
+                .checked_sub(1)
+                .and_then(|i| slots.get_mut(i))
+            {
+                *slot = Some(*m);
+            }
+        }
+        gather.pending.retain(|m| m.tick > tick);
+        // Under stall, a pursuer whose message did not come is lost to the team this tick (it
+        // re-joins when its messages come again).
+        let mut relay = core.clone();
+        if policy == LossPolicy::Stall {
+            for (i, slot) in slots.iter().enumerate() {
+                relay.set_alive(i as u8 + 1, slot.is_some());
+            }
+        }
+        let state = stamp_state(relay.relay(tick, &slots), gathered_ns);
+        ports.send_state(&state)?;
+        gather.last_state = Some(state);
+        gather.last = Some(tick);
+    }
+}

@@ -1,0 +1,141 @@
+//! An agent's ports over iceoryx2 ([`AgentPorts`] for [`crate::agent::lockstep`]): its own
+//! observation service (only from the world's node), its own sensor-frame service, its
+//! command service, and for a pursuer `team/up` and `team/down` (only from the coordinator's
+//! node); the wait is on the agent's one wake-up listener ([`Waiter`]).
+
+use std::time::{Duration, Instant};
+
+use pegsim_interfaces::names;
+use pegsim_interfaces::{AgentId, Observation, TeamMessage, TeamState, WheelCommand};
+
+use crate::agent::{lockstep, AgentExit, AgentInbox, AgentPorts, Decide, FrameRead};
+use crate::clock::now_ns;
+use crate::{
+    frame_subscriber, listener, notifier, open_node, publisher, sensor, subscriber, with_waiter,
+    FrameReceiver, Receiver, Sender, TransportError, WaitOutcome, WaitStats, WaitStrategy, Waiter,
+    Waker, Writers, EVENT_DATA,
+};
+
+struct TeamPorts {
+    up: Sender<TeamMessage>,
+    down: Receiver<TeamState>,
+    wake: Waker,
+    from_coordinator: Writers,
+}
+
+/// An agent's iceoryx2 ports.
+struct IpcAgentPorts<'w, 'a> {
+    obs_in: Receiver<Observation>,
+    from_world: Writers,
+    frames_in: Option<FrameReceiver>,
+    cmd_out: Sender<WheelCommand>,
+    world: Waker,
+    team: Option<TeamPorts>,
+    waiter: &'w mut Waiter<'a>,
+}
+
+/// Run agent `agent` of run `run_id` over iceoryx2 until the game ends. `idle` bounds the
+/// wait for the next observation (a world that never comes); `sensor_bytes > 0` subscribes to
+/// the agent's sensor frames (before the hello, so the world's first frame reaches it);
+/// `team_patience`, if set (the `stall` policy), bounds the wait of a pursuer for the team
+/// state once its observation has come.
+pub fn run(
+    run_id: &str,
+    agent: AgentId,
+    strategy: WaitStrategy,
+    idle: Duration,
+    sensor_bytes: u64,
+    team_patience: Option<Duration>,
+    decide: &mut Decide,
+) -> Result<AgentExit, TransportError> {
+    let node = open_node(run_id, &agent.name())?;
+    let obs_in: Receiver<Observation> = subscriber(&node, &names::observation(run_id, agent))?;
+    // Observations and team states count only from the world and the coordinator.
+    let from_world = Writers::role(obs_in.service(), run_id, "world");
+    let frames_in = match sensor_bytes {
+        0 => None,
+        _ => Some(frame_subscriber(&node, &names::sensor(run_id, agent))?),
+    };
+    let cmd_out: Sender<WheelCommand> = publisher(&node, &names::command(run_id, agent))?;
+    let world = notifier(&node, &names::wake(run_id, "world"))?;
+    let team = match agent {
+        AgentId::Pursuer(_) => Some(TeamPorts {
+            up: publisher(&node, &names::team_up(run_id))?,
+            down: subscriber(&node, &names::team_down(run_id))?,
+            wake: notifier(&node, &names::wake(run_id, "coordinator"))?,
+            from_coordinator: Writers::role(&names::team_down(run_id), run_id, "coordinator"),
+        }),
+        AgentId::Evader => None,
+    };
+    let wake = listener(&node, &names::wake(run_id, &agent.name()))?;
+    with_waiter(&wake, strategy, |waiter| {
+        let mut ports = IpcAgentPorts {
+            obs_in,
+            from_world,
+            frames_in,
+            cmd_out,
+            world,
+            team,
+            waiter,
+        };
+        lockstep(&mut ports, agent.index() as u8, idle, team_patience, decide)
+    })?
+}
+
+impl AgentPorts for IpcAgentPorts<'_, '_> {
+    fn send_command(&mut self, cmd: &WheelCommand) -> Result<(), TransportError> {
+        self.cmd_out.send(*cmd)?;
+        self.world.wake(EVENT_DATA)
+    }
+
+    fn send_team(&mut self, msg: &TeamMessage) -> Result<(), TransportError> {
+        match &self.team {
+            Some(t) => {
+                t.up.send(*msg)?;
+                t.wake.wake(EVENT_DATA)
+            }
+            None => Ok(()),
+        }
+    }
+
+    fn wait(
+        &mut self,
+        until: Instant,
+        inbox: &mut dyn AgentInbox,
+    ) -> Result<WaitOutcome, TransportError> {
+        let (obs_in, from_world) = (&self.obs_in, &mut self.from_world);
+        let (frames_in, team) = (&self.frames_in, &mut self.team);
+        self.waiter.wait_until(until, &mut || {
+            obs_in.drain_from(from_world, |o| inbox.observation(o, now_ns()))?;
+            // The frame is read once its observation is in, so that the frame's read time is
+            // never counted in the observation's hop.
+            if let (Some(rx), true) = (frames_in, inbox.has_observation()) {
+                rx.drain(|tick, bytes| {
+                    let sum = sensor::checksum(bytes);
+                    inbox.frame(FrameRead {
+                        tick,
+                        sum,
+                        done_ns: now_ns(),
+                    });
+                })?;
+            }
+            if let Some(t) = team.as_mut() {
+                t.down
+                    .drain_from(&mut t.from_coordinator, |s| inbox.team(s))?;
+            }
+            Ok(inbox.ready())
+        })
+    }
+
+    fn has_team(&self) -> bool {
+        self.team.is_some()
+    }
+
+    fn has_frames(&self) -> bool {
+        self.frames_in.is_some()
+    }
+
+    fn wait_stats(&self) -> Option<WaitStats> {
+        Some(self.waiter.stats())
+    }
+}
