@@ -259,12 +259,13 @@ fn stall_without_the_coordinator_pursuers_act_on_their_own() {
         u64_of(&faults[0]["restart_tick"], "restart_tick") > u64_of(&faults[0]["tick"], "tick"),
         "the clock stood still without the coordinator: {report}"
     );
-    // The world saw the team state missing (it waited its deadline for it) ...
-    let waited = report["world_detection_ms"][0]
-        .as_f64()
-        .unwrap_or_else(|| panic!("the world never missed the coordinator: {report}"));
-    assert!(waited >= 200.0, "{report}");
-    // ... while every robot's command came every tick.
+    // The world does not wait for the team state (the pursuers do, for half the deadline,
+    // then act alone), so it never missed a deadline ...
+    assert!(
+        report["world_detection_ms"][0].is_null(),
+        "the world waited for the coordinator: {report}"
+    );
+    // ... and every robot's command came every tick.
     let verdict = &report["games"][0]["recording"];
     assert_eq!(
         verdict["uncommanded"],

@@ -24,13 +24,18 @@ fn assert_latency_complete(what: &str, run: &Value, sensor: bool) {
             "{what}: {hop} samples, one per agent per tick"
         );
     }
-    for hop in ["coordinator", "lockstep"] {
-        assert_eq!(
-            lat["hops"][hop]["count"].as_u64(),
-            Some(ticks),
-            "{what}: {hop} samples"
-        );
-    }
+    assert_eq!(
+        lat["hops"]["lockstep"]["count"].as_u64(),
+        Some(ticks),
+        "{what}: lockstep samples"
+    );
+    // The world does not wait for the team state (the pursuers do): the last tick's may
+    // still be on its way when the game ends.
+    let team = lat["hops"]["coordinator"]["count"].as_u64().unwrap_or(0);
+    assert!(
+        (ticks - 1..=ticks).contains(&team),
+        "{what}: coordinator samples {team} of {ticks} ticks"
+    );
     assert!(
         lat["rtf_10ms"].as_f64().is_some_and(|r| r > 0.0),
         "{what}: real-time factor: {lat}"

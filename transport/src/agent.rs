@@ -192,6 +192,8 @@ struct Tick {
     last_tick: Option<u64>,
     observed_at: Instant,
     team_patience: Option<Duration>,
+    /// A (restarted) coordinator said hello: it needs this pursuer's last team message again.
+    coordinator_hello: bool,
 }
 
 impl AgentInbox for Tick {
@@ -220,7 +222,12 @@ impl AgentInbox for Tick {
     }
 
     fn team(&mut self, s: TeamState) {
-        if s.version == PROTOCOL_VERSION && s.tick != HELLO_TICK && s.valid == 1 {
+        if s.version != PROTOCOL_VERSION {
+            return;
+        }
+        if s.tick == HELLO_TICK {
+            self.coordinator_hello = self.pursuer;
+        } else if s.valid == 1 {
             self.team.push(s);
         }
     }
@@ -230,6 +237,9 @@ impl AgentInbox for Tick {
     }
 
     fn ready(&self) -> bool {
+        if self.coordinator_hello {
+            return true;
+        }
         let Some((o, _)) = &self.latest else {
             return false;
         };
@@ -277,7 +287,10 @@ pub fn lockstep<P: AgentPorts>(
         last_tick: None,
         observed_at: Instant::now(),
         team_patience,
+        coordinator_hello: false,
     };
+    // The last team message sent, for a coordinator that restarts before relaying it.
+    let mut last_team: Option<TeamMessage> = None;
     // Over a transport whose connection is the hello, the agent is greeted already.
     let mut greeted = !says_hello;
     let mut last_hello: Option<Instant> = None;
@@ -310,6 +323,15 @@ pub fn lockstep<P: AgentPorts>(
             WaitOutcome::GameOver => return Ok(AgentExit::GameOver),
             WaitOutcome::TimedOut => return Ok(AgentExit::Idle),
         }
+        // The world does not wait for the team state (the pursuers do), so a coordinator that
+        // died before relaying tick k−1 would hold the game for good: when its successor says
+        // hello, each pursuer sends it its last team message again.
+        if std::mem::take(&mut state.coordinator_hello) {
+            if let Some(m) = &last_team {
+                ports.send_team(m)?;
+            }
+            continue;
+        }
         // The first observation is waited for while saying hello on a timer: it is not a
         // lockstep wait, so it is not counted.
         let greeted_before = std::mem::replace(&mut greeted, true);
@@ -338,6 +360,7 @@ pub fn lockstep<P: AgentPorts>(
         if let Some(mut m) = msg.filter(|_| state.pursuer) {
             m.sent_ns = now_ns();
             ports.send_team(&m)?;
+            last_team = Some(m);
         }
         state.last_tick = Some(obs.tick);
     }

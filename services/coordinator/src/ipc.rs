@@ -1,7 +1,8 @@
 //! The coordinator's ports over iceoryx2 ([`CoordinatorPorts`] for [`crate::relay::relay`]):
 //! team messages in on `team/up` (only from the run's pursuers' nodes), team states out on
-//! `team/down`, the world woken after each, and the wait on the coordinator's one wake-up
-//! listener, which also carries the world's game-over event.
+//! `team/down`, the pursuers woken after each (they wait for it; the world does not), and the
+//! wait on the coordinator's one wake-up listener, which also carries the world's game-over
+//! event.
 
 use std::time::{Duration, Instant};
 
@@ -37,7 +38,9 @@ pub fn run(
             .collect(),
     );
     let down = publisher::<TeamState>(&node, &names::team_down(run_id))?;
-    let world = notifier(&node, &names::wake(run_id, "world"))?;
+    let wakes = (1..=N_PURSUERS)
+        .map(|n| notifier(&node, &names::wake(run_id, &format!("p{n}"))))
+        .collect::<Result<Vec<_>, _>>()?;
     let wake = listener(&node, &names::wake(run_id, "coordinator"))?;
     let played = with_waiter(&wake, strategy, |waiter| {
         // The world tells the coordinator that the game is over with an event.
@@ -46,7 +49,7 @@ pub fn run(
             up: &up,
             pursuers: &mut pursuers,
             down,
-            world,
+            wakes,
             waiter,
         };
         relay(&mut ports, policy, deadline, idle)
@@ -60,14 +63,21 @@ struct IpcCoordinatorPorts<'p, 'w, 'a> {
     up: &'p Receiver<TeamMessage>,
     pursuers: &'p mut Writers,
     down: Sender<TeamState>,
-    world: Waker,
+    /// The pursuers' wake-up services: they wait for the team state themselves.
+    wakes: Vec<Waker>,
     waiter: &'w mut Waiter<'a>,
+}
+
+/// Wake every pursuer: a team state (or a hello) is on `team/down`. The world is not woken:
+/// it does not wait for the team state, and reads it whenever a command wakes it.
+fn wake_pursuers(wakes: &[Waker]) -> Result<(), TransportError> {
+    wakes.iter().try_for_each(|w| w.wake(EVENT_DATA))
 }
 
 impl CoordinatorPorts for IpcCoordinatorPorts<'_, '_, '_> {
     fn send_state(&mut self, state: &TeamState) -> Result<(), TransportError> {
         self.down.send(*state)?;
-        self.world.wake(EVENT_DATA)
+        wake_pursuers(&self.wakes)
     }
 
     fn send_hello(&mut self, hello: &TeamState) -> Result<(), TransportError> {
@@ -79,12 +89,13 @@ impl CoordinatorPorts for IpcCoordinatorPorts<'_, '_, '_> {
         until: Instant,
         inbox: &mut dyn Inbox,
     ) -> Result<WaitOutcome, TransportError> {
-        let (up, pursuers, down) = (self.up, &mut *self.pursuers, &self.down);
+        let (up, pursuers, down, wakes) = (self.up, &mut *self.pursuers, &self.down, &self.wakes);
         self.waiter.wait_until(until, &mut || {
             up.drain_from(pursuers, |m| inbox.arrived(m))?;
             // A restarted pursuer asks for the team state it missed.
             if let Some(state) = inbox.take_reply() {
                 down.send(state)?;
+                wake_pursuers(wakes)?;
             }
             Ok(inbox.ready())
         })

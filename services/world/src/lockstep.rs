@@ -1,8 +1,8 @@
 //! The world's side of the lockstep, written once for every transport: [`Lockstep`] is the
 //! [`WorldLink`] that paces the ticks, stamps each observation, records the per-hop latencies,
-//! waits (with the deadline and the loss policy) for every command and the coordinator's team
-//! state of the tick, answers a restarted process's hello with its observation again, and
-//! names who missed the deadline. What a transport must give it is small ([`WorldPorts`]):
+//! waits (with the deadline and the loss policy) for every command of the tick — not for the
+//! coordinator's team state, which the pursuers wait for themselves ([`TickInbox`]) — answers a
+//! restarted process's hello with its observation again, and names who missed the deadline. What a transport must give it is small ([`WorldPorts`]):
 //! send ground truth, a sensor frame and an observation, and a blocking wait with a deadline
 //! that hands over what arrived. The iceoryx2 ports are [`crate::ipc`], the Unix-socket ports
 //! [`crate::uds`].
@@ -237,6 +237,8 @@ pub struct Lockstep<P: WorldPorts> {
     pub missed: Vec<MissedDeadline>,
     /// The per-hop latencies of every tick.
     pub hops: HopRecorder,
+    /// The newest tick whose team state has reached the world.
+    team_seen: Option<u64>,
 }
 
 impl<P: WorldPorts> Lockstep<P> {
@@ -252,6 +254,7 @@ impl<P: WorldPorts> Lockstep<P> {
             tick_micros: Vec::new(),
             missed: Vec::new(),
             hops: HopRecorder::new(settings.sensor_bytes),
+            team_seen: None,
         }
     }
 
@@ -353,11 +356,18 @@ impl Inbox for Hellos {
     }
 }
 
-/// One tick's wait: the commands and the team state of `tick` as they come.
+/// One tick's wait: the commands of `tick` as they come, and the team states on their way.
+///
+/// The team hop is off the critical path: the world steps once every command of the tick is in
+/// and does not wait for the team state. Pursuers decide tick k on the team state of k−1, which
+/// they wait for themselves, so the game is the same; the team state of k reaches the world
+/// during tick k or k+1, for the latency record and to name a coordinator that holds the game
+/// (the pursuers cannot answer tick k without the state of k−1).
 struct TickInbox<'h> {
     tick: u64,
     pending: [Option<WheelCommand>; N_ROBOTS],
-    team_ok: bool,
+    /// The newest tick whose team state has come (carried from tick to tick).
+    team_seen: Option<u64>,
     /// Transports whose connection is the hello check the first messages instead.
     check_first: bool,
     hops: &'h mut HopRecorder,
@@ -395,7 +405,8 @@ impl Inbox for TickInbox<'_> {
             }
             Arrival::Team(s) => {
                 let received = now_ns();
-                if self.check_first && self.tick == 0 {
+                // Over uds, the coordinator's first team state says which protocol it speaks.
+                if self.check_first && self.team_seen.is_none() {
                     if let Some(reason) = hello_fault(s.version, N_ROBOTS as u8, N_ROBOTS) {
                         return Err(LinkError::Refused {
                             role: who(N_ROBOTS),
@@ -403,16 +414,12 @@ impl Inbox for TickInbox<'_> {
                         });
                     }
                 }
-                if s.version != PROTOCOL_VERSION {
-                    return Ok(resend);
-                }
-                if s.tick == self.tick && s.valid == 1 && !self.team_ok {
+                // A restarted coordinator's hello needs nothing from the world: the pursuers
+                // send it their last team message again.
+                let newer = self.team_seen.is_none_or(|t| s.tick > t);
+                if s.version == PROTOCOL_VERSION && s.tick != HELLO_TICK && s.valid == 1 && newer {
                     self.hops.team(&s, received);
-                    self.team_ok = true;
-                }
-                // A restarted coordinator: the pursuers answer again, identically.
-                if s.tick == HELLO_TICK {
-                    resend[1..].iter_mut().for_each(|r| *r = true);
+                    self.team_seen = Some(s.tick);
                 }
             }
         }
@@ -420,24 +427,30 @@ impl Inbox for TickInbox<'_> {
     }
 
     fn ready(&self) -> bool {
-        self.team_ok && self.pending.iter().all(Option::is_some)
+        self.pending.iter().all(Option::is_some)
     }
 
     fn waiting_for(&self, slot: usize) -> bool {
         match self.pending.get(slot) {
             Some(command) => command.is_none(),
-            None => slot == N_ROBOTS && !self.team_ok,
+            None => slot == N_ROBOTS && self.coordinator_holds(),
         }
     }
 }
 
 impl TickInbox<'_> {
-    /// Who has not answered yet: agents by name, then `coordinator`.
+    /// Whether the team state the pursuers need for this tick (k−1) has not come.
+    fn coordinator_holds(&self) -> bool {
+        self.tick >= 1 && self.team_seen.is_none_or(|t| t + 1 < self.tick)
+    }
+
+    /// Who has not answered yet: agents by name, then `coordinator` if the team state the
+    /// pursuers need for this tick has not come either.
     fn missing(&self) -> Vec<String> {
         (0..N_ROBOTS)
             .filter(|&i| self.pending[i].is_none())
             .map(who)
-            .chain((!self.team_ok).then(|| "coordinator".to_string()))
+            .chain(self.coordinator_holds().then(|| "coordinator".to_string()))
             .collect()
     }
 }
@@ -481,7 +494,7 @@ impl<P: WorldPorts> WorldLink for Lockstep<P> {
         let mut inbox = TickInbox {
             tick,
             pending: [None; N_ROBOTS],
-            team_ok: false,
+            team_seen: self.team_seen,
             check_first: !tolerant,
             hops: &mut self.hops,
         };
@@ -528,6 +541,7 @@ impl<P: WorldPorts> WorldLink for Lockstep<P> {
             }
         }
         let pending = inbox.pending;
+        self.team_seen = inbox.team_seen;
         if let Some(t) = self.tick_started.take() {
             self.tick_micros.push(t.elapsed().as_micros() as u64);
         }
