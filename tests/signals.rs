@@ -11,13 +11,16 @@ use pegsim_e2e::{
     Run, Signal, TruthMonitor, GAME, STARTUP,
 };
 
-/// The bound asserted: the issue asks for everything to end within a second, and it does on a
-/// machine with cores to spare (0.15-0.9 s measured at load 16 on 2 cores, most of it removing
-/// what SIGKILLed children left in iceoryx2). The test allows 3 s so that a loaded CI machine
-/// does not fail it on scheduling alone; the bugs it guards against (a launcher that waits out
-/// a 100 s backoff, a drill that ignores SIGTERM) miss any bound by far. Each check prints the
-/// time it took.
-const WITHIN: Duration = Duration::from_secs(3);
+/// The bound asserted: the issue's own, everything ends within a second. Measured (this file
+/// with `--nocapture`, four runs, 2 cores, load average 4.3-7.6 from two other builds): 15-86 ms
+/// playing, backing off and in a chaos drill, 22-330 ms restarting, 29-190 ms starting. Before,
+/// the children inherited the launcher's blocked SIGTERM and none could end on it: every stop
+/// waited out the 250 ms grace, SIGKILLed all six and removed their dead nodes, 0.3-0.45 s at
+/// load 5 (0.15-0.9 s at load 16; src/signals.rs, `spawn`). A second leaves three times the
+/// worst measured for a loaded 2-core CI machine; the bugs guarded against (a launcher that
+/// waits out a 100 s backoff, a drill that ignores SIGTERM, children that cannot end on it)
+/// miss it by far. Each check prints the time it took.
+const WITHIN: Duration = Duration::from_secs(1);
 
 /// One run of this file at a time: the time is measured on the run alone, not on five runs
 /// sharing two cores.
@@ -39,6 +42,26 @@ fn signal_and_check(run: &mut Run, signal: Signal, run_ids: &[String], state: &s
         run.launcher().try_status().is_none(),
         "{state}: the launcher ended early"
     );
+    // Each child can end on the supervisor's SIGTERM: it did not inherit the launcher's
+    // blocked SIGINT/SIGTERM (then every stop was a SIGKILL after the whole grace). A child not
+    // yet past its exec (still the launcher's image, every signal blocked for the moment of the
+    // spawn) is not judged.
+    let launcher_image = proc_cmdline(launcher_pid).and_then(|a| a.first().cloned());
+    for &pid in &children {
+        let image = proc_cmdline(pid).and_then(|a| a.first().cloned());
+        if image.is_none() || image == launcher_image {
+            continue;
+        }
+        if let Some(mask) = blocked_signals(pid) {
+            let termination =
+                (1u64 << (Signal::Int.number() - 1)) | (1u64 << (Signal::Term.number() - 1));
+            assert_eq!(
+                mask & termination,
+                0,
+                "{state}: child {pid} blocks SIGINT/SIGTERM (mask {mask:#x})"
+            );
+        }
+    }
     let number = match signal {
         Signal::Int => nix::sys::signal::Signal::SIGINT,
         Signal::Term => nix::sys::signal::Signal::SIGTERM,
@@ -72,6 +95,13 @@ fn signal_and_check(run: &mut Run, signal: Signal, run_ids: &[String], state: &s
     for id in run_ids {
         assert_run_gone(id, state);
     }
+}
+
+/// The signals `pid` blocks (`SigBlk` in /proc/PID/status), if it still runs.
+fn blocked_signals(pid: u32) -> Option<u64> {
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+    let line = status.lines().find(|l| l.starts_with("SigBlk:"))?;
+    u64::from_str_radix(line.trim_start_matches("SigBlk:").trim(), 16).ok()
 }
 
 /// The pid of the launcher's child running `program`, with `--id <id>` if `id` is given.

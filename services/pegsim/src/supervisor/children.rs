@@ -43,7 +43,7 @@ impl Recipe {
         if self.role == ProcessRole::World && resume {
             cmd.arg("--resume");
         }
-        cmd.spawn().map_err(|source| LaunchError::Spawn {
+        crate::signals::spawn(&mut cmd).map_err(|source| LaunchError::Spawn {
             role: self.role,
             source,
         })

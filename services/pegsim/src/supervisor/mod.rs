@@ -38,8 +38,7 @@ pub struct Progress {
 
 /// How a supervisor follows its run, on whatever transport the run uses.
 pub trait RunWatch {
-    /// Start following the run; called once its processes have been started (so that the
-    /// run's services are theirs to create).
+    /// Start following the run; called before its processes are started.
     fn attach(&mut self) -> Result<(), LaunchError>;
     /// Take in what the run published since the last call.
     fn follow(&mut self, progress: &mut Progress);
@@ -115,13 +114,15 @@ pub fn supervise(
         tracing::info!(signal, took = ?since.elapsed(), "stopped every process of the run");
         LaunchError::Terminated(signal)
     };
+    // Attached first: over iceoryx2 the supervisor's node installs iceoryx2's signal handler,
+    // which takes a signal that comes while a child is being started ([`signals::spawn`]).
+    watch.attach()?;
     for r in plan {
         if let Some(sig) = signals::requested() {
             return Err(terminated(&mut children, watch, sig));
         }
         children.procs.push((r.role, r.start(false)?));
     }
-    watch.attach()?;
     let mut processes = children.infos();
     for (info, recipe) in processes.iter_mut().zip(plan) {
         info.command = recipe.user_command.clone();
