@@ -127,6 +127,46 @@ fn pause_drill_over_every_target_gives_the_fault_free_game() {
     }
 }
 
+/// Over Zenoh the same pause drill (coordinator, pursuers, evader killed and restarted) gives
+/// the fault-free game, and the world notices each death through the liveliness tokens, well
+/// before the deadline. (A world killed over Zenoh is not drilled: its agents do not find the
+/// restarted world yet, see docs/zenoh.md.)
+#[test]
+fn zenoh_pause_drill_gives_the_fault_free_game_and_liveliness_detects_before_the_deadline() {
+    let report = chaos(
+        "chaos-zenoh",
+        &[
+            "--transport",
+            "zenoh",
+            "--runs",
+            "1",
+            "--kills",
+            "3",
+            "--seed",
+            "11",
+            "--targets",
+            "coordinator,pursuer,evader",
+            "--policy",
+            "pause",
+            "--deadline-ms",
+            "2000",
+        ],
+    );
+    assert_finished_and_clean(&report);
+    assert_eq!(report["equal_hashes"], report["runs"], "{report}");
+    let detections = report["world_detection_ms"]
+        .as_array()
+        .expect("world_detection_ms");
+    assert_eq!(detections.len(), 3, "one detection per kill: {report}");
+    for d in detections {
+        let ms = d.as_f64().expect("ms");
+        assert!(
+            ms < 1000.0,
+            "detected after {ms} ms, not through liveliness (deadline 2000 ms): {report}"
+        );
+    }
+}
+
 /// `stall`: the clock runs on without a dead pursuer, whose robot stands still from its death
 /// until its replacement commands it again; the game still finishes.
 #[test]

@@ -1,7 +1,7 @@
 //! The game benchmark's transports and sensor frames change how data moves, never the game:
-//! `pegsim run --transport uds` and `--sensor-bytes N` play the game of `pegsim sim`, every
-//! frame is read whole, the world's latency report covers every tick, and a uds run leaves no
-//! process, node, service or socket file behind.
+//! `pegsim run --transport uds`, `--transport zenoh` and `--sensor-bytes N` play the game of
+//! `pegsim sim`, every frame is read whole, the world's latency report covers every tick, and
+//! a uds or zenoh run leaves no process, node, service or socket file behind.
 
 use std::process::Command;
 
@@ -49,6 +49,18 @@ fn assert_latency_complete(what: &str, run: &Value, sensor: bool) {
     );
 }
 
+/// The run had six processes, none is still running, and it left no node or service.
+fn assert_six_ended(what: &str, run: &Value, run_id: &str) {
+    let procs = processes(run);
+    assert_eq!(procs.len(), 6, "{what}: six processes: {procs:?}");
+    let alive: Vec<_> = procs
+        .iter()
+        .filter(|(_, pid)| run_process_alive(*pid, run_id))
+        .collect();
+    assert!(alive.is_empty(), "{what}: still running: {alive:?}");
+    assert_run_gone(run_id, what);
+}
+
 fn socket_files(run_id: &str) -> Vec<std::path::PathBuf> {
     ["world", "coordinator"]
         .iter()
@@ -65,20 +77,35 @@ fn uds_run_equals_sim(seed: u64, extra: &[&str]) {
     let what = format!("seed {seed}: pegsim run --transport uds {extra:?}");
     assert_same_game(&format!("{what} vs pegsim sim"), &run, &sim_json(seed));
     assert_eq!(run["transport"], "uds", "{what}: transport");
-    let procs = processes(&run);
-    assert_eq!(procs.len(), 6, "{what}: six processes: {procs:?}");
-    let alive: Vec<_> = procs
-        .iter()
-        .filter(|(_, pid)| run_process_alive(*pid, &run_id))
-        .collect();
-    assert!(alive.is_empty(), "{what}: still running: {alive:?}");
-    assert_run_gone(&run_id, &what);
+    assert_six_ended(&what, &run, &run_id);
     assert_eq!(
         socket_files(&run_id),
         Vec::<std::path::PathBuf>::new(),
         "{what}: socket files left"
     );
     assert_latency_complete(&what, &run, false);
+}
+
+/// `pegsim run --transport zenoh` (every process a Zenoh peer on loopback TCP) plays the game
+/// of `pegsim sim`, for several seeds and both wait strategies, and leaves nothing behind.
+#[test]
+fn zenoh_seeds_equal_sim() {
+    for (seed, extra) in [(1, &[][..]), (3, &["--policy", "stall"][..]), (5, &[][..])] {
+        let run_id = unique_run_id(&format!("zenoh-seed{seed}"));
+        let mut args = vec!["--transport", "zenoh"];
+        args.extend_from_slice(extra);
+        let run = run_json(seed, &run_id, &args);
+        let what = format!("seed {seed}: pegsim run --transport zenoh {extra:?}");
+        assert_same_game(&format!("{what} vs pegsim sim"), &run, &sim_json(seed));
+        assert_eq!(run["transport"], "zenoh", "{what}: transport");
+        assert_eq!(
+            run["missed_deadline_ticks"].as_u64(),
+            Some(0),
+            "{what}: no deadline missed"
+        );
+        assert_six_ended(&what, &run, &run_id);
+        assert_latency_complete(&what, &run, false);
+    }
 }
 
 #[test]
@@ -124,7 +151,11 @@ fn uds_refuses_restarts_and_bad_frame_sizes() {
             "no fault tolerance",
         ),
         (vec!["--sensor-bytes", "100"], "multiple of 8"),
-        (vec!["--transport", "tcp"], "iceoryx2 or uds"),
+        (vec!["--transport", "tcp"], "iceoryx2, uds or zenoh"),
+        (
+            vec!["--transport", "zenoh", "--sensor-bytes", "64K"],
+            "Zenoh carries no sensor frames",
+        ),
     ] {
         let out = Command::new(bin("pegsim"))
             .arg("run")

@@ -63,6 +63,15 @@ pub fn team_down(run_id: &str) -> Result<Topic<TeamState>, ZenohError> {
     Ok(Topic::new(names::team_down(checked(run_id)?)))
 }
 
+/// `pegsim/<run-id>/over`: the world's last ground truth, once, when the game has ended (or
+/// the world stopped): the coordinator, which reads no observations, ends on it.
+pub fn game_over(run_id: &str) -> Result<Topic<GroundTruth>, ZenohError> {
+    Ok(Topic::new(format!(
+        "{}/over",
+        names::run_prefix(checked(run_id)?)
+    )))
+}
+
 /// `pegsim/<run-id>/alive/<role>`: the liveliness token of one process, by the role's report
 /// name (`world`, `coordinator`, `pursuer1`..`pursuer3`, `evader`).
 pub fn alive(run_id: &str, role: ProcessRole) -> Result<String, ZenohError> {

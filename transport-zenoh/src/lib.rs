@@ -10,6 +10,8 @@
 //! - [`wire`]: the payload is the message's own bytes as docs/layouts.md tables them; a receiver
 //!   refuses a payload of another size or protocol version with [`wire::RefusedMessage`].
 //! - [`pubsub`]: typed publishers and subscribers with a blocking receive and a deadline.
+//! - [`mailbox`]: one channel per process that its subscribers' callbacks feed, and the
+//!   blocking wait with a deadline on it (the wait-up of the Zenoh ports);
 //! - [`liveliness`]: one liveliness token per process (`pegsim/<run-id>/alive/<role>`) and a
 //!   watcher that reports roles appearing and disappearing.
 //!
@@ -20,6 +22,7 @@
 pub mod error;
 pub mod keys;
 pub mod liveliness;
+pub mod mailbox;
 pub mod pubsub;
 pub mod session;
 pub mod wire;
@@ -27,6 +30,9 @@ pub mod wire;
 pub use error::ZenohError;
 pub use keys::Topic;
 pub use liveliness::{AliveToken, AliveWatcher, Presence, PresenceChange};
+pub use mailbox::{subscribe_into, watch_into, CallbackSubscriber, MailWait, Mailbox, Step};
 pub use pubsub::{Publisher, Subscriber};
 pub use session::ZenohArgs;
 pub use wire::{Message, RefusedMessage};
+/// The Zenoh session type, for the processes that hold one.
+pub use zenoh::Session;

@@ -12,6 +12,9 @@ pub enum TransportKind {
     /// Unix domain stream sockets carrying the same messages ([`crate::uds`]): the baseline of
     /// the game benchmark, without fault tolerance.
     Uds,
+    /// Zenoh publishers and subscribers over TCP (`pegsim-zenoh`, docs/zenoh.md): the same
+    /// messages and lockstep across hosts, fault tolerant like iceoryx2.
+    Zenoh,
 }
 
 impl std::str::FromStr for TransportKind {
@@ -20,7 +23,10 @@ impl std::str::FromStr for TransportKind {
         match s {
             "iceoryx2" => Ok(TransportKind::Iceoryx2),
             "uds" => Ok(TransportKind::Uds),
-            other => Err(format!("transport must be iceoryx2 or uds, got {other:?}")),
+            "zenoh" => Ok(TransportKind::Zenoh),
+            other => Err(format!(
+                "transport must be iceoryx2, uds or zenoh, got {other:?}"
+            )),
         }
     }
 }
@@ -30,6 +36,7 @@ impl std::fmt::Display for TransportKind {
         f.write_str(match self {
             TransportKind::Iceoryx2 => "iceoryx2",
             TransportKind::Uds => "uds",
+            TransportKind::Zenoh => "zenoh",
         })
     }
 }

@@ -68,10 +68,6 @@ impl CoordinatorPorts for IpcCoordinatorPorts<'_, '_, '_> {
         self.world.wake(EVENT_DATA)
     }
 
-    fn send_hello(&mut self, hello: &TeamState) -> Result<(), TransportError> {
-        self.send_state(hello)
-    }
-
     fn wait(
         &mut self,
         until: Instant,

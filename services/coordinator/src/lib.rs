@@ -11,6 +11,7 @@
 pub mod ipc;
 pub mod relay;
 pub mod uds;
+pub mod zenoh;
 
 use pegsim_interfaces::{TeamMessage, TeamState, N_PURSUERS, PROTOCOL_VERSION};
 

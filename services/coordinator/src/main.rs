@@ -43,6 +43,9 @@ fn main() -> ExitCode {
             &mut foreign,
         ),
         TransportKind::Uds => pegsim_coordinator::uds::run(&run.run_id, run.wait, deadline, idle),
+        TransportKind::Zenoh => {
+            pegsim_coordinator::zenoh::run(&run.run_id, &run.zenoh, run.policy, deadline, idle)
+        }
     };
     if !matches!(played, Err(TransportError::Duplicate { .. })) {
         let report = CoordinatorReport {

@@ -46,8 +46,11 @@ pub trait CoordinatorPorts {
     /// Send a team state to the pursuers and the world, and wake them.
     fn send_state(&mut self, state: &TeamState) -> Result<(), TransportError>;
 
-    /// Say hello to the world (transports whose hellos are messages).
-    fn send_hello(&mut self, hello: &TeamState) -> Result<(), TransportError>;
+    /// Say hello to the world (transports whose hellos are messages): the hello is a team
+    /// state like any other.
+    fn send_hello(&mut self, hello: &TeamState) -> Result<(), TransportError> {
+        self.send_state(hello)
+    }
 
     /// Block until `inbox.ready()` holds or `until` passes. Every team message that arrived
     /// from one of the run's pursuers goes to [`Inbox::arrived`]; after each round the ports

@@ -56,6 +56,9 @@ pub struct ChaosArgs {
     /// Loss policy: pause or stall.
     #[arg(long, default_value = "pause")]
     pub policy: pegsim_transport::LossPolicy,
+    /// How the processes talk: iceoryx2 or zenoh (uds has no fault tolerance to drill).
+    #[arg(long, default_value = "iceoryx2")]
+    pub transport: pegsim_transport::TransportKind,
     /// Games.
     #[arg(long, default_value_t = 1)]
     pub runs: u32,
@@ -221,6 +224,12 @@ pub fn run(args: ChaosArgs) -> anyhow::Result<()> {
     if args.targets.is_empty() {
         return Err(usage("--targets needs at least one kind of process".into()));
     }
+    if args.transport == pegsim_transport::TransportKind::Uds {
+        return Err(usage(
+            "pegsim chaos needs --transport iceoryx2 or zenoh: the uds transport has no fault tolerance"
+                .into(),
+        ));
+    }
     let deadline = pegsim_world::limits::check_deadline_ms(args.deadline_ms).map_err(usage)?;
     let backoff =
         pegsim_world::limits::check_ms("--backoff-ms", args.backoff_ms, 0, MAX_BACKOFF_MS)
@@ -265,6 +274,7 @@ pub fn run(args: ChaosArgs) -> anyhow::Result<()> {
                 backoff,
             },
             kills: planned.clone(),
+            transport: args.transport,
             ..RunConfig::new(run_id.clone(), &args.scenario, seed)
         };
         let report = launcher::supervise(&cfg);

@@ -82,8 +82,8 @@ pub struct RunFlags {
     /// Wait strategy of every process: block, spin-then-block, spin-then-block:<µs>.
     #[arg(long, default_value = "block")]
     pub wait: WaitStrategy,
-    /// How the processes talk: iceoryx2 (shared memory) or uds (Unix domain sockets; no
-    /// fault tolerance).
+    /// How the processes talk: iceoryx2 (shared memory), uds (Unix domain sockets; no
+    /// fault tolerance) or zenoh (TCP on loopback here; across hosts see `pegsim host`).
     #[arg(long, default_value = "iceoryx2")]
     pub transport: TransportKind,
     /// A synthetic sensor frame of this many bytes (a multiple of 8) from the world to
@@ -217,6 +217,18 @@ pub struct RunConfig {
     pub sensor_bytes: u64,
     /// Roles played by the user's own programs.
     pub user_agents: Vec<UserAgent>,
+    /// (`--transport zenoh`) The loopback TCP port the world listens on and the others
+    /// connect to; chosen free on first use, then the same for restarted processes.
+    pub zenoh_port: std::sync::Arc<std::sync::OnceLock<u16>>,
+}
+
+/// A TCP port on loopback that is free now (the system's choice for port 0).
+fn free_loopback_port() -> u16 {
+    std::net::TcpListener::bind(("127.0.0.1", 0))
+        .and_then(|l| l.local_addr())
+        .map(|a| a.port())
+        // No port to be had: the world's listen fails on 7447 and says why.
+        .unwrap_or(7447)
 }
 
 impl RunConfig {
@@ -239,6 +251,7 @@ impl RunConfig {
             transport: TransportKind::Iceoryx2,
             sensor_bytes: 0,
             user_agents: Vec::new(),
+            zenoh_port: Default::default(),
         }
     }
 
@@ -260,6 +273,12 @@ impl RunConfig {
         }
         let sensor_bytes = flags.sensor_bytes as u64;
         pegsim_transport::sensor::check_size(sensor_bytes).map_err(usage)?;
+        if sensor_bytes > 0 && flags.transport == TransportKind::Zenoh {
+            return Err(usage(
+                "--sensor-bytes needs --transport iceoryx2 or uds: Zenoh carries no sensor frames yet"
+                    .into(),
+            ));
+        }
         // Checked with or without --realtime: a bad value is a mistake either way.
         let speed = limits::check_speed(flags.speed).map_err(usage)?;
         let restart = match flags.restart {
@@ -329,6 +348,16 @@ impl RunConfig {
             "--deadline-ms".into(),
             self.deadline.as_millis().to_string(),
         ];
+        if self.transport == TransportKind::Zenoh {
+            // One game on this host: the world listens on loopback, the others connect to it
+            // (and, through Zenoh's gossip, to each other).
+            let port = *self.zenoh_port.get_or_init(free_loopback_port);
+            let flag = match role {
+                ProcessRole::World => "--zenoh-listen",
+                _ => "--zenoh-connect",
+            };
+            args.extend([flag.into(), format!("tcp/127.0.0.1:{port}")]);
+        }
         match role {
             ProcessRole::World => {
                 args.extend([

@@ -6,6 +6,8 @@ use std::time::Duration;
 use pegsim_interfaces::AgentId;
 
 use pegsim_transport::agent::{AgentExit, Decide};
+
+pub mod zenoh_agent;
 use pegsim_transport::WaitStrategy;
 
 /// Log to stderr, filtered by `RUST_LOG` (default: warnings); iceoryx2 logs through `tracing`
@@ -36,13 +38,17 @@ pub struct RunArgs {
     /// When a process misses its deadline: pause (hold the clock) or stall (run on).
     #[arg(long, default_value = "pause")]
     pub policy: pegsim_transport::LossPolicy,
-    /// How the processes talk: iceoryx2 (shared memory) or uds (Unix domain sockets).
+    /// How the processes talk: iceoryx2 (shared memory), uds (Unix domain sockets) or zenoh.
     #[arg(long, default_value = "iceoryx2")]
     pub transport: pegsim_transport::TransportKind,
     /// Synthetic sensor frame the world sends each agent every tick, bytes (a multiple of 8;
     /// 0: none).
     #[arg(long, default_value_t = 0)]
     pub sensor_bytes: u64,
+    /// The Zenoh session (`--transport zenoh`): endpoints to listen on and connect to, or
+    /// Zenoh's own config file.
+    #[command(flatten)]
+    pub zenoh: pegsim_zenoh::ZenohArgs,
 }
 
 impl RunArgs {
@@ -58,6 +64,12 @@ impl RunArgs {
         }
         if let Err(e) = pegsim_transport::sensor::check_size(self.sensor_bytes) {
             eprintln!("{program}: {e}");
+            return Err(ExitCode::from(2));
+        }
+        if self.sensor_bytes > 0 && self.transport == pegsim_transport::TransportKind::Zenoh {
+            eprintln!(
+                "{program}: --sensor-bytes needs --transport iceoryx2 or uds: Zenoh carries no sensor frames yet"
+            );
             return Err(ExitCode::from(2));
         }
         Ok(())
@@ -144,6 +156,14 @@ pub fn agent_main(
             agent,
             run.wait,
             idle,
+            &mut decide_and_corrupt,
+        ),
+        pegsim_transport::TransportKind::Zenoh => zenoh_agent::run(
+            &run.run_id,
+            agent,
+            &run.zenoh,
+            idle,
+            team_patience,
             &mut decide_and_corrupt,
         ),
     };

@@ -21,6 +21,7 @@ pub mod service;
 pub mod summary;
 pub mod uds;
 pub mod world;
+pub mod zenoh;
 
 pub use summary::GameSummary;
 pub use world::{agent_seed, pursuer_starts, Bookkeeping, Frame, ResumeError, World, WorldError};

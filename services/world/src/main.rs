@@ -21,6 +21,7 @@ use pegsim_world::summary::{
     json_line, ForeignSamples, StartupRefusal, TickWall, WorldReport, EXIT_REFUSED,
 };
 use pegsim_world::uds::UdsWorldPorts;
+use pegsim_world::zenoh::ZenohWorldPorts;
 use pegsim_world::{limits, GameSummary, World};
 
 #[derive(Parser, Debug)]
@@ -158,6 +159,14 @@ fn run(args: Args) -> Result<(), (ExitCode, String)> {
             // The game-over observations tell the agents; closing the sockets (dropping the
             // link) tells the coordinator.
             play(Lockstep::new(ports, settings), &mut world, sink, None)
+        })(),
+        TransportKind::Zenoh => (|| {
+            let ports = ZenohWorldPorts::open(&node, &args.run.run_id, &args.run.zenoh)
+                .map_err(LoopError::Link)?;
+            // As over iceoryx2: a resumed world's agents are waiting; one that is not says
+            // hello and is handed its observation again.
+            let hellos = (!resuming).then_some(startup);
+            play(Lockstep::new(ports, settings), &mut world, sink, hellos)
         })(),
         TransportKind::Iceoryx2 => {
             let wake = listener(

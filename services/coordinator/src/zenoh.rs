@@ -1,0 +1,136 @@
+//! The coordinator's ports over Zenoh (`--transport zenoh`, [`CoordinatorPorts`] for
+//! [`crate::relay::relay`]): team messages in on `pegsim/<run>/team/up` through a subscriber
+//! callback into the coordinator's one [`Mailbox`], team states out on
+//! `pegsim/<run>/team/down` (to the pursuers and the world alike), and the game's end from
+//! the world's last ground truth on `pegsim/<run>/over`. Fault tolerant like iceoryx2: the
+//! coordinator says hello until the first tick begins and answers a restarted pursuer's hello
+//! with the last team state.
+
+use std::time::{Duration, Instant};
+
+use pegsim_interfaces::names::ProcessRole;
+use pegsim_interfaces::{GroundTruth, TeamMessage, TeamState};
+use pegsim_transport::{launcher_pid, open_node, LossPolicy, TransportError, WaitOutcome};
+use pegsim_zenoh::{
+    keys, subscribe_into, AliveToken, CallbackSubscriber, MailWait, Mailbox, Publisher,
+    RefusedMessage, Step, ZenohArgs, ZenohError,
+};
+
+use crate::relay::{relay, CoordinatorExit, CoordinatorPorts, Inbox};
+
+/// What reaches the coordinator's mailbox.
+// Moved once through the channel and never stored: boxing would allocate per message.
+#[allow(clippy::large_enum_variant)]
+enum Event {
+    Team(Result<TeamMessage, RefusedMessage>),
+    Over(Result<GroundTruth, RefusedMessage>),
+}
+
+fn zenoh_error(e: ZenohError) -> TransportError {
+    TransportError::io("zenoh", "coordinator", e.to_string())
+}
+
+/// Run the coordinator of run `run_id` over Zenoh (the session from `zenoh`). `deadline`
+/// bounds the wait for the rest of a tick's messages once the first has come; `idle` the
+/// wait for a tick to begin.
+pub fn run(
+    run_id: &str,
+    zenoh: &ZenohArgs,
+    policy: LossPolicy,
+    deadline: Duration,
+    idle: Duration,
+) -> Result<CoordinatorExit, TransportError> {
+    // The role's iceoryx2 node first: a second coordinator of the run on this host is refused
+    // (and SIGINT/SIGTERM are seen through it).
+    let node = open_node(run_id, "coordinator")?;
+    let session = zenoh.open().map_err(zenoh_error)?;
+    let mailbox = Mailbox::new(launcher_pid());
+    let up = keys::team_up(run_id).map_err(zenoh_error)?;
+    let over = keys::game_over(run_id).map_err(zenoh_error)?;
+    let subscribers = vec![
+        subscribe_into(&session, &up, mailbox.sender(), Event::Team).map_err(zenoh_error)?,
+        subscribe_into(&session, &over, mailbox.sender(), Event::Over).map_err(zenoh_error)?,
+    ];
+    let down = Publisher::declare(&session, &keys::team_down(run_id).map_err(zenoh_error)?)
+        .map_err(zenoh_error)?;
+    let _alive =
+        AliveToken::declare(&session, run_id, ProcessRole::Coordinator).map_err(zenoh_error)?;
+    let mut ports = ZenohCoordinatorPorts {
+        node: &node,
+        mailbox,
+        down,
+        _subscribers: subscribers,
+        game_over: false,
+    };
+    relay(&mut ports, policy, deadline, idle)
+}
+
+/// The coordinator's Zenoh ports.
+struct ZenohCoordinatorPorts<'n> {
+    node: &'n pegsim_transport::IpcNode,
+    mailbox: Mailbox<Event>,
+    down: Publisher<TeamState>,
+    _subscribers: Vec<CallbackSubscriber>,
+    game_over: bool,
+}
+
+impl CoordinatorPorts for ZenohCoordinatorPorts<'_> {
+    fn send_state(&mut self, state: &TeamState) -> Result<(), TransportError> {
+        self.down.put(state).map_err(zenoh_error)
+    }
+
+    fn wait(
+        &mut self,
+        until: Instant,
+        inbox: &mut dyn Inbox,
+    ) -> Result<WaitOutcome, TransportError> {
+        let down = &self.down;
+        let game_over = &mut self.game_over;
+        let mut failed: Option<TransportError> = None;
+        let mut handle = |event: Option<Event>| -> Step {
+            match event {
+                None => {
+                    return if inbox.ready() {
+                        Step::Ready
+                    } else {
+                        Step::Wait
+                    };
+                }
+                Some(Event::Team(Ok(m))) => inbox.arrived(m),
+                Some(Event::Over(Ok(_))) => {
+                    *game_over = true;
+                    return Step::Interrupt;
+                }
+                Some(Event::Team(Err(refused)) | Event::Over(Err(refused))) => {
+                    tracing::warn!(%refused, "message refused");
+                }
+            }
+            // A restarted pursuer asks for the team state it missed.
+            if let Some(state) = inbox.take_reply() {
+                if let Err(e) = down.put(&state) {
+                    failed = Some(zenoh_error(e));
+                    return Step::Interrupt;
+                }
+            }
+            Step::Wait
+        };
+        let node = self.node;
+        let outcome = self
+            .mailbox
+            .wait(until, &mut handle, &|| node.wait(Duration::ZERO).is_err());
+        if let Some(e) = failed {
+            return Err(e);
+        }
+        Ok(match outcome {
+            MailWait::Ready => WaitOutcome::Ready,
+            // The game is over: ends as timed out, with game_over() true.
+            MailWait::TimedOut | MailWait::Interrupted => WaitOutcome::TimedOut,
+            MailWait::Terminated => WaitOutcome::Terminated,
+            MailWait::Orphaned => WaitOutcome::Orphaned,
+        })
+    }
+
+    fn game_over(&self) -> bool {
+        self.game_over
+    }
+}

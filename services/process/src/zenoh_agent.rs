@@ -1,0 +1,140 @@
+//! An agent's ports over Zenoh (`--transport zenoh`, [`AgentPorts`] for
+//! [`pegsim_transport::agent::lockstep`]). The agent subscribes to its own observation key
+//! only (`pegsim/<run>/obs/<agent>`) and, a pursuer, to `pegsim/<run>/team/down` — never to
+//! ground truth or another agent's key, so Zenoh routes nothing else to the agent's host. What
+//! arrives goes through subscriber callbacks into the agent's one [`Mailbox`], on which the
+//! lockstep blocks with its deadline. The agent's liveliness token
+//! (`pegsim/<run>/alive/<role>`) tells the world it is there, and when it is gone.
+
+use std::time::{Duration, Instant};
+
+use pegsim_interfaces::names::ProcessRole;
+use pegsim_interfaces::{AgentId, Observation, TeamMessage, TeamState, WheelCommand};
+use pegsim_transport::agent::{lockstep, AgentExit, AgentInbox, AgentPorts, Decide};
+use pegsim_transport::clock::now_ns;
+use pegsim_transport::{launcher_pid, open_node, IpcNode, TransportError, WaitOutcome};
+use pegsim_zenoh::{
+    keys, subscribe_into, AliveToken, CallbackSubscriber, MailWait, Mailbox, Publisher,
+    RefusedMessage, Step, ZenohArgs, ZenohError,
+};
+
+/// What reaches an agent's mailbox (with the time it came, for the benchmark's stamps).
+// Moved once through the channel and never stored: boxing would allocate per message.
+#[allow(clippy::large_enum_variant)]
+enum Event {
+    Observation(Result<Observation, RefusedMessage>, u64),
+    Team(Result<TeamState, RefusedMessage>),
+}
+
+fn zenoh_error(agent: AgentId, e: ZenohError) -> TransportError {
+    TransportError::io("zenoh", &agent.name(), e.to_string())
+}
+
+/// Run agent `agent` of run `run_id` over Zenoh (the session from `zenoh`) until the game
+/// ends; `idle` and `team_patience` as over iceoryx2.
+pub fn run(
+    run_id: &str,
+    agent: AgentId,
+    zenoh: &ZenohArgs,
+    idle: Duration,
+    team_patience: Option<Duration>,
+    decide: &mut Decide,
+) -> Result<AgentExit, TransportError> {
+    // The role's iceoryx2 node first: a second process for the role on this host is refused
+    // (and SIGINT/SIGTERM are seen through it).
+    let node = open_node(run_id, &agent.name())?;
+    let err = |e| zenoh_error(agent, e);
+    let session = zenoh.open().map_err(err)?;
+    let mailbox = Mailbox::new(launcher_pid());
+    let obs = keys::observation(run_id, agent).map_err(err)?;
+    let mut subscribers = vec![subscribe_into(&session, &obs, mailbox.sender(), |o| {
+        Event::Observation(o, now_ns())
+    })
+    .map_err(err)?];
+    let team = match agent {
+        AgentId::Pursuer(_) => {
+            let down = keys::team_down(run_id).map_err(err)?;
+            subscribers
+                .push(subscribe_into(&session, &down, mailbox.sender(), Event::Team).map_err(err)?);
+            let up = keys::team_up(run_id).map_err(err)?;
+            Some(Publisher::declare(&session, &up).map_err(err)?)
+        }
+        AgentId::Evader => None,
+    };
+    let cmd = keys::command(run_id, agent).map_err(err)?;
+    let commands = Publisher::declare(&session, &cmd).map_err(err)?;
+    let _alive = AliveToken::declare(&session, run_id, ProcessRole::Agent(agent)).map_err(err)?;
+    let mut ports = ZenohAgentPorts {
+        agent,
+        node: &node,
+        mailbox,
+        commands,
+        team,
+        _subscribers: subscribers,
+    };
+    lockstep(&mut ports, agent.index() as u8, idle, team_patience, decide)
+}
+
+/// An agent's Zenoh ports.
+struct ZenohAgentPorts<'n> {
+    agent: AgentId,
+    node: &'n IpcNode,
+    mailbox: Mailbox<Event>,
+    commands: Publisher<WheelCommand>,
+    team: Option<Publisher<TeamMessage>>,
+    _subscribers: Vec<CallbackSubscriber>,
+}
+
+impl AgentPorts for ZenohAgentPorts<'_> {
+    fn send_command(&mut self, cmd: &WheelCommand) -> Result<(), TransportError> {
+        let agent = self.agent;
+        self.commands.put(cmd).map_err(|e| zenoh_error(agent, e))
+    }
+
+    fn send_team(&mut self, msg: &TeamMessage) -> Result<(), TransportError> {
+        let agent = self.agent;
+        match &self.team {
+            Some(up) => up.put(msg).map_err(|e| zenoh_error(agent, e)),
+            None => Ok(()),
+        }
+    }
+
+    fn wait(
+        &mut self,
+        until: Instant,
+        inbox: &mut dyn AgentInbox,
+    ) -> Result<WaitOutcome, TransportError> {
+        let mut handle = |event: Option<Event>| -> Step {
+            match event {
+                None if inbox.ready() => return Step::Ready,
+                None => {}
+                Some(Event::Observation(Ok(o), received_ns)) => inbox.observation(o, received_ns),
+                Some(Event::Team(Ok(s))) => inbox.team(s),
+                Some(Event::Observation(Err(refused), _) | Event::Team(Err(refused))) => {
+                    tracing::warn!(%refused, "message refused");
+                }
+            }
+            Step::Wait
+        };
+        let node = self.node;
+        Ok(
+            match self
+                .mailbox
+                .wait(until, &mut handle, &|| node.wait(Duration::ZERO).is_err())
+            {
+                MailWait::Ready => WaitOutcome::Ready,
+                MailWait::TimedOut | MailWait::Interrupted => WaitOutcome::TimedOut,
+                MailWait::Terminated => WaitOutcome::Terminated,
+                MailWait::Orphaned => WaitOutcome::Orphaned,
+            },
+        )
+    }
+
+    fn has_team(&self) -> bool {
+        self.team.is_some()
+    }
+
+    fn has_frames(&self) -> bool {
+        false
+    }
+}

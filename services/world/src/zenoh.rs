@@ -1,0 +1,217 @@
+//! The world's ports over Zenoh (`--transport zenoh`, [`WorldPorts`] for
+//! [`crate::lockstep::Lockstep`]): each agent's observation on its own key
+//! (`pegsim/<run>/obs/<agent>`, which only that agent subscribes to), ground truth on
+//! `pegsim/<run>/truth` for remote monitors (and over iceoryx2 for the local supervisor, as
+//! over uds), the commands and the team state in through subscriber callbacks into the
+//! world's one [`Mailbox`], and the run's liveliness tokens watched: a process the tick is
+//! still waiting for whose token disappears ends the wait at once ([`Waited::Vanished`]), so
+//! a lost process is detected within the deadline, not only at it.
+//!
+//! Fault tolerant like iceoryx2: hellos are messages, a restarted process says hello and is
+//! handed its observation again, `pause` holds the clock, `stall` runs on.
+
+use std::time::{Duration, Instant};
+
+use pegsim_interfaces::names::{self, ProcessRole};
+use pegsim_interfaces::{AgentId, GroundTruth, Observation, TeamState, WheelCommand, N_ROBOTS};
+use pegsim_transport::{launcher_pid, publisher, IpcNode, Sender};
+use pegsim_zenoh::{
+    keys, subscribe_into, watch_into, AliveToken, CallbackSubscriber, MailWait, Mailbox, Presence,
+    PresenceChange, Publisher, RefusedMessage, Step, ZenohArgs, ZenohError,
+};
+
+use crate::lockstep::{who, Arrival, Inbox, LinkError, Waited, WorldPorts};
+
+/// What reaches the world's mailbox.
+// Moved once through the channel and never stored: boxing would allocate per message.
+#[allow(clippy::large_enum_variant)]
+enum Event {
+    Command(usize, Result<WheelCommand, RefusedMessage>),
+    Team(Result<TeamState, RefusedMessage>),
+    Presence(PresenceChange),
+}
+
+fn zenoh_error(e: ZenohError) -> LinkError {
+    LinkError::Transport(pegsim_transport::TransportError::io(
+        "zenoh",
+        "world",
+        e.to_string(),
+    ))
+}
+
+/// The slot of a role the world waits for: a robot index, or [`N_ROBOTS`] for the coordinator.
+fn slot_of(role: ProcessRole) -> Option<usize> {
+    match role {
+        ProcessRole::World => None,
+        ProcessRole::Coordinator => Some(N_ROBOTS),
+        ProcessRole::Agent(a) => Some(a.index()),
+    }
+}
+
+/// The world's Zenoh ports.
+pub struct ZenohWorldPorts<'n> {
+    node: &'n IpcNode,
+    _session: pegsim_zenoh::Session,
+    _alive: AliveToken,
+    observations: Vec<Publisher<Observation>>,
+    truth: Publisher<GroundTruth>,
+    /// The last ground truth goes here when the game ends (the coordinator's end).
+    over: Publisher<GroundTruth>,
+    last_truth: GroundTruth,
+    /// Ground truth over iceoryx2 too: the local supervisor follows the game through it.
+    local_truth: Sender<GroundTruth>,
+    mailbox: Mailbox<Event>,
+    _subscribers: Vec<CallbackSubscriber>,
+    last_sent: [Option<Observation>; N_ROBOTS],
+    /// The slots whose token disappeared and has not come back, not yet reported: a process
+    /// that dies between two waits is reported by the next wait that waits for it, once.
+    gone: [bool; N_ROBOTS + 1],
+}
+
+impl<'n> ZenohWorldPorts<'n> {
+    /// Open the world's session (from `zenoh`) and ports of run `run_id`; `node` is the
+    /// world's iceoryx2 node (its seat, signals, and ground truth for the local supervisor).
+    pub fn open(node: &'n IpcNode, run_id: &str, zenoh: &ZenohArgs) -> Result<Self, LinkError> {
+        let session = zenoh.open().map_err(zenoh_error)?;
+        let mailbox = Mailbox::new(launcher_pid());
+        let mut subscribers = Vec::new();
+        let mut observations = Vec::new();
+        for agent in AgentId::ALL {
+            let i = agent.index();
+            let topic = keys::observation(run_id, agent).map_err(zenoh_error)?;
+            observations.push(Publisher::declare(&session, &topic).map_err(zenoh_error)?);
+            let topic = keys::command(run_id, agent).map_err(zenoh_error)?;
+            subscribers.push(
+                subscribe_into(&session, &topic, mailbox.sender(), move |c| {
+                    Event::Command(i, c)
+                })
+                .map_err(zenoh_error)?,
+            );
+        }
+        let topic = keys::team_down(run_id).map_err(zenoh_error)?;
+        subscribers.push(
+            subscribe_into(&session, &topic, mailbox.sender(), Event::Team).map_err(zenoh_error)?,
+        );
+        subscribers.push(
+            watch_into(&session, run_id, mailbox.sender(), Event::Presence).map_err(zenoh_error)?,
+        );
+        let truth = Publisher::declare(&session, &keys::truth(run_id).map_err(zenoh_error)?)
+            .map_err(zenoh_error)?;
+        let over = Publisher::declare(&session, &keys::game_over(run_id).map_err(zenoh_error)?)
+            .map_err(zenoh_error)?;
+        let alive =
+            AliveToken::declare(&session, run_id, ProcessRole::World).map_err(zenoh_error)?;
+        Ok(ZenohWorldPorts {
+            node,
+            _session: session,
+            _alive: alive,
+            observations,
+            truth,
+            over,
+            last_truth: GroundTruth::default(),
+            local_truth: publisher(node, &names::truth(run_id))?,
+            mailbox,
+            _subscribers: subscribers,
+            last_sent: [None; N_ROBOTS],
+            gone: [false; N_ROBOTS + 1],
+        })
+    }
+}
+
+impl WorldPorts for ZenohWorldPorts<'_> {
+    fn send_truth(&mut self, truth: &GroundTruth) -> Result<(), LinkError> {
+        self.last_truth = *truth;
+        self.local_truth.send(*truth)?;
+        self.truth.put(truth).map_err(zenoh_error)
+    }
+
+    fn stage_frame(&mut self, _: usize, _: u64) -> Result<(), LinkError> {
+        // Refused at start-up (the world's main): no sensor frames over Zenoh yet.
+        Ok(())
+    }
+
+    fn send_observation(&mut self, agent: usize, obs: &Observation) -> Result<(), LinkError> {
+        self.observations[agent].put(obs).map_err(zenoh_error)?;
+        self.last_sent[agent] = Some(*obs);
+        Ok(())
+    }
+
+    fn wait(&mut self, until: Instant, inbox: &mut dyn Inbox) -> Result<Waited, LinkError> {
+        let observations = &self.observations;
+        let last = &self.last_sent;
+        let node = self.node;
+        let mut failed: Option<LinkError> = None;
+        let mut vanished: Option<usize> = None;
+        let gone = &mut self.gone;
+        let mut handle = |event: Option<Event>| -> Step {
+            let Some(event) = event else {
+                if inbox.ready() {
+                    return Step::Ready;
+                }
+                // Reported once: then the wait goes on for a replacement (pause) or the
+                // lockstep runs on without it (stall).
+                if let Some(slot) = (0..=N_ROBOTS).find(|&s| gone[s] && inbox.waiting_for(s)) {
+                    gone[slot] = false;
+                    vanished = Some(slot);
+                    return Step::Interrupt;
+                }
+                return Step::Wait;
+            };
+            let arrival = match event {
+                Event::Command(i, Ok(c)) => Arrival::Command(i, c),
+                Event::Team(Ok(s)) => Arrival::Team(s),
+                Event::Command(_, Err(refused)) | Event::Team(Err(refused)) => {
+                    tracing::warn!(%refused, "message refused");
+                    return Step::Wait;
+                }
+                Event::Presence(change) => {
+                    let Some(slot) = slot_of(change.role) else {
+                        return Step::Wait;
+                    };
+                    tracing::info!(role = %change.role, presence = ?change.presence, "liveliness");
+                    gone[slot] = change.presence == Presence::Disappeared;
+                    return Step::Wait;
+                }
+            };
+            match inbox.arrived(arrival) {
+                Ok(resend) => {
+                    for (i, _) in resend.iter().enumerate().filter(|(_, &r)| r) {
+                        if let Some(obs) = &last[i] {
+                            if let Err(e) = observations[i].put(obs) {
+                                failed = Some(zenoh_error(e));
+                                return Step::Interrupt;
+                            }
+                            tracing::info!(who = %who(i), "a restarted process said hello; observation sent again");
+                        }
+                    }
+                    Step::Wait
+                }
+                Err(e) => {
+                    failed = Some(e);
+                    Step::Interrupt
+                }
+            }
+        };
+        let outcome = self
+            .mailbox
+            .wait(until, &mut handle, &|| node.wait(Duration::ZERO).is_err());
+        if let Some(e) = failed {
+            return Err(e);
+        }
+        Ok(match outcome {
+            MailWait::Ready => Waited::Ready,
+            MailWait::TimedOut => Waited::TimedOut,
+            MailWait::Terminated => Waited::Terminated,
+            MailWait::Orphaned => Waited::Orphaned,
+            MailWait::Interrupted => match vanished {
+                Some(slot) => Waited::Vanished(slot),
+                None => Waited::TimedOut,
+            },
+        })
+    }
+
+    /// Tell the coordinator the game is over (agents learn it from their last observation).
+    fn announce_game_over(&mut self) -> Result<(), LinkError> {
+        self.over.put(&self.last_truth).map_err(zenoh_error)
+    }
+}
