@@ -3,10 +3,8 @@
 //! `pegsim sim`, every frame is read whole, the world's latency report covers every tick, and
 //! a uds or zenoh run leaves no process, node, service or socket file behind.
 
-use std::process::Command;
-
 use pegsim_e2e::{
-    assert_run_gone, assert_same_game, bin, processes, run_json, run_process_alive, sim_json,
+    assert_run_gone, assert_same_game, processes, run_json, run_process_alive, sim_json,
     unique_run_id, Value,
 };
 
@@ -157,7 +155,7 @@ fn uds_refuses_restarts_and_bad_frame_sizes() {
             "Zenoh carries no sensor frames",
         ),
     ] {
-        let out = Command::new(bin("pegsim"))
+        let out = pegsim_e2e::command(pegsim_e2e::bin("pegsim"))
             .arg("run")
             .args(&args)
             .output()

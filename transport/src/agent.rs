@@ -27,6 +27,12 @@ use crate::{TransportError, WaitOutcome, WaitStats, POLL};
 /// world counts such ticks (`advanced_by_poll`). The game never reads it.
 pub const POLLED: u8 = 1;
 
+/// The bit of [`WheelCommand::reserved`] an agent sets when, besides [`POLLED`], its wait
+/// found notifications waiting in its listener after a poll timeout: the notification had come
+/// but the WaitSet was not woken for it — a lost wake-up. A poll without it is a late one (the
+/// sample was there before its notification, e.g. the sender was preempted between the two).
+pub const FOUND_PENDING: u8 = 2;
+
 /// How often an agent repeats its hello until the world answers.
 const HELLO_EVERY: Duration = Duration::from_millis(50);
 
@@ -278,18 +284,20 @@ pub fn lockstep<P: AgentPorts>(
     let mut last_hello: Option<Instant> = None;
     loop {
         let until = Instant::now() + idle;
-        let polled_before = ports.wait_stats().map(|s| s.advanced_by_poll);
+        let before = ports.wait_stats();
         let outcome = loop {
             if !greeted && last_hello.is_none_or(|t: Instant| t.elapsed() >= HELLO_EVERY) {
                 last_hello = Some(Instant::now());
                 ports.send_hello(&hello, team_hello.as_ref())?;
             }
-            // Transports that say hello by message wait in steps, to repeat the hello; the
-            // others wait once.
-            let step = if says_hello {
-                (Instant::now() + POLL).min(until)
-            } else {
-                until
+            // Until the first observation the wait ends for the next hello; after it only a
+            // notification (or the idle timeout) ends it. A pursuer with a patience for the
+            // team state (`stall`) looks again every poll, since its patience runs from an
+            // observation that may come in the middle of a wait.
+            let step = match (greeted, last_hello) {
+                _ if state.pursuer && team_patience.is_some() => (Instant::now() + POLL).min(until),
+                (false, Some(t)) => (t + HELLO_EVERY).min(until),
+                _ => until,
             };
             let outcome = ports.wait(step, &mut state)?;
             if outcome != WaitOutcome::TimedOut || Instant::now() >= until {
@@ -300,6 +308,7 @@ pub fn lockstep<P: AgentPorts>(
             WaitOutcome::Ready => {}
             WaitOutcome::Terminated => return Ok(AgentExit::Terminated),
             WaitOutcome::Orphaned => return Ok(AgentExit::Orphaned),
+            WaitOutcome::GameOver => return Ok(AgentExit::GameOver),
             WaitOutcome::TimedOut => return Ok(AgentExit::Idle),
         }
         // The first observation is waited for while saying hello on a timer: it is not a
@@ -318,9 +327,13 @@ pub fn lockstep<P: AgentPorts>(
             received_ns,
             state.frame.filter(|f| f.tick == obs.tick),
         );
-        let polled_after = ports.wait_stats().map(|s| s.advanced_by_poll);
-        if greeted_before && polled_after > polled_before {
-            cmd.reserved |= POLLED;
+        if let (true, Some(before), Some(after)) = (greeted_before, before, ports.wait_stats()) {
+            if after.advanced_by_poll > before.advanced_by_poll {
+                cmd.reserved |= POLLED;
+                if after.pending_after_poll > before.pending_after_poll {
+                    cmd.reserved |= FOUND_PENDING;
+                }
+            }
         }
         ports.send_command(&cmd)?;
         if let Some(mut m) = msg.filter(|_| state.pursuer) {

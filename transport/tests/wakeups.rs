@@ -11,8 +11,8 @@ use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use pegsim_transport::{
-    listener, notifier, open_node, publisher, subscriber, with_waiter, WaitOutcome, WaitStrategy,
-    EVENT_DATA,
+    listener, notifier, open_node, publisher, subscriber, with_waiter, Domain, WaitOutcome,
+    WaitStrategy, DOMAIN_ENV, EVENT_DATA,
 };
 
 const CHILD: &str = "PEGSIM_WAKE_CHILD";
@@ -25,7 +25,7 @@ fn names(run: &str) -> (String, String) {
     )
 }
 
-/// The child: create the notifier and the publisher, say so, wait (with a deadline) until
+/// The child (in the domain the parent gave it, as its process domain): create the notifier and the publisher, say so, wait (with a deadline) until
 /// the listener exists, then publish one sample and notify once.
 fn child(run: &str) {
     let (data, wake) = names(run);
@@ -53,6 +53,8 @@ fn a_notification_sent_at_the_start_of_a_run_wakes_its_listener() {
         child(&run);
         return;
     }
+    // The test's own domain, the child's through the environment.
+    let domain = Domain::scratch("wakeups");
     for round in 0..ROUNDS {
         let run = format!("wake{}x{round}", std::process::id());
         let (data, wake) = names(&run);
@@ -63,6 +65,7 @@ fn a_notification_sent_at_the_start_of_a_run_wakes_its_listener() {
                 "--test-threads=1",
             ])
             .env(CHILD, &run)
+            .env(DOMAIN_ENV, domain.prefix())
             .stdout(Stdio::piped())
             .spawn()
             .expect("child");
@@ -77,7 +80,7 @@ fn a_notification_sent_at_the_start_of_a_run_wakes_its_listener() {
                 "child ended early"
             );
         }
-        let node = open_node(&run, "listener").expect("node");
+        let node = domain.open_node(&run, "listener").expect("node");
         let rx = subscriber::<u64>(&node, &data).expect("subscriber");
         let ear = listener(&node, &wake).expect("listener");
         let (outcome, stats, got) = with_waiter(&ear, WaitStrategy::Block, |waiter| {
@@ -99,4 +102,64 @@ fn a_notification_sent_at_the_start_of_a_run_wakes_its_listener() {
             "round {round}: the first notification was lost; the wait moved on by polling: {stats:?}"
         );
     }
+}
+
+/// The poll never moves a wait on by itself: a sample published without its notification
+/// (a sender killed between the two) is not taken on a poll timeout, so the wait runs into
+/// its deadline — where a missing process belongs — instead of hiding the missing wake-up
+/// behind the 2 ms poll. The same sample with its notification is taken at once.
+#[test]
+fn a_sample_without_its_notification_does_not_end_a_wait_on_the_poll() {
+    let run = format!("nopoll{}", std::process::id());
+    let (data, wake) = names(&run);
+    let node = open_node(&run, "listener").expect("node");
+    let rx = subscriber::<u64>(&node, &data).expect("subscriber");
+    let ear = listener(&node, &wake).expect("listener");
+    let sender = open_node(&run, "sender").expect("node");
+    let tx = publisher::<u64>(&sender, &data).expect("publisher");
+    let waker = notifier(&sender, &wake).expect("notifier");
+    with_waiter(&ear, WaitStrategy::Block, |waiter| {
+        let looks = std::cell::Cell::new(0u32);
+        let mut late = None;
+        let deadline = Instant::now() + Duration::from_millis(40);
+        let mut published = false;
+        let outcome = waiter
+            .wait_until(deadline, &mut || {
+                looks.set(looks.get() + 1);
+                if !published {
+                    // The wait's first look (before it blocks) finds nothing; the sample comes
+                    // now, with no notification, while the wait blocks and polls.
+                    published = true;
+                    tx.send(8)?;
+                    return Ok(false);
+                }
+                rx.drain(|v| late = Some(v))?;
+                Ok(late.is_some())
+            })
+            .expect("wait");
+        let stats = waiter.stats();
+        assert_eq!(
+            outcome,
+            WaitOutcome::TimedOut,
+            "the wait moved on without a notification: {stats:?}"
+        );
+        assert_eq!(
+            looks.get(),
+            1,
+            "the data was looked at on a poll: {stats:?}"
+        );
+        assert!(stats.polled >= 2, "the wait did not poll: {stats:?}");
+        // With its notification the sample ends the next wait at once.
+        waker.wake(EVENT_DATA).expect("wake");
+        let outcome = waiter
+            .wait_until(Instant::now() + Duration::from_secs(5), &mut || {
+                rx.drain(|v| late = Some(v))?;
+                Ok(late.is_some())
+            })
+            .expect("wait");
+        assert_eq!(outcome, WaitOutcome::Ready);
+        assert_eq!(late, Some(8));
+        assert_eq!(waiter.stats().advanced_by_poll, 0, "{:?}", waiter.stats());
+    })
+    .expect("waitset");
 }

@@ -40,6 +40,8 @@ pub fn run(
     let world = notifier(&node, &names::wake(run_id, "world"))?;
     let wake = listener(&node, &names::wake(run_id, "coordinator"))?;
     let played = with_waiter(&wake, strategy, |waiter| {
+        // The world tells the coordinator that the game is over with an event.
+        waiter.end_on_game_over();
         let mut ports = IpcCoordinatorPorts {
             up: &up,
             pursuers: &mut pursuers,

@@ -14,7 +14,7 @@ use std::time::{Duration, Instant};
 
 use pegsim_interfaces::{TeamMessage, TeamState, HELLO_TICK, N_PURSUERS, PROTOCOL_VERSION};
 use pegsim_transport::clock::now_ns;
-use pegsim_transport::{LossPolicy, TransportError, WaitOutcome, POLL};
+use pegsim_transport::{LossPolicy, TransportError, WaitOutcome};
 
 use crate::{stamp_state, Coordinator};
 
@@ -182,12 +182,11 @@ pub fn relay<P: CoordinatorPorts>(
                 last_hello = Some(Instant::now());
                 ports.send_hello(&hello)?;
             }
-            // Transports that say hello by message wait in steps, to repeat the hello and to
-            // look at the game-over event; the others wait once.
-            let step = if tolerant {
-                (Instant::now() + POLL).min(until)
-            } else {
-                until
+            // Until the first team message the wait ends for the next hello; after it only a
+            // notification (or the idle timeout) ends it.
+            let step = match (greeted, last_hello) {
+                (false, Some(t)) => (t + HELLO_EVERY).min(until),
+                _ => until,
             };
             let outcome = ports.wait(step, &mut gather)?;
             if ports.game_over() {
@@ -201,6 +200,7 @@ pub fn relay<P: CoordinatorPorts>(
             WaitOutcome::Ready => {}
             WaitOutcome::Terminated => return Ok(CoordinatorExit::Terminated),
             WaitOutcome::Orphaned => return Ok(CoordinatorExit::Orphaned),
+            WaitOutcome::GameOver => return Ok(CoordinatorExit::GameOver),
             WaitOutcome::TimedOut => return Ok(CoordinatorExit::Idle),
         }
         greeted = true;
@@ -233,6 +233,7 @@ pub fn relay<P: CoordinatorPorts>(
             match outcome {
                 WaitOutcome::Terminated => return Ok(CoordinatorExit::Terminated),
                 WaitOutcome::Orphaned => return Ok(CoordinatorExit::Orphaned),
+                WaitOutcome::GameOver => return Ok(CoordinatorExit::GameOver),
                 WaitOutcome::Ready => waiting = false,
                 WaitOutcome::TimedOut if ports.game_over() => {
                     return Ok(CoordinatorExit::GameOver)

@@ -141,6 +141,8 @@ impl WorldPorts for IpcWorldPorts<'_, '_> {
             WaitOutcome::TimedOut => Waited::TimedOut,
             WaitOutcome::Terminated => Waited::Terminated,
             WaitOutcome::Orphaned => Waited::Orphaned,
+            // Only for a waiter that asked for it; the world does not.
+            WaitOutcome::GameOver => Waited::Terminated,
         })
     }
 

@@ -476,7 +476,7 @@ impl<P: WorldPorts> WorldLink for Lockstep<P> {
 
     fn collect(&mut self, tick: u64) -> Result<[Option<WheelCommand>; N_ROBOTS], LinkError> {
         let started = self.tick_started.unwrap_or_else(Instant::now);
-        let polled_before = self.ports.wait_stats().map(|s| s.advanced_by_poll);
+        let before = self.ports.wait_stats();
         let tolerant = self.ports.tolerates_faults();
         let mut inbox = TickInbox {
             tick,
@@ -531,11 +531,12 @@ impl<P: WorldPorts> WorldLink for Lockstep<P> {
         if let Some(t) = self.tick_started.take() {
             self.tick_micros.push(t.elapsed().as_micros() as u64);
         }
-        if let (Some(stats), Some(before)) = (self.ports.wait_stats(), polled_before) {
-            if stats.advanced_by_poll > before {
-                self.hops.advanced_by_poll("world");
+        if let (Some(after), Some(before)) = (self.ports.wait_stats(), before) {
+            if after.advanced_by_poll > before.advanced_by_poll {
+                let lost = after.pending_after_poll > before.pending_after_poll;
+                self.hops.advanced_by_poll("world", lost);
             }
-            self.hops.world_waits(stats);
+            self.hops.world_waits(after);
         }
         self.hops.collected();
         Ok(pending)

@@ -66,6 +66,12 @@ pub struct ZenohWorldPorts<'n> {
     /// The slots whose token disappeared and has not come back, not yet reported: a process
     /// that dies between two waits is reported by the next wait that waits for it, once.
     gone: [bool; N_ROBOTS + 1],
+    /// The coordinator's last team state, handed on again when a restarted coordinator says
+    /// hello: a coordinator killed while it sent it may have reached the world but not every
+    /// pursuer (over Zenoh delivery is per subscriber), and a pursuer cannot answer tick k
+    /// without the state of k−1.
+    team_down: Publisher<TeamState>,
+    last_team: Option<TeamState>,
 }
 
 impl<'n> ZenohWorldPorts<'n> {
@@ -89,6 +95,7 @@ impl<'n> ZenohWorldPorts<'n> {
             );
         }
         let topic = keys::team_down(run_id).map_err(zenoh_error)?;
+        let team_down = Publisher::declare(&session, &topic).map_err(zenoh_error)?;
         subscribers.push(
             subscribe_into(&session, &topic, mailbox.sender(), Event::Team).map_err(zenoh_error)?,
         );
@@ -114,6 +121,8 @@ impl<'n> ZenohWorldPorts<'n> {
             _subscribers: subscribers,
             last_sent: [None; N_ROBOTS],
             gone: [false; N_ROBOTS + 1],
+            team_down,
+            last_team: None,
         })
     }
 }
@@ -143,6 +152,7 @@ impl WorldPorts for ZenohWorldPorts<'_> {
         let mut failed: Option<LinkError> = None;
         let mut vanished: Option<usize> = None;
         let gone = &mut self.gone;
+        let (team_down, last_team) = (&self.team_down, &mut self.last_team);
         let mut handle = |event: Option<Event>| -> Step {
             let Some(event) = event else {
                 if inbox.ready() {
@@ -159,7 +169,12 @@ impl WorldPorts for ZenohWorldPorts<'_> {
             };
             let arrival = match event {
                 Event::Command(i, Ok(c)) => Arrival::Command(i, c),
-                Event::Team(Ok(s)) => Arrival::Team(s),
+                Event::Team(Ok(s)) => {
+                    if s.valid == 1 && last_team.is_none_or(|l| l.tick < s.tick) {
+                        *last_team = Some(s);
+                    }
+                    Arrival::Team(s)
+                }
                 Event::Command(_, Err(refused)) | Event::Team(Err(refused)) => {
                     tracing::warn!(%refused, "message refused");
                     return Step::Wait;
@@ -175,6 +190,16 @@ impl WorldPorts for ZenohWorldPorts<'_> {
             };
             match inbox.arrived(arrival) {
                 Ok(resend) => {
+                    // A restarted coordinator (every pursuer asked for again): the pursuers get
+                    // the last team state once more, then their observation.
+                    if resend[1..].iter().all(|&r| r) {
+                        if let Some(state) = last_team.as_ref() {
+                            if let Err(e) = team_down.put(state) {
+                                failed = Some(zenoh_error(e));
+                                return Step::Interrupt;
+                            }
+                        }
+                    }
                     for (i, _) in resend.iter().enumerate().filter(|(_, &r)| r) {
                         if let Some(obs) = &last[i] {
                             if let Err(e) = observations[i].put(obs) {
