@@ -80,10 +80,6 @@ impl CoordinatorPorts for IpcCoordinatorPorts<'_, '_, '_> {
         wake_pursuers(&self.wakes)
     }
 
-    fn send_hello(&mut self, hello: &TeamState) -> Result<(), TransportError> {
-        self.send_state(hello)
-    }
-
     fn wait(
         &mut self,
         until: Instant,

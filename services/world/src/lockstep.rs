@@ -545,12 +545,12 @@ impl<P: WorldPorts> WorldLink for Lockstep<P> {
         if let Some(t) = self.tick_started.take() {
             self.tick_micros.push(t.elapsed().as_micros() as u64);
         }
-        if let (Some(stats), Some(before)) = (self.ports.wait_stats(), before) {
-            if stats.advanced_by_poll > before.advanced_by_poll {
-                let lost = stats.pending_after_poll > before.pending_after_poll;
+        if let (Some(after), Some(before)) = (self.ports.wait_stats(), before) {
+            if after.advanced_by_poll > before.advanced_by_poll {
+                let lost = after.pending_after_poll > before.pending_after_poll;
                 self.hops.advanced_by_poll("world", lost);
             }
-            self.hops.world_waits(stats);
+            self.hops.world_waits(after);
         }
         self.hops.collected();
         Ok(pending)
