@@ -55,6 +55,14 @@ pub fn socket_dir() -> PathBuf {
     std::env::temp_dir().join(format!("pegsim-uds-{}", nix::unistd::getuid()))
 }
 
+/// Whether `e` says that the peer closed its end (a broken pipe on send, a reset on receive).
+pub fn peer_closed(e: &TransportError) -> bool {
+    matches!(
+        e.io_kind(),
+        Some(std::io::ErrorKind::BrokenPipe | std::io::ErrorKind::ConnectionReset)
+    )
+}
+
 /// The socket file of `who` (`world` or `coordinator`) in run `run_id`.
 pub fn socket_path(run_id: &str, who: &str) -> PathBuf {
     socket_dir().join(format!("pegsim-{run_id}-{who}.sock"))
@@ -458,9 +466,17 @@ impl AgentPorts for UdsAgentPorts {
     }
 
     fn send_team(&mut self, msg: &TeamMessage) -> Result<(), TransportError> {
-        match self.coordinator.as_mut() {
-            Some(c) => c.send(msg),
-            None => Ok(()),
+        let Some(c) = self.coordinator.as_mut() else {
+            return Ok(());
+        };
+        match c.send(msg) {
+            // The coordinator ends with the world, which does not wait for the team state:
+            // the last team message may find it gone.
+            Err(e) if peer_closed(&e) => {
+                self.coordinator = None;
+                Ok(())
+            }
+            sent => sent,
         }
     }
 
@@ -496,14 +512,20 @@ impl AgentPorts for UdsAgentPorts {
             }
             if which.contains(&1) {
                 if let Some(c) = self.coordinator.as_mut() {
-                    match c.recv::<TeamState>()? {
-                        Some(s) => inbox.team(s),
-                        // The coordinator ends after the world: the game-over observation is
-                        // on its way.
-                        None => {
+                    match c.recv::<TeamState>() {
+                        Ok(Some(s)) => inbox.team(s),
+                        // The coordinator ends with the world: the game-over observation is
+                        // on its way. (Closed with our last team message unread, its socket
+                        // resets rather than ends.)
+                        Ok(None) => {
                             self.coordinator = None;
                             inbox.team_closed();
                         }
+                        Err(e) if peer_closed(&e) => {
+                            self.coordinator = None;
+                            inbox.team_closed();
+                        }
+                        Err(e) => return Err(e),
                     }
                 }
             }

@@ -228,8 +228,25 @@ pub fn relay<P: CoordinatorPorts>(
             _ => deadline,
         };
         let mut waiting = true;
+        let mut patience_ends = Instant::now() + patience;
         while waiting {
-            let outcome = ports.wait(Instant::now() + patience, &mut gather)?;
+            // A team message can be lost before the coordinator's subscription reached its
+            // sender (over Zenoh at start-up; a restarted coordinator): a tick still incomplete
+            // after HELLO_EVERY says hello again, and each pursuer sends its last team message
+            // anew (duplicates are dropped). A tick completes in well under that.
+            let step = if tolerant {
+                (Instant::now() + HELLO_EVERY).min(patience_ends)
+            } else {
+                patience_ends
+            };
+            let outcome = ports.wait(step, &mut gather)?;
+            if outcome == WaitOutcome::TimedOut && Instant::now() < patience_ends {
+                if ports.game_over() {
+                    return Ok(CoordinatorExit::GameOver);
+                }
+                ports.send_hello(&hello)?;
+                continue;
+            }
             match outcome {
                 WaitOutcome::Terminated => return Ok(CoordinatorExit::Terminated),
                 WaitOutcome::Orphaned => return Ok(CoordinatorExit::Orphaned),
@@ -250,7 +267,8 @@ pub fn relay<P: CoordinatorPorts>(
                 }
                 WaitOutcome::TimedOut if resent => waiting = false,
                 WaitOutcome::TimedOut if policy == LossPolicy::Pause => {
-                    tracing::warn!(tick, "team messages missing; holding the tick (pause)")
+                    tracing::warn!(tick, "team messages missing; holding the tick (pause)");
+                    patience_ends = Instant::now() + patience;
                 }
                 WaitOutcome::TimedOut => {
                     tracing::warn!(tick, "team messages missing; relaying what came (stall)");

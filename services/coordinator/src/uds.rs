@@ -10,7 +10,8 @@ use std::time::{Duration, Instant};
 
 use pegsim_interfaces::{TeamMessage, TeamState};
 use pegsim_transport::uds::{
-    connect, pursuer_roles, socket_path, wait_readable, Conn, Listener, Readable, ROLE_COORDINATOR,
+    connect, peer_closed, pursuer_roles, socket_path, wait_readable, Conn, Listener, Readable,
+    ROLE_COORDINATOR,
 };
 use pegsim_transport::{LossPolicy, TransportError, WaitOutcome, WaitStrategy};
 
@@ -59,10 +60,29 @@ struct UdsCoordinatorPorts {
 
 impl CoordinatorPorts for UdsCoordinatorPorts {
     fn send_state(&mut self, state: &TeamState) -> Result<(), TransportError> {
-        for p in self.pursuers.iter_mut().flatten() {
-            p.send(state)?;
+        for slot in self.pursuers.iter_mut() {
+            if let Some(p) = slot {
+                match p.send(state) {
+                    // A pursuer ends on its game-over observation, which may come before the
+                    // last team state: it is gone, not failed.
+                    Err(e) if peer_closed(&e) => *slot = None,
+                    sent => sent?,
+                }
+            }
         }
-        self.world.send(state)
+        if self.world_closed {
+            return Ok(());
+        }
+        // The world does not wait for the team state, so it may have played its last tick
+        // and closed before the last state reaches it: that is the end of the game, not an
+        // error.
+        match self.world.send(state) {
+            Err(e) if peer_closed(&e) => {
+                self.world_closed = true;
+                Ok(())
+            }
+            sent => sent,
+        }
     }
 
     /// The connection is the hello.
@@ -101,12 +121,14 @@ impl CoordinatorPorts for UdsCoordinatorPorts {
                 let Some(conn) = self.pursuers[slot].as_mut() else {
                     continue;
                 };
-                match conn.recv::<TeamMessage>()? {
-                    Some(m) if m.from as usize == slot + 1 => inbox.arrived(m),
-                    Some(m) => tracing::warn!(from = m.from, "team message refused"),
+                match conn.recv::<TeamMessage>() {
+                    Ok(Some(m)) if m.from as usize == slot + 1 => inbox.arrived(m),
+                    Ok(Some(m)) => tracing::warn!(from = m.from, "team message refused"),
                     // A pursuer leaves when it has the game-over observation; the world's
                     // closing follows.
-                    None => self.pursuers[slot] = None,
+                    Ok(None) => self.pursuers[slot] = None,
+                    Err(e) if peer_closed(&e) => self.pursuers[slot] = None,
+                    Err(e) => return Err(e),
                 }
             }
             if let Some(state) = inbox.take_reply() {
