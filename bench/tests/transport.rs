@@ -8,6 +8,39 @@ use pegsim_bench::{
     TransportResult, Wait,
 };
 
+/// Set in a test's own re-run of this binary (the test's name): the body runs there.
+const CHILD: &str = "PEGSIM_BENCH_TEST_CHILD";
+
+/// Run `body` in an iceoryx2 domain of its own, like every test's: this test binary is run
+/// again for the one test, with `PEGSIM_IOX2_DOMAIN` set (the benchmark's in-process side and
+/// the peers it starts read it when they open their nodes, once per process).
+fn in_own_domain(test: &str, body: impl FnOnce()) {
+    if std::env::var(CHILD).as_deref() == Ok(test) {
+        body();
+        return;
+    }
+    let domain = pegsim_transport::Domain::scratch("bench");
+    let (var, prefix) = domain.env();
+    let out = std::process::Command::new(std::env::current_exe().expect("test binary"))
+        .args([test, "--exact", "--test-threads=1"])
+        .env(CHILD, test)
+        .env(var, prefix)
+        .output()
+        .expect("re-run the test binary");
+    assert!(
+        out.status.success(),
+        "{test} in its own domain failed:\n{}\n{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    // The re-run must have run the test, not filtered it out.
+    assert!(
+        String::from_utf8_lossy(&out.stdout).contains("1 passed"),
+        "{test}: the re-run ran no test:\n{}",
+        String::from_utf8_lossy(&out.stdout)
+    );
+}
+
 fn peer() -> PathBuf {
     PathBuf::from(env!("CARGO_BIN_EXE_pegsim-bench-peer"))
 }
@@ -71,6 +104,13 @@ fn check_rows(cfg: &TransportBenchConfig, rows: &[TransportResult]) {
 
 #[test]
 fn iceoryx2_and_uds_block_one_way() {
+    in_own_domain(
+        "iceoryx2_and_uds_block_one_way",
+        iceoryx2_and_uds_block_one_way_body,
+    );
+}
+
+fn iceoryx2_and_uds_block_one_way_body() {
     let cfg = TransportBenchConfig {
         transports: vec![Transport::Iceoryx2, Transport::Uds],
         payloads: vec![64, 4096],
@@ -87,6 +127,13 @@ fn iceoryx2_and_uds_block_one_way() {
 
 #[test]
 fn every_transport_and_wait_round_trip() {
+    in_own_domain(
+        "every_transport_and_wait_round_trip",
+        every_transport_and_wait_round_trip_body,
+    );
+}
+
+fn every_transport_and_wait_round_trip_body() {
     let cfg = TransportBenchConfig {
         transports: vec![Transport::Iceoryx2, Transport::Uds, Transport::Tcp],
         payloads: vec![64 << 10],

@@ -10,6 +10,9 @@
 //! A TOML parse error quotes the offending source line, and for a missing top-level field that
 //! line is the `# expect:` comment itself; so the fragment is looked for in the message with the
 //! quoted source lines removed, and in the `from_toml` message (which carries no file path).
+//!
+//! Over 600 lines on purpose: the file-driven cases and the in-code cases of one reader belong
+//! together (they share the expectation parser above them); most of the length is case data.
 
 // Expected values and test inputs: std math is fine here; the game itself uses pegsim-math.
 #![allow(clippy::disallowed_methods)]

@@ -292,7 +292,9 @@ mod tests {
     #[test]
     fn a_frame_that_is_not_whole_words_is_refused_before_anything_is_loaned() {
         let run = format!("ports{}", std::process::id());
-        let node = crate::open_node(&run, "test").expect("node");
+        // A domain of its own, like every test's.
+        let domain = crate::Domain::scratch("ports");
+        let node = domain.open_node(&run, "test").expect("node");
         let name = format!("pegsim/{run}/sensor/test");
         for bytes in [1usize, 12, 65_537] {
             match frame_publisher(&node, &name, bytes) {

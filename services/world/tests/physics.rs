@@ -3,6 +3,9 @@
 //! a robot driven into a wall stops there while its heading still turns, and the distance
 //! bookkeeping adds up. A twin world stepped without frames (`World::advance`, as batches
 //! play) and observing into a reused buffer (`World::observe_into`) plays the same game.
+//!
+//! Over 600 lines on purpose: every physics property sets up its own robot and wall next to the
+//! shared builders at the top; split, the builders would be copied into each file.
 
 // Expected values and test inputs: std math is fine here; the game itself uses pegsim-math.
 #![allow(clippy::disallowed_methods)]

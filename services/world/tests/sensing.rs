@@ -2,6 +2,9 @@
 //! only those; beams that hit the boundary within D and report NO_HIT only when it lies beyond;
 //! the part of the gate within D; the gate's a-priori knowledge for pursuers only; the memory
 //! block of the agent's last accepted command.
+//!
+//! Over 600 lines on purpose: each sensing property builds its own small world around the
+//! shared fixtures at the top; split by concern, those fixtures would be copied or hidden.
 
 // Expected values and test inputs: std math is fine here; the game itself uses pegsim-math.
 #![allow(clippy::disallowed_methods)]
