@@ -348,12 +348,14 @@ pub fn lockstep<P: AgentPorts>(
             received_ns,
             state.frame.filter(|f| f.tick == obs.tick),
         );
-        if let (true, Some(before), Some(after)) = (greeted_before, before, ports.wait_stats()) {
-            if after.advanced_by_poll > before.advanced_by_poll {
-                cmd.reserved |= POLLED;
-                if after.pending_after_poll > before.pending_after_poll {
-                    cmd.reserved |= FOUND_PENDING;
-                }
+        let polled = match (greeted_before, before, ports.wait_stats()) {
+            (true, Some(before), Some(after)) => after.advanced_by_poll_since(&before),
+            _ => None,
+        };
+        if let Some(lost) = polled {
+            cmd.reserved |= POLLED;
+            if lost {
+                cmd.reserved |= FOUND_PENDING;
             }
         }
         ports.send_command(&cmd)?;

@@ -135,6 +135,16 @@ pub struct WaitStats {
     pub pending_before_block: u64,
 }
 
+impl WaitStats {
+    /// Whether the waits counted since `before` moved on a notification found only by a poll
+    /// (`Some`), and if so whether it was a lost wake-up (`Some(true)`: the bits were there
+    /// with the socket empty and nothing came in the next poll).
+    pub fn advanced_by_poll_since(&self, before: &WaitStats) -> Option<bool> {
+        (self.advanced_by_poll > before.advanced_by_poll)
+            .then_some(self.pending_after_poll > before.pending_after_poll)
+    }
+}
+
 /// Waits on one listener through a WaitSet; see [`with_waiter`].
 pub struct Waiter<'a> {
     waitset: &'a WaitSet<Svc>,

@@ -546,8 +546,7 @@ impl<P: WorldPorts> WorldLink for Lockstep<P> {
             self.tick_micros.push(t.elapsed().as_micros() as u64);
         }
         if let (Some(after), Some(before)) = (self.ports.wait_stats(), before) {
-            if after.advanced_by_poll > before.advanced_by_poll {
-                let lost = after.pending_after_poll > before.pending_after_poll;
+            if let Some(lost) = after.advanced_by_poll_since(&before) {
                 self.hops.advanced_by_poll("world", lost);
             }
             self.hops.world_waits(after);
