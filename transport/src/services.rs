@@ -17,7 +17,7 @@ use iceoryx2::service::builder::publish_subscribe::{
 };
 use iceoryx2::service::port_factory::{event, publish_subscribe};
 
-use crate::{Svc, TransportError};
+use crate::{Svc, TransportError, EVENT_GAME_OVER};
 
 fn service_name(name: &str) -> Result<ServiceName, TransportError> {
     ServiceName::new(name).map_err(|e| TransportError::service(name, e))
@@ -110,6 +110,11 @@ fn warn_if_wider(
 }
 
 /// The event service `name`.
+///
+/// Its event ids end at [`EVENT_GAME_OVER`]: every look into a listener (each drain) swaps every
+/// id's counter in shared memory, and iceoryx2's default range (0..=255) made that 256 atomic
+/// swaps over 32 cache lines that the notifiers on the other core write too — 14 % of a game's
+/// CPU in the profile of a `pegsim run` (docs/bench-notes.md, "Where a tick's CPU goes").
 pub(crate) fn event(
     node: &Node<Svc>,
     name: &str,
@@ -118,6 +123,7 @@ pub(crate) fn event(
     let builder = || {
         node.service_builder(&service)
             .event()
+            .event_id_max_value(EVENT_GAME_OVER.as_value())
             .max_notifiers(8)
             .max_listeners(4)
             .max_nodes(16)
@@ -246,6 +252,24 @@ mod tests {
             !EventOpenOrCreateError::EventOpenError(EventOpenError::InsufficientPermissions)
                 .is_transient()
         );
+    }
+
+    #[test]
+    fn event_services_hold_only_the_ids_pegsim_sends() {
+        // Each drain of a listener swaps one counter per id: the range is a cost of every wait.
+        let run = format!("events{}", std::process::id());
+        let domain = crate::Domain::scratch("events");
+        let node = domain.open_node(&run, "test").expect("node");
+        let service = event(&node, &format!("pegsim/{run}/wake/world")).expect("event service");
+        assert_eq!(
+            service.static_config().event_id_max_value(),
+            EVENT_GAME_OVER.as_value()
+        );
+        // A notification of each id pegsim sends still goes out.
+        let notifier = service.notifier_builder().create().expect("notifier");
+        for id in [crate::EVENT_DATA, EVENT_GAME_OVER] {
+            notifier.notify_with_custom_event_id(id).expect("in range");
+        }
     }
 
     #[test]

@@ -43,18 +43,26 @@ static START_PARENT: std::sync::OnceLock<u32> = std::sync::OnceLock::new();
 fn drain_listener(listener: &Listener<Svc>, game_over: &mut bool) -> usize {
     let mut total = 0;
     loop {
-        let mut n = 0;
-        let _ = listener.try_wait(|e| {
-            n += 1;
-            if e.id == EVENT_GAME_OVER {
-                *game_over = true;
-            }
-        });
-        if n == 0 {
-            return total;
+        match take_once(listener, game_over) {
+            0 => return total,
+            n => total += n,
         }
-        total += n;
     }
+}
+
+/// One look into `listener`: empties its socket and takes the event bits (setting `game_over`
+/// if one is [`EVENT_GAME_OVER`]); returns how many activations there were. Unlike
+/// [`drain_listener`] it may leave the listener's flag saying "notified" with the socket empty,
+/// so a block must never follow it without a [`drain_listener`] between.
+fn take_once(listener: &Listener<Svc>, game_over: &mut bool) -> usize {
+    let mut n = 0;
+    let _ = listener.try_wait(|e| {
+        n += 1;
+        if e.id == EVENT_GAME_OVER {
+            *game_over = true;
+        }
+    });
+    n
 }
 
 /// What a wait's last look at the listener found, which decides whether to look at the data.
@@ -284,8 +292,10 @@ impl Waiter<'_> {
                 |id| {
                     if id.has_event_from(guard) {
                         notified = true;
-                        // Drain, or the WaitSet wakes again at once for the same events.
-                        drain_listener(listener, &mut over);
+                        // Take what woke us (or the WaitSet wakes again at once for it). One
+                        // look is enough here: a notifier that slipped into it is set right by
+                        // the full drain that precedes every block.
+                        take_once(listener, &mut over);
                     }
                     CallbackProgression::Continue
                 },

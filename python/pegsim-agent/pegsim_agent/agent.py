@@ -37,6 +37,8 @@ from .messages import (
 )
 
 EVENT_DATA = 1
+# The last event id pegsim uses ("the game is over", to the coordinator).
+EVENT_GAME_OVER = 2
 HELLO_EVERY_S = 0.05
 # A guard against a lost wake-up, not what moves the game: every wait ends on the world's
 # notification; this bounds how long a lost one costs.
@@ -234,6 +236,8 @@ class Agent:
         return (
             self.node.service_builder(iox2.ServiceName.new(name))
             .event()
+            # Ids end at game over (2): each drain swaps every id's counter (docs/protocol.md).
+            .event_id_max_value(EVENT_GAME_OVER)
             .max_notifiers(8)
             .max_listeners(4)
             .max_nodes(16)
