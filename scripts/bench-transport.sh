@@ -27,7 +27,7 @@ mkdir -p "$OUT"
 echo "load average before: $(cut -d' ' -f1-3 /proc/loadavg)" >&2
 start=$(date +%s)
 target/release/examples/bench-transport \
-    --transports iceoryx2,uds,tcp \
+    --transports iceoryx2,uds,tcp,futex \
     --payloads 64,4K,64K,1M \
     --waits block,spin,spin-then-block \
     --modes "$MODES" \

@@ -27,8 +27,8 @@ use crate::{
 /// Options of `pegsim bench transport` (a `clap::Args`; lists are comma-separated).
 #[derive(Debug, Clone, clap::Args)]
 pub struct TransportArgs {
-    /// Transports: iceoryx2, uds, tcp.
-    #[arg(long, value_delimiter = ',', default_value = "iceoryx2,uds,tcp")]
+    /// Transports: iceoryx2, uds, tcp, futex (shared memory and a plain futex: the wake-up floor).
+    #[arg(long, value_delimiter = ',', default_value = "iceoryx2,uds,tcp,futex")]
     pub transports: Vec<Transport>,
     /// Message sizes, header included: bytes, or with K/KiB/M/MiB (iceoryx2: 64, 256, 1K, 4K,
     /// 16K, 64K, 256K, 1M or 4M).
@@ -302,7 +302,7 @@ mod tests {
         assert_eq!(cfg.transports, Transport::ALL.to_vec());
         assert_eq!(cfg.payloads, vec![64, 4096, 65536, 1 << 20]);
         assert_eq!(cfg.waits, Wait::ALL.to_vec());
-        assert_eq!(cfg.cases(), 36);
+        assert_eq!(cfg.cases(), 48);
         let cli = Cli::try_parse_from([
             "x",
             "--transports",

@@ -203,11 +203,7 @@ fn runner_wait<R: Message>(
 ) -> Result<(), BenchError> {
     let start = now_ns();
     let deadline = start + TIMEOUT.as_nanos() as u64;
-    let spin_until = match wait {
-        Wait::Block => start,
-        Wait::Spin => u64::MAX,
-        Wait::SpinThenBlock(d) => start + d.as_nanos() as u64,
-    };
+    let spin_until = wait.spin_until(start);
     let mut last_check = start;
     let mut now = start;
     let mut n: u32 = 0;

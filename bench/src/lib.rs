@@ -67,6 +67,7 @@
 #![allow(clippy::disallowed_methods)]
 
 pub mod cli;
+mod futex;
 pub mod game;
 mod game_report;
 mod ice;
@@ -262,6 +263,16 @@ pub(crate) fn drive(
     }
 }
 
+/// A file of one case (a socket, a shared mapping) that the runner removes when the case ends,
+/// however it ends.
+pub(crate) struct RemovedOnDrop(pub std::path::PathBuf);
+
+impl Drop for RemovedOnDrop {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_file(&self.0);
+    }
+}
+
 static RUNS: AtomicU64 = AtomicU64::new(0);
 
 /// A name unique to this process and case: iceoryx2 node and service names, socket paths.
@@ -317,6 +328,7 @@ pub fn run_with(
                         Transport::Uds | Transport::Tcp => {
                             sock::run_case(&case, &peer_binary, peer_cpu)?
                         }
+                        Transport::Futex => futex::run_case(&case, &peer_binary, peer_cpu)?,
                     };
                     let row = result_row(&case, cfg.pin, &m);
                     progress(rows.len() + 1, total, &row);
@@ -379,7 +391,7 @@ mod tests {
     fn validation_rejects_unrunnable_matrices() {
         let ok = TransportBenchConfig::default();
         assert!(ok.validate().is_ok());
-        assert_eq!(ok.cases(), 36);
+        assert_eq!(ok.cases(), 48);
         let small = TransportBenchConfig {
             payloads: vec![16],
             ..ok.clone()

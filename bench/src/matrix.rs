@@ -20,11 +20,19 @@ pub enum Transport {
     Uds,
     /// TCP on 127.0.0.1 with `TCP_NODELAY`.
     Tcp,
+    /// Shared memory and a plain futex: the wake-up floor without a socket (not a transport
+    /// pegsim plays over; see the `futex` module).
+    Futex,
 }
 
 impl Transport {
     /// All transports.
-    pub const ALL: [Transport; 3] = [Transport::Iceoryx2, Transport::Uds, Transport::Tcp];
+    pub const ALL: [Transport; 4] = [
+        Transport::Iceoryx2,
+        Transport::Uds,
+        Transport::Tcp,
+        Transport::Futex,
+    ];
 
     /// The name used on the command line and in results.
     pub fn name(self) -> &'static str {
@@ -32,6 +40,7 @@ impl Transport {
             Transport::Iceoryx2 => "iceoryx2",
             Transport::Uds => "uds",
             Transport::Tcp => "tcp",
+            Transport::Futex => "futex",
         }
     }
 }
@@ -49,8 +58,9 @@ impl std::str::FromStr for Transport {
             "iceoryx2" | "iox2" => Ok(Transport::Iceoryx2),
             "uds" | "unix" => Ok(Transport::Uds),
             "tcp" => Ok(Transport::Tcp),
+            "futex" => Ok(Transport::Futex),
             other => Err(format!(
-                "transport must be iceoryx2, uds or tcp, got {other:?}"
+                "transport must be iceoryx2, uds, tcp or futex, got {other:?}"
             )),
         }
     }
@@ -74,6 +84,16 @@ pub enum Wait {
 impl Wait {
     /// The three strategies, `spin-then-block` with [`DEFAULT_SPIN`].
     pub const ALL: [Wait; 3] = [Wait::Block, Wait::Spin, Wait::SpinThenBlock(DEFAULT_SPIN)];
+
+    /// Until when (ns, the clock of [`crate::sys::now_ns`]) a wait that began at `start` spins
+    /// before it blocks: `start` for block, never for spin.
+    pub(crate) fn spin_until(self, start: u64) -> u64 {
+        match self {
+            Wait::Block => start,
+            Wait::Spin => u64::MAX,
+            Wait::SpinThenBlock(d) => start + d.as_nanos() as u64,
+        }
+    }
 }
 
 impl std::fmt::Display for Wait {

@@ -13,7 +13,7 @@ use std::process::{Child, Command, ExitCode, Stdio};
 
 use clap::Parser;
 
-use crate::{ice, sock, sys, BenchError, Case, Mode, Transport, Wait};
+use crate::{futex, ice, sock, sys, BenchError, Case, Mode, Transport, Wait};
 
 /// File name of the peer executable.
 pub const PEER_BIN: &str = "pegsim-bench-peer";
@@ -55,11 +55,11 @@ pub fn peer_binary() -> Result<PathBuf, BenchError> {
         CPU time over the recorded pings, and exits 0. It is not meant to be run by hand."
 )]
 pub struct PeerArgs {
-    /// Transport: iceoryx2, uds or tcp.
+    /// Transport: iceoryx2, uds, tcp or futex.
     #[arg(long)]
     pub transport: Transport,
     /// iceoryx2: the run id (services `pegsim/<id>/bench/{ping,pong}`); uds: the socket path;
-    /// tcp: host:port.
+    /// tcp: host:port; futex: the shared file.
     #[arg(long)]
     pub endpoint: String,
     /// Message size in bytes, header included.
@@ -126,6 +126,7 @@ pub fn serve(args: &PeerArgs) -> Result<u64, BenchError> {
     match case.transport {
         Transport::Iceoryx2 => ice::serve(&case, &args.endpoint),
         Transport::Uds | Transport::Tcp => sock::serve(&case, &args.endpoint),
+        Transport::Futex => futex::serve(&case, &args.endpoint),
     }
 }
 

@@ -128,12 +128,13 @@ pub(crate) fn xml_escape(s: &str) -> String {
 }
 
 /// A colour family of the plots: blue for iceoryx2, orange for Unix sockets, green for TCP
-/// (and the in-process game).
+/// (and the in-process game), grey for the futex floor.
 #[derive(Debug, Clone, Copy)]
 pub(crate) enum Palette {
     Blue,
     Orange,
     Green,
+    Grey,
 }
 
 impl Palette {
@@ -142,10 +143,12 @@ impl Palette {
         const BLUE: [&str; 4] = ["#08306b", "#2171b5", "#6baed6", "#9ecae1"];
         const ORANGE: [&str; 4] = ["#7f2704", "#d94801", "#fd8d3c", "#fdae6b"];
         const GREEN: [&str; 4] = ["#00441b", "#238b45", "#74c476", "#a1d99b"];
+        const GREY: [&str; 4] = ["#252525", "#636363", "#969696", "#bdbdbd"];
         let shades = match self {
             Palette::Blue => BLUE,
             Palette::Orange => ORANGE,
             Palette::Green => GREEN,
+            Palette::Grey => GREY,
         };
         shades[n % shades.len()]
     }
@@ -156,6 +159,7 @@ fn shade(t: crate::Transport, n: usize) -> &'static str {
         crate::Transport::Iceoryx2 => Palette::Blue,
         crate::Transport::Uds => Palette::Orange,
         crate::Transport::Tcp => Palette::Green,
+        crate::Transport::Futex => Palette::Grey,
     }
     .shade(n)
 }

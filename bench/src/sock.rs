@@ -15,14 +15,16 @@ use std::io::{self, Read, Write};
 use std::net::{TcpListener, TcpStream};
 use std::os::fd::{AsFd, BorrowedFd, OwnedFd};
 use std::os::unix::net::{UnixListener, UnixStream};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use nix::poll::{poll, PollFd, PollFlags, PollTimeout};
 
 use crate::payload::{fill, touch, Header, HEADER_BYTES};
 use crate::peer::Peer;
 use crate::sys::{now_ns, process_cpu_ns};
-use crate::{drive, BenchError, Case, Link, Measured, Mode, Transport, Wait, TIMEOUT};
+use crate::{
+    drive, BenchError, Case, Link, Measured, Mode, RemovedOnDrop, Transport, Wait, TIMEOUT,
+};
 
 const PREFIX: usize = 8;
 
@@ -45,15 +47,6 @@ macro_rules! prepare {
     }};
 }
 
-/// Removes the socket file when dropped.
-struct SocketFile(PathBuf);
-
-impl Drop for SocketFile {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_file(&self.0);
-    }
-}
-
 /// The runner's side of one case.
 pub(crate) fn run_case(
     case: &Case,
@@ -70,7 +63,7 @@ pub(crate) fn run_case(
             listener
                 .set_nonblocking(true)
                 .map_err(|e| BenchError::io("non-blocking listener", e))?;
-            let _file = SocketFile(path.clone());
+            let _file = RemovedOnDrop(path.clone());
             let endpoint = path.to_string_lossy().into_owned();
             let mut peer = Peer::spawn(peer_binary, case, &endpoint, peer_cpu)?;
             let stream = match accept(&listener, || listener.accept().map(|(s, _)| s), &mut peer) {
@@ -100,7 +93,12 @@ pub(crate) fn run_case(
                 .map_err(|e| BenchError::io("socket setup", e));
             (io, peer)
         }
-        Transport::Iceoryx2 => return Err(BenchError::Config("iceoryx2 is not a socket".into())),
+        Transport::Iceoryx2 | Transport::Futex => {
+            return Err(BenchError::Config(format!(
+                "{} is not a socket",
+                case.transport
+            )))
+        }
     };
     let io = match io {
         Ok(io) => io,
@@ -308,7 +306,12 @@ pub(crate) fn serve(case: &Case, endpoint: &str) -> Result<u64, BenchError> {
             s.set_nodelay(true).map_err(setup)?;
             prepare!(s, case.wait).map_err(setup)?
         }
-        Transport::Iceoryx2 => return Err(BenchError::Config("iceoryx2 is not a socket".into())),
+        Transport::Iceoryx2 | Transport::Futex => {
+            return Err(BenchError::Config(format!(
+                "{} is not a socket",
+                case.transport
+            )))
+        }
     };
     let mut ping = frame(case.payload);
     let mut pong = frame(case.answer_bytes());

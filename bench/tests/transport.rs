@@ -103,16 +103,16 @@ fn check_rows(cfg: &TransportBenchConfig, rows: &[TransportResult]) {
 }
 
 #[test]
-fn iceoryx2_and_uds_block_one_way() {
+fn iceoryx2_uds_and_futex_block_one_way() {
     in_own_domain(
-        "iceoryx2_and_uds_block_one_way",
-        iceoryx2_and_uds_block_one_way_body,
+        "iceoryx2_uds_and_futex_block_one_way",
+        iceoryx2_uds_and_futex_block_one_way_body,
     );
 }
 
-fn iceoryx2_and_uds_block_one_way_body() {
+fn iceoryx2_uds_and_futex_block_one_way_body() {
     let cfg = TransportBenchConfig {
-        transports: vec![Transport::Iceoryx2, Transport::Uds],
+        transports: vec![Transport::Iceoryx2, Transport::Uds, Transport::Futex],
         payloads: vec![64, 4096],
         waits: vec![Wait::Block],
         modes: vec![Mode::OneWay],
@@ -135,7 +135,7 @@ fn every_transport_and_wait_round_trip() {
 
 fn every_transport_and_wait_round_trip_body() {
     let cfg = TransportBenchConfig {
-        transports: vec![Transport::Iceoryx2, Transport::Uds, Transport::Tcp],
+        transports: Transport::ALL.to_vec(),
         payloads: vec![64 << 10],
         waits: vec![
             Wait::Spin,
