@@ -5,6 +5,10 @@
 # game that had any, then the totals; exits 1 if any tick advanced by the poll. Of those waits,
 # `lost` counts the ones whose poll found a notification that had not woken the process (a
 # lost wake-up proper); the others were late (the sample came before its notification).
+# `notifies_slower_than_the_poll` counts the `notify` calls of the world and the agents that
+# took longer than the 2 ms poll (the sender preempted between its receiver's event bit and its
+# socket write: the receiver's poll then finds the bit without a wake-up, which it counts as
+# lost).
 #
 # Environment: RUNS (default 1000), SEEDS (default 10: seeds 1..SEEDS), WAIT (default block),
 # PEGSIM (default target/release/pegsim; built if it is the default and missing).
@@ -19,19 +23,19 @@ if [ "$PEGSIM" = target/release/pegsim ]; then
     cargo build --release --quiet --workspace --bins
 fi
 
-games=0 polled_games=0 polled_ticks=0 lost_waits=0 ticks=0 slow=0
+games=0 polled_games=0 polled_ticks=0 lost_waits=0 ticks=0 slow=0 slow_notifies_total=0
 for i in $(seq 0 $((RUNS - 1))); do
     seed=$((i % SEEDS + 1))
     summary=$("$PEGSIM" run --json --seed "$seed" --wait "$WAIT" --run-id "wakeups$$-$i")
     # The summary is large (latency histograms): it goes to python on stdin, not in argv.
-    read -r adv n median lost by < <(printf '%s' "$summary" | python3 -c '
+    read -r adv n median lost slow_notifies by < <(printf '%s' "$summary" | python3 -c '
 import json, sys
 s = json.load(sys.stdin)
 w = s
 lat = w.get("latency", {})
 lost = sum(lat.get("lost_wakeups_by", {}).values())
 print(w.get("advanced_by_poll", -1), w.get("tick_wall_us", {}).get("n", 0),
-      w.get("tick_wall_us", {}).get("median", 0), lost,
+      w.get("tick_wall_us", {}).get("median", 0), lost, sum(lat.get("slow_notifies_by", {}).values()),
       json.dumps(lat.get("advanced_by_poll_by", {}), separators=(",", ":")) + " lost " +
       json.dumps(lat.get("lost_wakeups_by", {}), separators=(",", ":")))
 ')
@@ -42,12 +46,13 @@ print(w.get("advanced_by_poll", -1), w.get("tick_wall_us", {}).get("n", 0),
     games=$((games + 1))
     ticks=$((ticks + n))
     if [ "$median" -gt 1000 ]; then slow=$((slow + 1)); fi
+    slow_notifies_total=$((slow_notifies_total + slow_notifies))
     if [ "$adv" -gt 0 ]; then
         polled_games=$((polled_games + 1))
         polled_ticks=$((polled_ticks + adv))
         lost_waits=$((lost_waits + lost))
-        echo "game $i (seed $seed): $adv of $n ticks advanced by the poll $by; median tick ${median} us"
+        echo "game $i (seed $seed): $adv of $n ticks advanced by the poll $by; median tick ${median} us; notifications slower than the poll: $slow_notifies"
     fi
 done
-echo "games=$games ticks=$ticks games_with_polled_ticks=$polled_games ticks_advanced_by_poll=$polled_ticks waits_that_found_a_lost_wakeup=$lost_waits games_with_median_tick_over_1ms=$slow wait=$WAIT load=\"$(cut -d' ' -f1-3 /proc/loadavg)\""
+echo "games=$games ticks=$ticks games_with_polled_ticks=$polled_games ticks_advanced_by_poll=$polled_ticks waits_that_found_a_lost_wakeup=$lost_waits games_with_median_tick_over_1ms=$slow notifies_slower_than_the_poll=$slow_notifies_total wait=$WAIT load=\"$(cut -d' ' -f1-3 /proc/loadavg)\""
 [ "$polled_ticks" -eq 0 ]

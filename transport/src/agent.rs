@@ -32,6 +32,11 @@ pub const POLLED: u8 = 1;
 /// [`WaitStats::pending_after_poll`]). The world names who in `lost_wakeups_by`.
 pub const FOUND_PENDING: u8 = 2;
 
+/// The bit of [`WheelCommand::reserved`] an agent sets when one of its notifications since its
+/// last command took longer than the poll inside `notify` ([`crate::slow_wakes`]): the world
+/// counts them by sender (`slow_notifies_by`), beside the lost wake-ups they may explain.
+pub const SLOW_NOTIFY: u8 = 4;
+
 /// How often an agent repeats its hello until the world answers.
 const HELLO_EVERY: Duration = Duration::from_millis(50);
 
@@ -291,6 +296,7 @@ pub fn lockstep<P: AgentPorts>(
     };
     // The last team message sent, for a coordinator that restarts before relaying it.
     let mut last_team: Option<TeamMessage> = None;
+    let mut slow_wakes_reported = crate::slow_wakes();
     // Over a transport whose connection is the hello, the agent is greeted already.
     let mut greeted = !says_hello;
     let mut last_hello: Option<Instant> = None;
@@ -357,6 +363,11 @@ pub fn lockstep<P: AgentPorts>(
             if lost {
                 cmd.reserved |= FOUND_PENDING;
             }
+        }
+        let slow_wakes = crate::slow_wakes();
+        if slow_wakes > slow_wakes_reported {
+            cmd.reserved |= SLOW_NOTIFY;
+            slow_wakes_reported = slow_wakes;
         }
         ports.send_command(&cmd)?;
         if let Some(mut m) = msg.filter(|_| state.pursuer) {

@@ -42,8 +42,8 @@ pub use nodes::{
 };
 pub use policy::{LossPolicy, TransportKind, WaitStrategy};
 pub use ports::{
-    frame_publisher, frame_subscriber, listener, notifier, publisher, subscriber, FrameReceiver,
-    FrameSender, Receiver, Sender, Waker,
+    frame_publisher, frame_subscriber, listener, notifier, publisher, slow_wakes, subscriber,
+    FrameReceiver, FrameSender, Receiver, Sender, Waker,
 };
 pub use services::Limits;
 pub use wait::{launcher_pid, with_waiter, WaitOutcome, WaitStats, Waiter, POLL};

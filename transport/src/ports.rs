@@ -240,6 +240,18 @@ impl<T: ZeroCopySend + std::fmt::Debug + Copy + 'static> Receiver<T> {
     }
 }
 
+/// Notifications of this process that took longer than the poll ([`crate::POLL`]) inside
+/// iceoryx2's `notify`: the sender was preempted between setting its receiver's event bit and
+/// writing the socket that wakes it, so a receiver whose poll ran out in between found the bit
+/// without its wake-up — the signature the waits count as a lost wake-up
+/// ([`crate::WaitStats::pending_after_poll`]).
+static SLOW_WAKES: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+
+/// How many of this process's notifications took longer than the poll (see [`SLOW_WAKES`]).
+pub fn slow_wakes() -> u64 {
+    SLOW_WAKES.load(std::sync::atomic::Ordering::Relaxed)
+}
+
 /// A notifier that knows its service's name, for errors.
 pub struct Waker {
     factory: EventFactory<Svc>,
@@ -264,11 +276,15 @@ impl Waker {
         let io = |e: Box<dyn std::error::Error + Send + Sync>| {
             TransportError::io("notify", &self.service, e)
         };
+        let started = std::time::Instant::now();
         let reached = self
             .port
             .borrow()
             .notify_with_custom_event_id(id)
             .map_err(|e| io(e.into()))?;
+        if started.elapsed() > crate::POLL {
+            SLOW_WAKES.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        }
 
         if reached == 0 && self.factory.dynamic_config().number_of_listeners() > 0 {
             let fresh = self

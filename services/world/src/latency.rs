@@ -143,6 +143,13 @@ pub struct LatencyReport {
     /// What the world's waits did (iceoryx2 only): blocks, wake-ups, polls.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub world_waits: Option<pegsim_transport::WaitStats>,
+    /// By sender (`world`, `evader`, `p1`..; iceoryx2): notifications that took longer than
+    /// the 2 ms poll inside `notify` (an agent's: ticks whose command said so). The sender was
+    /// preempted between its receiver's event bit and the socket write that wakes it; a
+    /// receiver whose poll ran out in between finds the bit without a wake-up, which its wait
+    /// counts as lost (`lost_wakeups_by`): a late sender, not a lost notification.
+    #[serde(default)]
+    pub slow_notifies_by: BTreeMap<String, u64>,
     /// The `compute` hop of each agent alone (`evader`, `p1`..): what one robot's program
     /// costs per tick, e.g. a user's Python evader beside pegsim's pursuers.
     #[serde(default)]
@@ -191,6 +198,7 @@ pub struct HopRecorder {
     advanced_by_poll: u64,
     advanced_by_poll_by: BTreeMap<String, u64>,
     lost_wakeups_by: BTreeMap<String, u64>,
+    slow_notifies_by: BTreeMap<String, u64>,
     world_waits: Option<pegsim_transport::WaitStats>,
 }
 
@@ -238,6 +246,7 @@ impl HopRecorder {
             // has the same shape in every run (docs/examples/run-report.json).
             advanced_by_poll_by: polling_processes(),
             lost_wakeups_by: polling_processes(),
+            slow_notifies_by: polling_processes(),
             world_waits: None,
         }
     }
@@ -307,6 +316,9 @@ impl HopRecorder {
         if cmd.reserved & pegsim_transport::agent::POLLED != 0 {
             let lost = cmd.reserved & pegsim_transport::agent::FOUND_PENDING != 0;
             self.advanced_by_poll(&name, lost);
+        }
+        if cmd.reserved & pegsim_transport::agent::SLOW_NOTIFY != 0 {
+            *self.slow_notifies_by.entry(name.clone()).or_default() += 1;
         }
         self.cpu
             .entry(name)
@@ -382,6 +394,11 @@ impl HopRecorder {
             advanced_by_poll_by: self.advanced_by_poll_by.clone(),
             lost_wakeups_by: self.lost_wakeups_by.clone(),
             world_waits: self.world_waits,
+            slow_notifies_by: {
+                let mut by = self.slow_notifies_by.clone();
+                by.insert("world".into(), pegsim_transport::slow_wakes());
+                by
+            },
             compute_by_agent: self
                 .compute_by_agent
                 .iter()
@@ -485,5 +502,25 @@ mod tests {
         assert_eq!(rep.advanced_by_poll, 1);
         assert_eq!(rep.advanced_by_poll_by["p2"], 1);
         assert_eq!(rep.advanced_by_poll_by["world"], 1);
+    }
+
+    #[test]
+    fn slow_notifications_are_counted_by_sender() {
+        let mut r = HopRecorder::new(0);
+        r.tick_started(0);
+        let slow = WheelCommand {
+            reserved: pegsim_transport::agent::SLOW_NOTIFY,
+            ..WheelCommand::default()
+        };
+        r.command(0, &slow, 10);
+        r.command(1, &WheelCommand::default(), 10);
+        r.collected();
+        let rep = r.report();
+        assert_eq!(rep.slow_notifies_by["evader"], 1);
+        assert_eq!(rep.slow_notifies_by["p1"], 0);
+        // The world's own count comes from its notifier, in every report.
+        assert!(rep.slow_notifies_by.contains_key("world"));
+        // A slow notification is not a poll.
+        assert_eq!(rep.advanced_by_poll, 0);
     }
 }
