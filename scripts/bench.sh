@@ -2,7 +2,8 @@
 # The benchmark page (issue 6): regenerates docs/bench.md from one run of
 #   1. the transport matrix (scripts/bench-transport.sh: iceoryx2 against Unix and TCP sockets,
 #      two processes, 64 B .. 1 MiB, block / spin / spin-then-block), and
-#   2. the game benchmark (pegsim bench game: whole games over iceoryx2, uds and in process,
+#   2. the game benchmark (pegsim bench game: whole games over iceoryx2, uds, in process and
+#      zenoh (loopback TCP, no frames),
 #      per hop, sensor frames of 0, 64 KiB and 1 MiB, block and spin-then-block),
 # with the machine's description and issue 6's goals judged from the figures.
 #
@@ -31,7 +32,7 @@ mkdir -p "$OUT" docs/bench
 if [ "${1:-}" != "--page-only" ]; then
     scripts/bench-transport.sh --quiet
     target/release/pegsim bench game --seeds "$SEEDS" \
-        --transport iceoryx2,uds,inproc --sensor-bytes 0,64K,1M --wait block,spin-then-block \
+        --transport iceoryx2,uds,inproc,zenoh --sensor-bytes 0,64K,1M --wait block,spin-then-block \
         --out "$OUT" --quiet | tee "$OUT/game.txt"
 fi
 
@@ -41,7 +42,7 @@ target/release/pegsim bench page \
     --rustc "$(rustc --version)" --commit "$COMMIT" \
     --date "$(date -u '+%Y-%m-%d %H:%M UTC')" \
     --command "SAMPLES=$SAMPLES WARMUP=$WARMUP scripts/bench-transport.sh" \
-    --command "pegsim bench game --seeds $SEEDS --transport iceoryx2,uds,inproc --sensor-bytes 0,64K,1M --wait block,spin-then-block" \
+    --command "pegsim bench game --seeds $SEEDS --transport iceoryx2,uds,inproc,zenoh --sensor-bytes 0,64K,1M --wait block,spin-then-block" \
     --image "One-way latency against payload size, two processes=bench/transport-latency.svg" \
     --image "Game tick against sensor frame size=bench/game-tick.svg" \
     --image "CDF of the tick, no sensor frame=bench/game-tick-cdf-0B.svg" \

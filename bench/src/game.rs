@@ -26,6 +26,8 @@ pub enum GameTransport {
     Uds,
     /// Everything in one process, the in-memory transport.
     Inproc,
+    /// One process per robot over Zenoh (TCP; loopback in `pegsim bench game`).
+    Zenoh,
 }
 
 impl GameTransport {
@@ -35,6 +37,7 @@ impl GameTransport {
             GameTransport::Iceoryx2 => "iceoryx2",
             GameTransport::Uds => "uds",
             GameTransport::Inproc => "inproc",
+            GameTransport::Zenoh => "zenoh",
         }
     }
 
@@ -43,6 +46,7 @@ impl GameTransport {
             GameTransport::Iceoryx2 => Palette::Blue,
             GameTransport::Uds => Palette::Orange,
             GameTransport::Inproc => Palette::Green,
+            GameTransport::Zenoh => Palette::Purple,
         }
     }
 }
@@ -60,8 +64,9 @@ impl std::str::FromStr for GameTransport {
             "iceoryx2" => Ok(GameTransport::Iceoryx2),
             "uds" => Ok(GameTransport::Uds),
             "inproc" | "in-process" => Ok(GameTransport::Inproc),
+            "zenoh" => Ok(GameTransport::Zenoh),
             other => Err(format!(
-                "transport must be iceoryx2, uds or inproc, got {other:?}"
+                "transport must be iceoryx2, uds, inproc or zenoh, got {other:?}"
             )),
         }
     }
@@ -73,7 +78,8 @@ impl std::str::FromStr for GameTransport {
 /// states it in units of this floor, so that the figure reads the same on any machine.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct WakeFloor {
-    /// The transport woken through (iceoryx2: a sample and an event; uds: a socket write).
+    /// The transport woken through (iceoryx2: a sample and an event; uds: a socket write;
+    /// zenoh: a write on a loopback TCP socket, the link Zenoh's messages take).
     pub transport: GameTransport,
     /// One-way p50, ns.
     pub one_way_p50_ns: u64,

@@ -134,6 +134,7 @@ pub(crate) enum Palette {
     Blue,
     Orange,
     Green,
+    Purple,
 }
 
 impl Palette {
@@ -142,10 +143,12 @@ impl Palette {
         const BLUE: [&str; 4] = ["#08306b", "#2171b5", "#6baed6", "#9ecae1"];
         const ORANGE: [&str; 4] = ["#7f2704", "#d94801", "#fd8d3c", "#fdae6b"];
         const GREEN: [&str; 4] = ["#00441b", "#238b45", "#74c476", "#a1d99b"];
+        const PURPLE: [&str; 4] = ["#3f007d", "#6a51a3", "#9e9ac8", "#bcbddc"];
         let shades = match self {
             Palette::Blue => BLUE,
             Palette::Orange => ORANGE,
             Palette::Green => GREEN,
+            Palette::Purple => PURPLE,
         };
         shades[n % shades.len()]
     }

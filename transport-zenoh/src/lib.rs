@@ -30,7 +30,9 @@ pub mod wire;
 pub use error::ZenohError;
 pub use keys::Topic;
 pub use liveliness::{AliveToken, AliveWatcher, Presence, PresenceChange};
-pub use mailbox::{subscribe_into, watch_into, CallbackSubscriber, MailWait, Mailbox, Step};
+pub use mailbox::{
+    subscribe_into, watch_into, CallbackSubscriber, MailStats, MailWait, Mailbox, Step,
+};
 pub use pubsub::{Publisher, Subscriber};
 pub use session::ZenohArgs;
 pub use wire::{Message, RefusedMessage};

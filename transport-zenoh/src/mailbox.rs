@@ -113,11 +113,34 @@ pub enum MailWait {
     Interrupted,
 }
 
+/// What a mailbox's waits did, counted over its life: the wake-up accounting of `pegsim
+/// bench game` for Zenoh (the counterpart of `pegsim_transport::WaitStats`, into which the
+/// world's ports copy it; its own type so that this crate needs no iceoryx2). A wake-up is
+/// one message handed over by the channel to a blocked wait; there is no lost wake-up to count,
+/// since the channel hands over every message it holds.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct MailStats {
+    /// Calls of [`Mailbox::wait`].
+    pub waits: u64,
+    /// Of those, how many found what they waited for without blocking at all.
+    pub ready_at_once: u64,
+    /// Times a wait blocked in the channel's receive.
+    pub blocked: u64,
+    /// Blocks that ended with a message: real wake-ups.
+    pub woken: u64,
+    /// Wake-ups after which the wait still had to go on (the message was not the last one
+    /// the wait needed).
+    pub woken_in_vain: u64,
+    /// Blocks that ended on [`SIGNAL_CHECK`] or the deadline without a message.
+    pub polled: u64,
+}
+
 /// The one channel a process's subscribers feed.
 pub struct Mailbox<E> {
     tx: Sender<E>,
     rx: Receiver<E>,
     parent: u32,
+    stats: std::cell::Cell<MailStats>,
 }
 
 impl<E> Mailbox<E> {
@@ -125,7 +148,17 @@ impl<E> Mailbox<E> {
     /// parent.
     pub fn new(parent: u32) -> Mailbox<E> {
         let (tx, rx) = channel();
-        Mailbox { tx, rx, parent }
+        Mailbox {
+            tx,
+            rx,
+            parent,
+            stats: Default::default(),
+        }
+    }
+
+    /// What the waits did so far.
+    pub fn stats(&self) -> MailStats {
+        self.stats.get()
     }
 
     /// A sender for a subscriber's callback.
@@ -142,6 +175,21 @@ impl<E> Mailbox<E> {
         handle: &mut dyn FnMut(Option<E>) -> Step,
         stop: &dyn Fn() -> bool,
     ) -> MailWait {
+        let mut stats = self.stats.get();
+        stats.waits += 1;
+        let outcome = self.wait_counted(until, handle, stop, &mut stats);
+        self.stats.set(stats);
+        outcome
+    }
+
+    fn wait_counted(
+        &self,
+        until: Instant,
+        handle: &mut dyn FnMut(Option<E>) -> Step,
+        stop: &dyn Fn() -> bool,
+        stats: &mut MailStats,
+    ) -> MailWait {
+        let (mut blocked, mut woken) = (false, false);
         loop {
             // Everything already here first, without blocking.
             while let Ok(event) = self.rx.try_recv() {
@@ -150,8 +198,14 @@ impl<E> Mailbox<E> {
                 }
             }
             match handle(None) {
-                Step::Ready => return MailWait::Ready,
+                Step::Ready => {
+                    if !blocked {
+                        stats.ready_at_once += 1;
+                    }
+                    return MailWait::Ready;
+                }
                 Step::Interrupt => return MailWait::Interrupted,
+                Step::Wait if woken => stats.woken_in_vain += 1,
                 Step::Wait => {}
             }
             if std::os::unix::process::parent_id() != self.parent {
@@ -164,13 +218,20 @@ impl<E> Mailbox<E> {
             if now >= until {
                 return MailWait::TimedOut;
             }
+            blocked = true;
+            stats.blocked += 1;
             match self.rx.recv_timeout((until - now).min(SIGNAL_CHECK)) {
                 Ok(event) => {
+                    stats.woken += 1;
+                    woken = true;
                     if handle(Some(event)) == Step::Interrupt {
                         return MailWait::Interrupted;
                     }
                 }
-                Err(RecvTimeoutError::Timeout) => {}
+                Err(RecvTimeoutError::Timeout) => {
+                    stats.polled += 1;
+                    woken = false;
+                }
                 // Never: the mailbox holds a sender itself.
                 Err(RecvTimeoutError::Disconnected) => return MailWait::Terminated,
             }
@@ -187,4 +248,78 @@ pub enum Step {
     Ready,
     /// End the wait now.
     Interrupt,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The wake-up accounting: a wait that finds its message already there does not block; one
+    /// that needs two messages, sent from another thread, blocks and is woken once in vain; a
+    /// wait for nothing ends on its deadline.
+    #[test]
+    fn waits_count_their_blocks_and_wake_ups() {
+        let mailbox: Mailbox<u32> = Mailbox::new(std::os::unix::process::parent_id());
+        let tx = mailbox.sender();
+        tx.send(1).expect("send");
+        let mut got = Vec::new();
+        let want = |n: usize, got: &mut Vec<u32>, e: Option<u32>| match e {
+            Some(v) => {
+                got.push(v);
+                Step::Wait
+            }
+            None if got.len() >= n => Step::Ready,
+            None => Step::Wait,
+        };
+        let far = Instant::now() + Duration::from_secs(30);
+        let ready = mailbox.wait(far, &mut |e| want(1, &mut got, e), &|| false);
+        assert_eq!(ready, MailWait::Ready);
+        let s = mailbox.stats();
+        assert_eq!((s.waits, s.ready_at_once, s.blocked), (1, 1, 0), "{s:?}");
+
+        // Two messages, each sent only once the wait has blocked for it (the receiver
+        // answers through a second channel when it has taken the first).
+        let (took_tx, took_rx) = channel::<()>();
+        let sender = std::thread::spawn(move || {
+            tx.send(2).expect("send");
+            took_rx.recv().expect("the wait took the first");
+            tx.send(3).expect("send");
+        });
+        got.clear();
+        let ready = mailbox.wait(
+            far,
+            &mut |e| {
+                if e.is_some() {
+                    let _ = took_tx.send(());
+                }
+                want(2, &mut got, e)
+            },
+            &|| false,
+        );
+        sender.join().expect("sender");
+        assert_eq!(ready, MailWait::Ready);
+        assert_eq!(got, [2, 3]);
+        let s = mailbox.stats();
+        assert_eq!(s.waits, 2);
+        assert_eq!(s.ready_at_once, 1, "the second wait had to block: {s:?}");
+        // Woken for 3, and for 2 too if it came after the wait blocked (then in vain).
+        assert!((1..=2).contains(&s.woken), "{s:?}");
+        assert_eq!(s.woken_in_vain, s.woken - 1, "{s:?}");
+        assert_eq!(s.polled, 0, "{s:?}");
+
+        let timed_out = mailbox.wait(
+            Instant::now() + Duration::from_millis(50),
+            &mut |e| want(1, &mut Vec::new(), e),
+            &|| false,
+        );
+        assert_eq!(timed_out, MailWait::TimedOut);
+        let after = mailbox.stats();
+        // Every block of a wait for nothing ends without a message: a poll.
+        assert_eq!(
+            after.blocked - s.blocked,
+            after.polled - s.polled,
+            "{after:?}"
+        );
+        assert_eq!(after.woken, s.woken, "{after:?}");
+    }
 }

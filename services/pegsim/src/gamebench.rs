@@ -39,7 +39,8 @@ pub struct GameArgs {
     /// Game seeds; every case plays all of them.
     #[arg(long, value_delimiter = ',', default_value = "1,2,3")]
     pub seeds: Vec<u64>,
-    /// Transports: iceoryx2, uds, inproc.
+    /// Transports: iceoryx2, uds, inproc, zenoh (loopback TCP; sensor frame 0 only: Zenoh
+    /// carries no frames).
     #[arg(long, value_delimiter = ',', default_value = "iceoryx2,uds,inproc")]
     pub transport: Vec<GameTransport>,
     /// Sensor frame per agent per tick: bytes, or with K/KiB/M/MiB (multiples of 8).
@@ -287,6 +288,8 @@ fn wake_floor(args: &GameArgs) -> anyhow::Result<Vec<WakeFloor>> {
         .filter_map(|t| match t {
             GameTransport::Iceoryx2 => Some((*t, pegsim_bench::Transport::Iceoryx2)),
             GameTransport::Uds => Some((*t, pegsim_bench::Transport::Uds)),
+            // Zenoh's link here is one loopback TCP connection: its floor is a TCP write.
+            GameTransport::Zenoh => Some((*t, pegsim_bench::Transport::Tcp)),
             GameTransport::Inproc => None,
         })
         .collect();
@@ -341,9 +344,21 @@ pub fn run(args: &GameArgs) -> anyhow::Result<Vec<GameResult>> {
         user_agents.is_empty() || args.transport.contains(&GameTransport::Iceoryx2),
         "--agent plays your program over iceoryx2 (docs/protocol.md): add iceoryx2 to --transport"
     );
+    anyhow::ensure!(
+        !args.transport.contains(&GameTransport::Zenoh) || args.sensor_bytes.contains(&0),
+        "--transport zenoh plays without sensor frames (Zenoh carries none yet): add 0 to --sensor-bytes"
+    );
     let mut cases = Vec::new();
     for &transport in &args.transport {
         for &b in &args.sensor_bytes {
+            if transport == GameTransport::Zenoh && b > 0 {
+                if !args.quiet {
+                    eprintln!(
+                        "zenoh: no case with {b}-byte sensor frames (Zenoh carries none yet)"
+                    );
+                }
+                continue;
+            }
             let case = |wait, user_agents| Case {
                 transport,
                 wait,

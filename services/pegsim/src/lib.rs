@@ -12,6 +12,7 @@
 
 pub mod chaos;
 pub mod config;
+pub mod detectbench;
 pub mod export;
 pub mod gamebench;
 pub mod launcher;

@@ -131,8 +131,11 @@ enum BenchWhat {
     /// Batch throughput (games/s at 1 and 2 jobs) and ns per part of a tick (World::step,
     /// observations, decisions).
     Throughput(pegsim::bench_throughput::ThroughputArgs),
-    /// Whole games per transport (iceoryx2, uds, in-process), per hop, with sensor frames.
+    /// Whole games per transport (iceoryx2, uds, in-process, zenoh), per hop, with sensor
+    /// frames.
     Game(pegsim::gamebench::GameArgs),
+    /// How long the world takes to notice a vanished process over Zenoh (liveliness).
+    Detect(pegsim::detectbench::DetectArgs),
     /// Write the benchmark page (docs/bench.md) from transport.json and game.json.
     Page(pegsim_bench::cli::PageArgs),
 }
@@ -299,6 +302,11 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             what: BenchWhat::Game(args),
         } => {
             pegsim::gamebench::run(&args)?;
+        }
+        Command::Bench {
+            what: BenchWhat::Detect(args),
+        } => {
+            pegsim::detectbench::run(&args)?;
         }
         Command::Bench {
             what: BenchWhat::Page(args),

@@ -14,7 +14,7 @@ use std::time::{Duration, Instant};
 
 use pegsim_interfaces::names::{self, ProcessRole};
 use pegsim_interfaces::{AgentId, GroundTruth, Observation, TeamState, WheelCommand, N_ROBOTS};
-use pegsim_transport::{launcher_pid, publisher, IpcNode, Sender};
+use pegsim_transport::{launcher_pid, publisher, IpcNode, Sender, WaitStats};
 use pegsim_zenoh::{
     keys, subscribe_into, watch_into, AliveToken, CallbackSubscriber, MailWait, Mailbox, Presence,
     PresenceChange, Publisher, RefusedMessage, Step, ZenohArgs, ZenohError,
@@ -232,6 +232,21 @@ impl WorldPorts for ZenohWorldPorts<'_> {
                 Some(slot) => Waited::Vanished(slot),
                 None => Waited::TimedOut,
             },
+        })
+    }
+
+    /// The mailbox's wake-ups, in the iceoryx2 waiter's terms (nothing is ever found by a
+    /// poll: the channel hands over every message it holds).
+    fn wait_stats(&self) -> Option<WaitStats> {
+        let m = self.mailbox.stats();
+        Some(WaitStats {
+            waits: m.waits,
+            ready_at_once: m.ready_at_once,
+            blocked: m.blocked,
+            woken: m.woken,
+            woken_in_vain: m.woken_in_vain,
+            polled: m.polled,
+            ..WaitStats::default()
         })
     }
 
