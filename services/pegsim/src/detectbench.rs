@@ -81,13 +81,18 @@ pub struct Detection {
     pub meets_goal: bool,
 }
 
-/// A process of the trial, killed (and reaped) however the trial ends.
-struct Agent(Child);
+/// The process of a trial (and its run id), killed and reaped however the trial ends; the
+/// iceoryx2 node it leaves behind (it never closes it: it is killed) is removed with it.
+struct Agent {
+    child: Child,
+    run_id: String,
+}
 
 impl Drop for Agent {
     fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+        pegsim_transport::cleanup_run_dead_nodes(&self.run_id);
     }
 }
 
@@ -138,7 +143,10 @@ fn trial(how: Vanish, config: &std::path::Path, lease_ms: u64) -> anyhow::Result
         .stdout(Stdio::null())
         .stderr(Stdio::null())
         .spawn()?;
-    let agent = Agent(child);
+    let agent = Agent {
+        child,
+        run_id: run_id.clone(),
+    };
     let evader = ProcessRole::Agent(AgentId::Evader);
     let wait_for = |presence: Presence, within: Duration| -> anyhow::Result<()> {
         let mut seen = false;
@@ -159,7 +167,7 @@ fn trial(how: Vanish, config: &std::path::Path, lease_ms: u64) -> anyhow::Result
         Ok(())
     };
     wait_for(Presence::Appeared, Duration::from_secs(30))?;
-    let pid = Pid::from_raw(agent.0.id() as i32);
+    let pid = Pid::from_raw(agent.child.id() as i32);
     let signal = match how {
         Vanish::Kill => Signal::SIGKILL,
         Vanish::Stop => Signal::SIGSTOP,
