@@ -128,13 +128,14 @@ pub(crate) fn xml_escape(s: &str) -> String {
 }
 
 /// A colour family of the plots: blue for iceoryx2, orange for Unix sockets, green for TCP
-/// (and the in-process game), grey for the futex floor.
+/// (and the in-process game), grey for the futex floor, purple for Zenoh.
 #[derive(Debug, Clone, Copy)]
 pub(crate) enum Palette {
     Blue,
     Orange,
     Green,
     Grey,
+    Purple,
 }
 
 impl Palette {
@@ -144,11 +145,13 @@ impl Palette {
         const ORANGE: [&str; 4] = ["#7f2704", "#d94801", "#fd8d3c", "#fdae6b"];
         const GREEN: [&str; 4] = ["#00441b", "#238b45", "#74c476", "#a1d99b"];
         const GREY: [&str; 4] = ["#252525", "#636363", "#969696", "#bdbdbd"];
+        const PURPLE: [&str; 4] = ["#3f007d", "#6a51a3", "#9e9ac8", "#bcbddc"];
         let shades = match self {
             Palette::Blue => BLUE,
             Palette::Orange => ORANGE,
             Palette::Green => GREEN,
             Palette::Grey => GREY,
+            Palette::Purple => PURPLE,
         };
         shades[n % shades.len()]
     }
