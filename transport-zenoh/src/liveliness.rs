@@ -2,7 +2,8 @@
 //! long as its session lives; an [`AliveWatcher`] reports roles whose token appears or
 //! disappears. A killed process's TCP connections close at once, so its token goes with them;
 //! a host that vanishes without closing them (power, cable) is noticed when Zenoh's lease
-//! (`transport/link/tx/lease`, 10 s unless the config file says otherwise) runs out.
+//! (`transport/link/tx/lease`: pegsim's [`crate::session::LEASE_MS`] unless the config file
+//! says otherwise) runs out.
 
 use std::time::Instant;
 

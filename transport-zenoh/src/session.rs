@@ -4,8 +4,9 @@
 //! The session starts from the config file (or Zenoh's defaults: peer mode), then pegsim's own
 //! defaults fill what the file does not set ([`PEGSIM_DEFAULTS`]: multicast scouting off, so
 //! that a run only meets the hosts it is told about; quick connection retries, so that a
-//! process started before its peer finds it within a second), then the endpoint flags replace
-//! the file's endpoint lists. Bad endpoints or files are errors naming the flag, never panics.
+//! process started before its peer finds it within a second; a lease of [`LEASE_MS`], so that
+//! a host lost without a word is noticed before the tick deadline), then the endpoint flags
+//! replace the file's endpoint lists. Bad endpoints or files are errors naming the flag, never panics.
 
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -15,8 +16,22 @@ use zenoh::{Config, Session, Wait};
 
 use crate::error::ZenohError;
 
+/// pegsim's lease (`transport/link/tx/lease`), ms: how long a link may stay silent before
+/// Zenoh closes it and the peer's liveliness tokens disappear. Zenoh's own default (10 s) is
+/// twice the default tick deadline (5 s), so a host lost without closing its connections
+/// (power, cable) would only be seen as a missed deadline. 2 s is well inside the deadline,
+/// and with [`KEEP_ALIVE`] keep-alives per lease (one every 500 ms) a link is only dropped
+/// after four keep-alives in a row are lost: a loaded machine or a short hiccup (tens of ms)
+/// does not drop a live peer. Shorter deadlines (`--deadline-ms` below the lease) are noticed
+/// by the deadline first; set a shorter lease in a `--zenoh-config` file for them.
+pub const LEASE_MS: u64 = 2000;
+
+/// Keep-alive messages per lease (`transport/link/tx/keep_alive`; Zenoh's default is 4 too,
+/// set here so that the pair is pegsim's choice as a whole).
+pub const KEEP_ALIVE: u64 = 4;
+
 /// pegsim's settings where the config file has none: (key path, json5 value).
-pub const PEGSIM_DEFAULTS: [(&str, &str); 2] = [
+pub const PEGSIM_DEFAULTS: [(&str, &str); 4] = [
     // Only the endpoints a run is given: no multicast discovery of whatever else is on the LAN.
     ("scouting/multicast/enabled", "false"),
     // Zenoh retries a connect after 1 s, 2 s, 4 s; a run's processes start within milliseconds
@@ -25,6 +40,10 @@ pub const PEGSIM_DEFAULTS: [(&str, &str); 2] = [
         "connect/retry",
         "{ period_init_ms: 100, period_max_ms: 1000, period_increase_factor: 2 }",
     ),
+    // A lost host noticed within the tick deadline (see LEASE_MS); both sides of a link
+    // should agree, and every pegsim process has these.
+    ("transport/link/tx/lease", "2000"),
+    ("transport/link/tx/keep_alive", "4"),
 ];
 
 const LISTEN: &str = "--zenoh-listen";
@@ -341,6 +360,55 @@ mod tests {
         assert!(
             listen.contains("127.0.0.1:0") && !listen.contains(":9\""),
             "{listen}"
+        );
+    }
+
+    fn lease(c: &Config) -> (String, String) {
+        (
+            c.get_json("transport/link/tx/lease").expect("lease"),
+            c.get_json("transport/link/tx/keep_alive")
+                .expect("keep_alive"),
+        )
+    }
+
+    #[test]
+    fn the_lease_is_pegsims_unless_the_file_sets_it() {
+        // The constants and the json5 values say the same.
+        let defaults: std::collections::HashMap<_, _> = PEGSIM_DEFAULTS.into_iter().collect();
+        assert_eq!(defaults["transport/link/tx/lease"], LEASE_MS.to_string());
+        assert_eq!(
+            defaults["transport/link/tx/keep_alive"],
+            KEEP_ALIVE.to_string()
+        );
+        // Zenoh's own default differs, so the assertion below shows pegsim's applied.
+        assert_ne!(lease(&Config::default()).0, LEASE_MS.to_string());
+        let plain = ZenohArgs::default().config().expect("config");
+        assert_eq!(lease(&plain), ("2000".to_string(), "4".to_string()));
+        // A file that sets other transport keys keeps pegsim's lease...
+        let other = file(
+            "lease-other.json5",
+            "{ transport: { link: { tx: { batch_size: 8192 } } } }",
+        );
+        assert_eq!(
+            lease(&with_file(other).config().expect("config")),
+            ("2000".to_string(), "4".to_string())
+        );
+        // ...and one that sets the lease (or the keep-alive) wins, each key on its own.
+        let own = file(
+            "lease-own.json5",
+            "{ transport: { link: { tx: { lease: 750 } } } }",
+        );
+        assert_eq!(
+            lease(&with_file(own).config().expect("config")),
+            ("750".to_string(), "4".to_string())
+        );
+        let both = file(
+            "lease-both.json5",
+            "{ transport: { link: { tx: { lease: 10000, keep_alive: 8 } } } }",
+        );
+        assert_eq!(
+            lease(&with_file(both).config().expect("config")),
+            ("10000".to_string(), "8".to_string())
         );
     }
 

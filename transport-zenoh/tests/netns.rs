@@ -179,6 +179,25 @@ fn a_sigkilled_process_in_another_namespace_is_seen_gone() {
     );
 }
 
+/// pegsim's own lease (no config file): a host cut off is seen gone within the default tick
+/// deadline (5 s), after about the lease (2 s), not Zenoh's 10 s.
+#[test]
+fn a_lost_host_is_seen_gone_within_the_deadline_with_pegsims_lease() {
+    let hosts = Hosts::new();
+    let took = detect(&hosts, None, |_| hosts.cut(1));
+    let lease = Duration::from_millis(pegsim_zenoh::session::LEASE_MS);
+    assert!(
+        took >= lease / 2 && took < Duration::from_secs(5),
+        "cut-off host seen gone after {took:?} (lease {lease:?}, deadline 5 s)"
+    );
+    println!(
+        "liveliness across namespaces: host cut off (link down) seen gone after {:.0} ms \
+         (pegsim's default lease {} ms)",
+        took.as_secs_f64() * 1e3,
+        lease.as_millis()
+    );
+}
+
 #[test]
 fn a_lost_host_is_seen_gone_when_the_lease_runs_out() {
     let hosts = Hosts::new();
