@@ -49,9 +49,10 @@ impl From<SweepArg> for SweepKind {
     }
 }
 
-/// `pegsim run` flags as parsed.
+/// The flags of a game that `pegsim run` and `pegsim host` share: the scenario, the seed, the
+/// deadline and loss policy, restarts, the recording.
 #[derive(clap::Args, Debug, Clone)]
-pub struct RunFlags {
+pub struct GameFlags {
     /// When a process misses its deadline: pause (hold the clock) or stall (run on).
     #[arg(long, default_value = "pause")]
     pub policy: LossPolicy,
@@ -73,15 +74,27 @@ pub struct RunFlags {
     /// Override the scenario's sweep.
     #[arg(long, value_enum)]
     pub sweep: Option<SweepArg>,
-    /// Run id (service names start with pegsim/<run-id>/); default: a fresh one.
-    #[arg(long)]
-    pub run_id: Option<String>,
     /// How long the world waits for a tick's commands, ms (1 ms to an hour).
     #[arg(long, default_value_t = 5000)]
     pub deadline_ms: u64,
     /// Wait strategy of every process: block, spin-then-block, spin-then-block:<µs>.
     #[arg(long, default_value = "block")]
     pub wait: WaitStrategy,
+    /// Write the recording to this file (refused if it exists); FILE.mcap writes MCAP for
+    /// Foxglove instead of pegsim's own format.
+    #[arg(long)]
+    pub record: Option<PathBuf>,
+}
+
+/// `pegsim run` flags as parsed.
+#[derive(clap::Args, Debug, Clone)]
+pub struct RunFlags {
+    /// The game's flags (shared with `pegsim host`).
+    #[command(flatten)]
+    pub game: GameFlags,
+    /// Run id (service names start with pegsim/<run-id>/); default: a fresh one.
+    #[arg(long)]
+    pub run_id: Option<String>,
     /// How the processes talk: iceoryx2 (shared memory), uds (Unix domain sockets; no
     /// fault tolerance) or zenoh (TCP on loopback here; across hosts see `pegsim host`).
     #[arg(long, default_value = "iceoryx2")]
@@ -90,10 +103,6 @@ pub struct RunFlags {
     /// every agent every tick, read whole by the agent.
     #[arg(long, default_value = "0", value_parser = pegsim_bench::cli::parse_size)]
     pub sensor_bytes: usize,
-    /// Write the recording to this file (refused if it exists); FILE.mcap writes MCAP for
-    /// Foxglove instead of pegsim's own format.
-    #[arg(long)]
-    pub record: Option<PathBuf>,
     /// Serve the game live to Foxglove/Lichtblick over the Foxglove WebSocket protocol on
     /// ADDR (default 127.0.0.1:8765); add --realtime to make it watchable.
     #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = "127.0.0.1:8765")]
@@ -220,6 +229,49 @@ pub struct RunConfig {
     /// (`--transport zenoh`) The loopback TCP port the world listens on and the others
     /// connect to; chosen free on first use, then the same for restarted processes.
     pub zenoh_port: std::sync::Arc<std::sync::OnceLock<u16>>,
+    /// (`pegsim host`) The host's Zenoh endpoints, which replace the loopback port.
+    pub zenoh_host: Option<HostEndpoints>,
+}
+
+/// (`pegsim host`) Where the processes of one host meet the run's others over Zenoh: one of
+/// them (the `listener`) listens on the host's `--zenoh-listen` endpoints, every other one
+/// connects to it there, and all connect to the host's `--zenoh-connect` endpoints and read its
+/// `--zenoh-config` file.
+#[derive(Debug, Clone)]
+pub struct HostEndpoints {
+    /// The host's `--zenoh-*` flags.
+    pub args: pegsim_zenoh::ZenohArgs,
+    /// The role that listens (the world when it is on this host, else the host's first role).
+    pub listener: ProcessRole,
+}
+
+impl HostEndpoints {
+    /// The `--zenoh-*` flags of the process of `role` on this host.
+    pub fn child_args(&self, role: ProcessRole) -> Vec<String> {
+        if role == self.listener {
+            self.args.to_args()
+        } else {
+            self.follower().to_args()
+        }
+    }
+
+    /// The flags of a session on this host that is not the listener (the host's other
+    /// processes, its supervisor): the listener's endpoints become ones to connect to.
+    pub fn follower(&self) -> pegsim_zenoh::ZenohArgs {
+        let mut args = pegsim_zenoh::ZenohArgs {
+            listen: Vec::new(),
+            ..self.args.clone()
+        };
+        for listen in &self.args.listen {
+            // A wildcard listen address is reached on this host's loopback.
+            let local = ["tcp/0.0.0.0:", "tcp/[::]:"]
+                .iter()
+                .find_map(|w| listen.as_str().strip_prefix(w))
+                .and_then(|port| format!("tcp/127.0.0.1:{port}").parse().ok());
+            args.connect.push(local.unwrap_or_else(|| listen.clone()));
+        }
+        args
+    }
 }
 
 /// A TCP port on loopback that is free now (the system's choice for port 0).
@@ -252,6 +304,7 @@ impl RunConfig {
             sensor_bytes: 0,
             user_agents: Vec::new(),
             zenoh_port: Default::default(),
+            zenoh_host: None,
         }
     }
 
@@ -259,16 +312,16 @@ impl RunConfig {
     pub fn from_flags(flags: RunFlags) -> Result<RunConfig, UsageError> {
         let usage = UsageError;
         <pegsim_interfaces::scenario::Scenario as pegsim_geometry::LoadScenario>::resolve(
-            &flags.scenario,
+            &flags.game.scenario,
         )
         .map_err(|e| usage(e.to_string()))?;
-        let deadline = limits::check_deadline_ms(flags.deadline_ms).map_err(usage)?;
-        let backoff =
-            limits::check_ms("--backoff-ms", flags.backoff_ms, 0, MAX_BACKOFF_MS).map_err(usage)?;
-        if flags.restart_limit > MAX_RESTART_LIMIT {
+        let deadline = limits::check_deadline_ms(flags.game.deadline_ms).map_err(usage)?;
+        let backoff = limits::check_ms("--backoff-ms", flags.game.backoff_ms, 0, MAX_BACKOFF_MS)
+            .map_err(usage)?;
+        if flags.game.restart_limit > MAX_RESTART_LIMIT {
             return Err(usage(format!(
                 "--restart-limit must be at most {MAX_RESTART_LIMIT}, got {}",
-                flags.restart_limit
+                flags.game.restart_limit
             )));
         }
         let sensor_bytes = flags.sensor_bytes as u64;
@@ -281,7 +334,7 @@ impl RunConfig {
         }
         // Checked with or without --realtime: a bad value is a mistake either way.
         let speed = limits::check_speed(flags.speed).map_err(usage)?;
-        let restart = match flags.restart {
+        let restart = match flags.game.restart {
             RestartArg::Never => Restart::Never,
             RestartArg::Always if flags.transport == TransportKind::Uds => {
                 return Err(usage(
@@ -291,11 +344,11 @@ impl RunConfig {
                 ))
             }
             RestartArg::Always => Restart::Always {
-                limit: flags.restart_limit,
+                limit: flags.game.restart_limit,
                 backoff,
             },
         };
-        if let Some(path) = &flags.record {
+        if let Some(path) = &flags.game.record {
             if path.exists() {
                 return Err(usage(format!(
                     "{} exists; the recording is never overwritten",
@@ -319,17 +372,17 @@ impl RunConfig {
             )));
         }
         Ok(RunConfig {
-            sweep: flags.sweep.map(SweepKind::from),
-            record: flags.record,
+            sweep: flags.game.sweep.map(SweepKind::from),
+            record: flags.game.record,
             deadline,
-            wait: flags.wait,
+            wait: flags.game.wait,
             realtime: flags.realtime.then_some(speed),
-            policy: flags.policy,
+            policy: flags.game.policy,
             restart,
             transport: flags.transport,
             sensor_bytes,
             user_agents,
-            ..RunConfig::new(run_id, &flags.scenario, flags.seed)
+            ..RunConfig::new(run_id, &flags.game.scenario, flags.game.seed)
         })
     }
 
@@ -350,7 +403,9 @@ impl RunConfig {
             "--deadline-ms".into(),
             self.deadline.as_millis().to_string(),
         ];
-        if self.transport == TransportKind::Zenoh {
+        if let (TransportKind::Zenoh, Some(host)) = (self.transport, &self.zenoh_host) {
+            args.extend(host.child_args(role));
+        } else if self.transport == TransportKind::Zenoh {
             // One game on this host: the world listens on loopback, the others connect to it
             // (and, through Zenoh's gossip, to each other).
             let port = *self.zenoh_port.get_or_init(free_loopback_port);

@@ -15,7 +15,7 @@ pub use crate::config::{Kill, Restart, RunConfig};
 use crate::report::parse_world_report;
 pub use crate::report::{Fault, ProcessInfo, RecordingCheck, RunReport};
 pub use crate::supervisor::{Children, LaunchError, Recipe};
-use crate::supervisor::{IceoryxWatch, Policy};
+use crate::supervisor::{IceoryxWatch, Policy, RunWatch, Supervised};
 use pegsim_coordinator::CoordinatorReport;
 
 /// A fresh run id: `r<pid>-<ms since the epoch, base 36>`.
@@ -136,11 +136,22 @@ pub fn spawn(cfg: &RunConfig) -> Result<Children, LaunchError> {
 /// carry out `cfg.kills`, and return the report of the world that finished the game.
 /// SIGINT/SIGTERM at any moment stop every process of the run (see [`crate::signals`]).
 pub fn supervise(cfg: &RunConfig) -> Result<RunReport, LaunchError> {
+    let supervised = supervise_roles(cfg, &ProcessRole::ALL, &mut IceoryxWatch::new(&cfg.run_id))?;
+    world_report(cfg, supervised)
+}
+
+/// Start and supervise the processes of `roles` only (all six for `pegsim run`, one host's for
+/// `pegsim host`), followed through `watch`; as [`supervise`] otherwise.
+pub fn supervise_roles(
+    cfg: &RunConfig,
+    roles: &[ProcessRole],
+    watch: &mut impl RunWatch,
+) -> Result<Supervised, LaunchError> {
     pegsim_transport::cleanup_abandoned_runs();
     pegsim_transport::cleanup_run_dead_nodes(&cfg.run_id);
     let restart = matches!(cfg.restart, Restart::Always { .. });
     // A restarted world resumes from its recording, so a run that may restart always records.
-    let temp_record = (restart && cfg.record.is_none())
+    let temp_record = (restart && cfg.record.is_none() && roles.contains(&ProcessRole::World))
         .then(|| std::env::temp_dir().join(format!("pegsim-{}.pgsm", cfg.run_id)));
     let remove_temp = || {
         if let Some(t) = &temp_record {
@@ -149,17 +160,22 @@ pub fn supervise(cfg: &RunConfig) -> Result<RunReport, LaunchError> {
     };
     remove_temp();
     let record = cfg.record.clone().or(temp_record.clone());
-    let plan = recipes(cfg, record.as_deref())?;
+    let mut plan = recipes(cfg, record.as_deref())?;
+    plan.retain(|r| roles.contains(&r.role));
     let policy = Policy {
         restart: cfg.restart,
         kills: cfg.kills.clone(),
         limit: cfg.limit,
         world_recording: record,
     };
-    let supervised =
-        crate::supervisor::supervise(&plan, &policy, &mut IceoryxWatch::new(&cfg.run_id));
+    let supervised = crate::supervisor::supervise(&plan, &policy, watch);
     remove_temp();
-    let supervised = supervised?;
+    supervised
+}
+
+/// The run's report from a supervision that included the world: what it printed, with the
+/// coordinator's count of foreign samples when it ran there too, the processes and faults.
+pub fn world_report(cfg: &RunConfig, supervised: Supervised) -> Result<RunReport, LaunchError> {
     let printed = |role: ProcessRole| {
         supervised
             .stdout

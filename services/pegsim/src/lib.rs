@@ -14,6 +14,7 @@ pub mod chaos;
 pub mod config;
 pub mod export;
 pub mod gamebench;
+pub mod host;
 pub mod launcher;
 pub mod live;
 pub mod mcap_export;

@@ -57,6 +57,9 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Supervise one host's processes of a game across several hosts over Zenoh (e.g.
+    /// `--roles pursuer1,pursuer2 --zenoh-connect tcp/ADDR:PORT`); docs/zenoh.md, "Hosts".
+    Host(pegsim::host::HostArgs),
     /// Benchmarks (speed lives here, never in tests).
     Bench {
         #[command(subcommand)]
@@ -305,6 +308,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         } => {
             pegsim_bench::cli::run_page(&args)?;
         }
+        Command::Host(args) => pegsim::host::run(args)?,
         Command::Run { flags, json } => {
             // Checked here, so that bad input is refused before any process starts.
             let foxglove = flags.foxglove;
@@ -498,7 +502,10 @@ fn batch(args: BatchArgs) -> anyhow::Result<()> {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     // Before any thread starts (see pegsim::signals): a launcher must see every SIGINT/SIGTERM.
-    if matches!(cli.command, Command::Run { .. } | Command::Chaos(_)) {
+    if matches!(
+        cli.command,
+        Command::Run { .. } | Command::Chaos(_) | Command::Host(_)
+    ) {
         if let Err(e) = pegsim::signals::block_termination_signals() {
             eprintln!("pegsim: {e}");
             return ExitCode::FAILURE;

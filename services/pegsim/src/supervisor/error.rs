@@ -27,6 +27,9 @@ pub enum LaunchError {
     /// The supervisor could not watch the run's ground truth.
     #[error("the supervisor cannot follow the run: {0}")]
     Monitor(#[source] pegsim_transport::TransportError),
+    /// The supervisor could not open its Zenoh session or subscription (`pegsim host`).
+    #[error("the supervisor cannot follow the run over Zenoh: {0}")]
+    Network(#[source] pegsim_zenoh::ZenohError),
     /// A child failed.
     #[error("{role} (pid {pid}) {status}; stderr above says why")]
     Child {

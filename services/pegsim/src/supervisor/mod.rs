@@ -6,7 +6,8 @@
 //! `pegsim run` ([`crate::launcher`]) hands [`supervise`] the plan of all six processes and an
 //! [`IceoryxWatch`] on the run's ground truth; a second front end (one supervisor per host,
 //! starting only that host's processes) hands it its own plan and its own [`RunWatch`], and
-//! gets the same restarts, kills, signal handling and fault records without copying them.
+//! gets the same restarts, kills, signal handling and fault records without copying them:
+//! `pegsim host` ([`crate::host`]) hands it a [`ZenohWatch`].
 
 use std::path::PathBuf;
 use std::process::{Child, ExitStatus};
@@ -19,6 +20,7 @@ use pegsim_world::summary::{StartupRefusal, EXIT_REFUSED};
 mod children;
 mod error;
 mod iceoryx;
+mod zenoh;
 
 pub use crate::config::{Kill, Restart};
 use crate::report::{Fault, ProcessInfo, RecordingCheck};
@@ -26,6 +28,7 @@ use crate::signals;
 pub use children::{Children, Recipe};
 pub use error::LaunchError;
 pub use iceoryx::IceoryxWatch;
+pub use zenoh::ZenohWatch;
 
 /// What the supervisor knows of the game: the latest tick seen and whether it is over.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
@@ -79,6 +82,23 @@ pub const STOP_GRACE_ON_SIGNAL: Duration = Duration::from_millis(250);
 
 /// Once the world has ended the game, how long the others get to follow before they are stopped.
 const FOLLOW_WORLD: Duration = Duration::from_secs(3);
+
+/// On a host without the world, how long a clean exit waits for the news of the game's end
+/// before it counts as a fault: an agent ends on its last observation, which may come a moment
+/// before the world's `over` reaches the supervisor (two sessions, no order between them).
+const END_NEWS: Duration = Duration::from_secs(1);
+
+/// Follow `watch` until it says the game is over or `within` passes; whether it is over.
+fn game_over_within(watch: &mut impl RunWatch, progress: &mut Progress, within: Duration) -> bool {
+    let until = Instant::now() + within;
+    loop {
+        watch.follow(progress);
+        if progress.game_over || Instant::now() >= until {
+            return progress.game_over;
+        }
+        watch.pause(Duration::from_millis(1));
+    }
+}
 
 /// Stop every child (SIGTERM, then SIGKILL after `grace`) and remove what a killed one left.
 fn stop_run(children: &mut Children, watch: &mut impl RunWatch, grace: Duration) {
@@ -190,7 +210,11 @@ pub fn supervise(
             let pid = children.procs[i].1.id();
             // A clean exit ends a process's part once the game is over (the world's exit is
             // the end of the game); before that it is a fault like any other.
-            if status.success() && (role == ProcessRole::World || progress.game_over) {
+            let over = progress.game_over
+                || (status.success()
+                    && world_at.is_none()
+                    && game_over_within(watch, &mut progress, END_NEWS));
+            if status.success() && (role == ProcessRole::World || over) {
                 done[i] = true;
                 continue;
             }

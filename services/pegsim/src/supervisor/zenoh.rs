@@ -1,0 +1,84 @@
+//! [`RunWatch`] over Zenoh: how `pegsim host` follows a run whose world may be on another host.
+//!
+//! The host's own processes are still watched over iceoryx2 on this host (the node that sees
+//! SIGINT/SIGTERM, the removal of dead nodes, ground truth when the world is here); what only
+//! the network can say — that the game is over, when the world is elsewhere — comes from the
+//! world's last ground truth on `pegsim/<run-id>/over`, the one sample of the game a host
+//! without the world receives besides its own agents' traffic (docs/zenoh.md, key scoping).
+
+use std::time::Duration;
+
+use pegsim_interfaces::GroundTruth;
+use pegsim_zenoh::{keys, Session, Subscriber, ZenohArgs, ZenohError};
+
+use super::{IceoryxWatch, LaunchError, Progress, RunWatch};
+
+/// A run followed over Zenoh for the game's end, over iceoryx2 for everything on this host.
+pub struct ZenohWatch {
+    local: IceoryxWatch,
+    run_id: String,
+    zenoh: ZenohArgs,
+    over: Option<(Session, Subscriber<GroundTruth>)>,
+}
+
+impl ZenohWatch {
+    /// A watch on run `run_id` through a session opened with `zenoh` (the host's flags);
+    /// `world_here`: the world is one of this host's processes (its ground truth is read
+    /// locally, over iceoryx2).
+    pub fn new(run_id: &str, zenoh: &ZenohArgs, world_here: bool) -> ZenohWatch {
+        let local = if world_here {
+            IceoryxWatch::new(run_id)
+        } else {
+            IceoryxWatch::without_truth(run_id)
+        };
+        ZenohWatch {
+            local,
+            run_id: run_id.to_string(),
+            zenoh: zenoh.clone(),
+            over: None,
+        }
+    }
+}
+
+impl RunWatch for ZenohWatch {
+    fn attach(&mut self) -> Result<(), LaunchError> {
+        self.local.attach()?;
+        let open = || -> Result<_, ZenohError> {
+            let session = self.zenoh.open()?;
+            let over = Subscriber::declare(&session, &keys::game_over(&self.run_id)?)?;
+            Ok((session, over))
+        };
+        self.over = Some(open().map_err(LaunchError::Network)?);
+        Ok(())
+    }
+
+    fn follow(&mut self, progress: &mut Progress) {
+        self.local.follow(progress);
+        let Some((_, over)) = &self.over else { return };
+        loop {
+            match over.try_recv() {
+                Ok(Some(last)) => {
+                    progress.game_over = true;
+                    progress.tick = Some(progress.tick.map_or(last.tick, |t| t.max(last.tick)));
+                }
+                Ok(None) => break,
+                // Anyone on the network may publish on the key: a wrong payload is no end.
+                Err(ZenohError::Refused(refused)) => {
+                    tracing::warn!(%refused, "message refused");
+                }
+                Err(e) => {
+                    tracing::error!(error = %e, "the game's end can no longer be heard");
+                    break;
+                }
+            }
+        }
+    }
+
+    fn pause(&mut self, timeout: Duration) {
+        self.local.pause(timeout);
+    }
+
+    fn clean_dead(&mut self) {
+        self.local.clean_dead();
+    }
+}
