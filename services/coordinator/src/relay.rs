@@ -65,6 +65,13 @@ pub trait CoordinatorPorts {
     /// Whether the world said that the game is over.
     fn game_over(&self) -> bool;
 
+    /// The pursuers known to be gone now (their process ended or their host was lost), where
+    /// the transport can tell (Zenoh's liveliness); under `stall` a tick does not wait for
+    /// them. By default none.
+    fn gone(&self) -> [bool; N_PURSUERS] {
+        [false; N_PURSUERS]
+    }
+
     /// Whether this transport survives a pursuer that dies or is late, and says hello by
     /// message (see the module doc).
     fn tolerates_faults(&self) -> bool {
@@ -214,7 +221,13 @@ pub fn relay<P: CoordinatorPorts>(
         // relayed again if it is whole by then, or once a later tick begins, else dropped
         // (the world already has its team state).
         let resent = gather.last == Some(tick);
-        let alive = core.alive();
+        let mut alive = core.alive();
+        if policy == LossPolicy::Stall {
+            // A pursuer known to be gone is not waited for: its tick would only time out.
+            for (a, gone) in alive.iter_mut().zip(ports.gone()) {
+                *a &= !gone;
+            }
+        }
         gather.phase = Phase::Tick {
             tick,
             resent,

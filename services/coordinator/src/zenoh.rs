@@ -4,16 +4,17 @@
 //! `pegsim/<run>/team/down` (to the pursuers and the world alike), and the game's end from
 //! the world's last ground truth on `pegsim/<run>/over`. Fault tolerant like iceoryx2: the
 //! coordinator says hello until the first tick begins and answers a restarted pursuer's hello
-//! with the last team state.
+//! with the last team state. It watches the run's liveliness tokens too: under `stall` a tick
+//! does not wait for a pursuer whose token is gone.
 
 use std::time::{Duration, Instant};
 
 use pegsim_interfaces::names::ProcessRole;
-use pegsim_interfaces::{GroundTruth, TeamMessage, TeamState};
+use pegsim_interfaces::{AgentId, GroundTruth, TeamMessage, TeamState, N_PURSUERS};
 use pegsim_transport::{launcher_pid, open_node, LossPolicy, TransportError, WaitOutcome};
 use pegsim_zenoh::{
-    keys, subscribe_into, AliveToken, CallbackSubscriber, MailWait, Mailbox, Publisher,
-    RefusedMessage, Step, ZenohArgs, ZenohError,
+    keys, subscribe_into, watch_into, AliveToken, CallbackSubscriber, MailWait, Mailbox, Presence,
+    PresenceChange, Publisher, RefusedMessage, Step, ZenohArgs, ZenohError,
 };
 
 use crate::relay::{relay, CoordinatorExit, CoordinatorPorts, Inbox};
@@ -24,6 +25,7 @@ use crate::relay::{relay, CoordinatorExit, CoordinatorPorts, Inbox};
 enum Event {
     Team(Result<TeamMessage, RefusedMessage>),
     Over(Result<GroundTruth, RefusedMessage>),
+    Presence(PresenceChange),
 }
 
 fn zenoh_error(e: ZenohError) -> TransportError {
@@ -50,6 +52,7 @@ pub fn run(
     let subscribers = vec![
         subscribe_into(&session, &up, mailbox.sender(), Event::Team).map_err(zenoh_error)?,
         subscribe_into(&session, &over, mailbox.sender(), Event::Over).map_err(zenoh_error)?,
+        watch_into(&session, run_id, mailbox.sender(), Event::Presence).map_err(zenoh_error)?,
     ];
     let down = Publisher::declare(&session, &keys::team_down(run_id).map_err(zenoh_error)?)
         .map_err(zenoh_error)?;
@@ -61,6 +64,7 @@ pub fn run(
         down,
         _subscribers: subscribers,
         game_over: false,
+        gone: [false; N_PURSUERS],
     };
     relay(&mut ports, policy, deadline, idle)
 }
@@ -72,6 +76,8 @@ struct ZenohCoordinatorPorts<'n> {
     down: Publisher<TeamState>,
     _subscribers: Vec<CallbackSubscriber>,
     game_over: bool,
+    /// The pursuers whose liveliness token disappeared and has not come back.
+    gone: [bool; N_PURSUERS],
 }
 
 impl CoordinatorPorts for ZenohCoordinatorPorts<'_> {
@@ -86,6 +92,7 @@ impl CoordinatorPorts for ZenohCoordinatorPorts<'_> {
     ) -> Result<WaitOutcome, TransportError> {
         let down = &self.down;
         let game_over = &mut self.game_over;
+        let gone = &mut self.gone;
         let mut failed: Option<TransportError> = None;
         let mut handle = |event: Option<Event>| -> Step {
             match event {
@@ -100,6 +107,13 @@ impl CoordinatorPorts for ZenohCoordinatorPorts<'_> {
                 Some(Event::Over(Ok(_))) => {
                     *game_over = true;
                     return Step::Interrupt;
+                }
+                Some(Event::Presence(change)) => {
+                    if let ProcessRole::Agent(AgentId::Pursuer(n)) = change.role {
+                        if let Some(g) = gone.get_mut(usize::from(n).wrapping_sub(1)) {
+                            *g = change.presence == Presence::Disappeared;
+                        }
+                    }
                 }
                 Some(Event::Team(Err(refused)) | Event::Over(Err(refused))) => {
                     tracing::warn!(%refused, "message refused");
@@ -132,5 +146,9 @@ impl CoordinatorPorts for ZenohCoordinatorPorts<'_> {
 
     fn game_over(&self) -> bool {
         self.game_over
+    }
+
+    fn gone(&self) -> [bool; N_PURSUERS] {
+        self.gone
     }
 }
