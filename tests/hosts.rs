@@ -1,0 +1,421 @@
+//! One game across three "hosts": three Linux network namespaces made by the test, one
+//! `pegsim host` in each, talking Zenoh over veth pairs.
+//!
+//! Layout (private addresses, only inside the namespaces the test made, names unique per test):
+//!
+//! ```text
+//!   [a] world, coordinator ── 10.77.1.1/24 ═veth═ 10.77.1.2/24 ── [b] pursuer1..3
+//!     listens tcp/0.0.0.0:7447 ─ 10.77.2.1/24 ═veth═ 10.77.2.2/24 ── [c] evader
+//! ```
+//!
+//! b and c have no route to each other: everything an agent host receives comes over its one
+//! veth from a, and the byte counters of that veth say what was routed to it (key scoping).
+//!
+//! Each host has its own iceoryx2 domain (`PEGSIM_IOX2_DOMAIN`): a is the test's own domain (so
+//! the harness's listings and truth monitor look at the world's host), b and c each a scratch
+//! domain. Network namespaces do not separate `/dev/shm`: in one shared domain the agent hosts'
+//! supervisors would see the world's nodes and could read ground truth through shared memory,
+//! which real hosts never can; the test shows the domains apart (one host's listing does not
+//! see another's nodes).
+//!
+//! The guard ([`Hosts`]) kills every process it started (each `pegsim host` with its process
+//! group) and deletes the namespaces (with them the veth pairs) when dropped, also on panic.
+//! Without root or `ip netns` the tests fail saying so; they never pass silently.
+
+use std::process::Command;
+use std::sync::atomic::{AtomicU32, Ordering};
+
+use pegsim_e2e::{
+    assert_same_game, bin, children_of, domain, parse_one_json, proc_cmdline, send_signal,
+    sim_json, unique_run_id, ChildGuard, Signal, TruthMonitor, Value, GAME,
+};
+use pegsim_transport::{Domain, ScratchDomain};
+
+/// Where the world's host listens (every address of namespace a).
+const LISTEN: &str = "tcp/0.0.0.0:7447";
+
+/// How each host reaches the world's host.
+const ENDPOINTS: [&str; 3] = [LISTEN, "tcp/10.77.1.1:7447", "tcp/10.77.2.1:7447"];
+
+/// The roles of hosts a, b and c: world and coordinator, the pursuers, the evader.
+const ROLES: [&str; 3] = ["world,coordinator", "pursuer1,pursuer2,pursuer3", "evader"];
+
+fn ip(args: &[&str]) -> Result<String, String> {
+    let out = Command::new("ip").args(args).output().map_err(|e| {
+        format!("cannot run `ip`: {e} (these tests need iproute2, root and network namespaces)")
+    })?;
+    if out.status.success() {
+        Ok(String::from_utf8_lossy(&out.stdout).into_owned())
+    } else {
+        Err(format!(
+            "`ip {}` failed: {} (these tests need root and network namespaces)",
+            args.join(" "),
+            String::from_utf8_lossy(&out.stderr).trim()
+        ))
+    }
+}
+
+/// Three namespaces, two veth pairs, the hosts' processes; all removed on drop.
+struct Hosts {
+    names: [String; 3],
+    /// The agent hosts' veth ends: b's, c's.
+    agent_links: [String; 2],
+    procs: Vec<ChildGuard>,
+    log_dir: std::path::PathBuf,
+    /// b's and c's iceoryx2 domains (a's is the test's own).
+    domains: [ScratchDomain; 2],
+    made: Vec<String>,
+}
+
+impl Hosts {
+    fn new(test: &str) -> Hosts {
+        static N: AtomicU32 = AtomicU32::new(0);
+        let tag = format!(
+            "{}{}",
+            std::process::id() % 100_000,
+            N.fetch_add(1, Ordering::Relaxed)
+        );
+        let log_dir = std::env::temp_dir()
+            .join("pegsim-e2e")
+            .join(unique_run_id(test));
+        std::fs::create_dir_all(&log_dir)
+            .unwrap_or_else(|e| panic!("cannot create {}: {e}", log_dir.display()));
+        let mut hosts = Hosts {
+            names: ["a", "b", "c"].map(|s| format!("ph{tag}{s}")),
+            agent_links: [format!("vh{tag}ba"), format!("vh{tag}ca")],
+            procs: Vec::new(),
+            log_dir,
+            domains: [
+                Domain::scratch(&format!("hosts-{test}-b")),
+                Domain::scratch(&format!("hosts-{test}-c")),
+            ],
+            made: Vec::new(),
+        };
+        if let Err(e) = hosts.build(&tag) {
+            panic!("cannot make the test's network namespaces: {e}");
+        }
+        hosts
+    }
+
+    fn build(&mut self, tag: &str) -> Result<(), String> {
+        for name in &self.names {
+            ip(&["netns", "add", name])?;
+            self.made.push(name.clone());
+            ip(&["-n", name, "link", "set", "lo", "up"])?;
+        }
+        let a = self.names[0].clone();
+        for (i, side) in [(1, "b"), (2, "c")] {
+            let (near, far) = (format!("vh{tag}a{side}"), self.agent_links[i - 1].clone());
+            let other = &self.names[i];
+            ip(&[
+                "link", "add", &near, "netns", &a, "type", "veth", "peer", "name", &far, "netns",
+                other,
+            ])?;
+            for (ns, link, addr) in [(&a, &near, 1), (other, &far, 2)] {
+                ip(&[
+                    "-n",
+                    ns,
+                    "addr",
+                    "add",
+                    &format!("10.77.{i}.{addr}/24"),
+                    "dev",
+                    link,
+                ])?;
+                ip(&["-n", ns, "link", "set", link, "up"])?;
+            }
+        }
+        Ok(())
+    }
+
+    /// Start `pegsim host` in every namespace for run `run_id` with the game flags `game`.
+    fn start(&mut self, run_id: &str, game: &[&str]) {
+        self.start_with(run_id, ROLES, game);
+    }
+
+    /// [`Hosts::start`] with these roles on hosts a, b, c.
+    fn start_with(&mut self, run_id: &str, roles: [&str; 3], game: &[&str]) {
+        for (i, (roles, endpoint)) in roles.iter().zip(ENDPOINTS).enumerate() {
+            let side = ["a", "b", "c"][i];
+            let mut cmd = Command::new("ip");
+            cmd.args(["netns", "exec", &self.names[i]])
+                .arg(bin("pegsim"))
+                .args(["host", "--json", "--run-id", run_id, "--roles", roles]);
+            let flag = if i == 0 {
+                "--zenoh-listen"
+            } else {
+                "--zenoh-connect"
+            };
+            cmd.args([flag, endpoint]).args(game);
+            if i > 0 {
+                let (key, value) = self.domains[i - 1].env();
+                cmd.env(key, value);
+            }
+            let label = format!("{run_id}-{side}");
+            self.procs
+                .push(ChildGuard::spawn(&label, cmd, &self.log_dir));
+        }
+    }
+
+    /// Wait for the three hosts of the last `start` to end well; their reports (a, b, c).
+    fn finish(&mut self) -> [Value; 3] {
+        let out = self.finish_hosts(&[0, 1, 2]);
+        [out[0].clone(), out[1].clone(), out[2].clone()]
+    }
+
+    /// Wait for hosts `which` (0: a, 1: b, 2: c) of the last `start` to end well; their
+    /// reports.
+    fn finish_hosts(&mut self, which: &[usize]) -> Vec<Value> {
+        let at = self.procs.len() - 3;
+        let mut out = Vec::new();
+        for &i in which {
+            let p = &mut self.procs[at + i];
+            let label = p.label().to_string();
+            p.expect_success(GAME, &format!("pegsim host ({label})"));
+            out.push(parse_one_json(&p.stdout(), &label));
+        }
+        out
+    }
+
+    /// Stop (SIGSTOP) every process in namespace `i`: the host is there but silent, as one
+    /// whose power or cable went; its processes are killed with the guard.
+    fn freeze(&self, i: usize) {
+        let pids = ip(&["netns", "pids", &self.names[i]]).unwrap_or_else(|e| panic!("{e}"));
+        for pid in pids.split_whitespace() {
+            let pid: i32 = pid.parse().unwrap_or_else(|e| panic!("pid {pid:?}: {e}"));
+            let _ = nix::sys::signal::kill(
+                nix::unistd::Pid::from_raw(pid),
+                nix::sys::signal::Signal::SIGSTOP,
+            );
+        }
+    }
+
+    /// Bytes received so far on agent host `i`'s (1: b, 2: c) only link.
+    fn rx_bytes(&self, i: usize) -> u64 {
+        let link = &self.agent_links[i - 1];
+        let out = ip(&[
+            "-n",
+            &self.names[i],
+            "-s",
+            "-j",
+            "link",
+            "show",
+            "dev",
+            link,
+        ])
+        .unwrap_or_else(|e| panic!("{e}"));
+        let v: Value = serde_json::from_str(&out).unwrap_or_else(|e| panic!("{out}: {e}"));
+        v[0]["stats64"]["rx"]["bytes"]
+            .as_u64()
+            .unwrap_or_else(|| panic!("no rx bytes in {out}"))
+    }
+
+    /// The pid of the process on the pursuers' host (b) whose command line has `--id n`.
+    fn pursuer_pid(&self, n: u8) -> u32 {
+        let host = self.procs[self.procs.len() - 2].pid();
+        children_of(host)
+            .into_iter()
+            .find(|&pid| {
+                proc_cmdline(pid).is_some_and(|c| {
+                    c.windows(2)
+                        .any(|w| w[0] == "--id" && w[1] == n.to_string())
+                })
+            })
+            .unwrap_or_else(|| panic!("no pursuer{n} among host b's children"))
+    }
+}
+
+impl Drop for Hosts {
+    fn drop(&mut self) {
+        // The processes first (each guard kills its process group), then the namespaces.
+        self.procs.clear();
+        for name in &self.made {
+            if let Err(e) = ip(&["netns", "del", name]) {
+                eprintln!("cleaning up: {e}");
+            }
+        }
+        if !std::thread::panicking() {
+            let _ = std::fs::remove_dir_all(&self.log_dir);
+        }
+    }
+}
+
+/// (a) and (d): the game of `pegsim sim` for each seed, and the agent hosts receive only
+/// their own keys: the evader's host at least its observations (2000 bytes a tick) but less
+/// than those plus one ground truth (776) a tick, so neither ground truth nor another
+/// agent's observations came over its link; the pursuers' host less than its three
+/// observations and three team states plus one observation a tick.
+#[test]
+fn three_hosts_play_the_game_of_sim_and_agent_hosts_get_only_their_keys() {
+    let mut hosts = Hosts::new("hosts-sim");
+    for seed in [1u64, 2] {
+        let run = unique_run_id(&format!("hosts-sim{seed}"));
+        let before = [hosts.rx_bytes(1), hosts.rx_bytes(2)];
+        hosts.start(&run, &["--seed", &seed.to_string()]);
+        let [world, pursuers, evader] = hosts.finish();
+        let after = [hosts.rx_bytes(1), hosts.rx_bytes(2)];
+        let what = format!("seed {seed} across three namespaces");
+        assert_same_game(&what, &world, &sim_json(seed));
+        assert_eq!(world["transport"], "zenoh", "{world}");
+        for (report, n) in [(&pursuers, 3), (&evader, 1)] {
+            assert_eq!(
+                report["processes"].as_array().map(Vec::len),
+                Some(n),
+                "{report}"
+            );
+            assert_eq!(
+                report["faults"].as_array().map(Vec::len),
+                Some(0),
+                "{report}"
+            );
+        }
+        let ticks = world["ticks"].as_u64().expect("ticks");
+        let [b, c] = [after[0] - before[0], after[1] - before[1]];
+        let (obs, truth, team) = (2000, 776, 2488);
+        println!(
+            "{what}: {ticks} ticks; received by the pursuers' host {b} B ({} B/tick), by the \
+             evader's host {c} B ({} B/tick)",
+            b / ticks,
+            c / ticks
+        );
+        assert!(
+            c >= ticks * obs && c < ticks * (obs + truth),
+            "{what}: the evader's host received {c} bytes in {ticks} ticks"
+        );
+        assert!(
+            b >= ticks * 3 * (obs + team) && b < ticks * (4 * obs + 3 * team),
+            "{what}: the pursuers' host received {b} bytes in {ticks} ticks"
+        );
+    }
+}
+
+/// (b) A pursuer SIGKILLed on its host, under `pause`: its host restarts it there, the world
+/// holds the clock (noticing through liveliness), and the game is the game of `pegsim sim`.
+/// Also: each host's iceoryx2 state is its own.
+#[test]
+fn a_pursuer_killed_on_its_host_is_restarted_there_and_the_game_is_the_same() {
+    let mut hosts = Hosts::new("hosts-kill");
+    let run = unique_run_id("hosts-kill");
+    let seed = 3;
+    hosts.start(
+        &run,
+        &[
+            "--seed",
+            "3",
+            "--policy",
+            "pause",
+            "--restart",
+            "always",
+            "--backoff-ms",
+            "100",
+        ],
+    );
+    // The world's host is in the test's own domain: follow its ground truth there.
+    let mut truth = TruthMonitor::open(&run);
+    truth.wait_tick(20, GAME);
+    // Each host sees only its own nodes.
+    let world_domain = domain().node_names();
+    let pursuer_domain = hosts.domains[0].node_names();
+    let node = |role: &str| format!("pegsim-{run}-{role}");
+    assert!(
+        world_domain.contains(&node("world")) && !world_domain.contains(&node("p2")),
+        "the world's host lists {world_domain:?}"
+    );
+    assert!(
+        pursuer_domain.contains(&node("p2")) && !pursuer_domain.contains(&node("world")),
+        "the pursuers' host lists {pursuer_domain:?}"
+    );
+    let victim = hosts.pursuer_pid(2);
+    send_signal(&[i64::from(victim)], Signal::Kill).unwrap_or_else(|e| panic!("{e}"));
+    drop(truth);
+    let [world, pursuers, _] = hosts.finish();
+    assert_same_game("a pursuer killed across hosts", &world, &sim_json(seed));
+    let faults = pursuers["faults"].as_array().expect("faults");
+    assert_eq!(faults.len(), 1, "{pursuers}");
+    assert_eq!(faults[0]["role"], "pursuer2", "{pursuers}");
+    assert_eq!(
+        faults[0]["pid"].as_u64(),
+        Some(u64::from(victim)),
+        "{pursuers}"
+    );
+    assert!(
+        faults[0]["restarted_pid"].is_u64(),
+        "not restarted: {pursuers}"
+    );
+    assert_eq!(world["faults"].as_array().map(Vec::len), Some(0), "{world}");
+    // The world saw it gone through liveliness, long before its 5 s deadline.
+    let missed = world["missed_deadlines"]
+        .as_array()
+        .expect("missed_deadlines");
+    assert!(
+        !missed.is_empty(),
+        "the world never missed pursuer2: {world}"
+    );
+    let waited = missed[0]["waited_ms"].as_f64().expect("waited_ms");
+    println!("pursuer2 SIGKILLed in its namespace: the world noticed after {waited:.1} ms");
+    assert!(waited < 1000.0, "noticed after {waited} ms: {world}");
+}
+
+/// (c) A whole agent host stopped (every process in it, SIGSTOP) under `stall`: pursuer1 and
+/// pursuer2 on host b, pursuer3 with the evader on host c. The world notices b's processes
+/// gone through liveliness when the lease runs out, within its deadline, and the game runs on
+/// to its end with pursuer3 alone.
+#[test]
+fn a_stopped_agent_host_under_stall_is_detected_and_the_team_plays_on_degraded() {
+    let mut hosts = Hosts::new("hosts-stall");
+    let run = unique_run_id("hosts-stall");
+    let roles = ["world,coordinator", "pursuer1,pursuer2", "pursuer3,evader"];
+    hosts.start_with(&run, roles, &["--seed", "2", "--policy", "stall"]);
+    let mut truth = TruthMonitor::open(&run);
+    let at = truth.wait_tick(20, GAME);
+    hosts.freeze(1);
+    drop(truth);
+    let reports = hosts.finish_hosts(&[0, 2]);
+    let world = &reports[0];
+    assert!(world["outcome"].is_string(), "{world}");
+    let missed = world["missed_deadlines"]
+        .as_array()
+        .expect("missed_deadlines");
+    let first = missed
+        .first()
+        .unwrap_or_else(|| panic!("nothing missed: {world}"));
+    let missing: Vec<&str> = first["missing"]
+        .as_array()
+        .expect("missing")
+        .iter()
+        .filter_map(Value::as_str)
+        .collect();
+    assert!(
+        missing.contains(&"p1") && missing.contains(&"p2"),
+        "{first}"
+    );
+    assert!(u64_at(first, "tick") >= at, "{first}");
+    let waited = first["waited_ms"].as_f64().expect("waited_ms");
+    let lease = pegsim_zenoh::session::LEASE_MS as f64;
+    println!(
+        "host b stopped at tick {at}: the world noticed after {waited:.0} ms (lease {lease} ms, \
+         deadline 5000 ms); {} ticks missed pursuer1/2",
+        missed.len()
+    );
+    assert!(
+        waited < 5000.0 && waited > lease / 2.0,
+        "noticed after {waited} ms, not through the lease: {first}"
+    );
+    // Every later tick ran on without them: none waited out a deadline again (the first
+    // one after the detection may wait for the coordinator, which gives up on the two in
+    // half the deadline).
+    for m in &missed[1..] {
+        assert!(m["waited_ms"].as_f64().is_some_and(|w| w < 4000.0), "{m}");
+    }
+    let ticks = world["ticks"].as_u64().expect("ticks");
+    assert!(ticks > at + 1, "the game ended at once: {world}");
+    assert_eq!(
+        reports[1]["faults"].as_array().map(Vec::len),
+        Some(0),
+        "{}",
+        reports[1]
+    );
+}
+
+fn u64_at(v: &Value, key: &str) -> u64 {
+    v[key].as_u64().unwrap_or_else(|| panic!("no {key} in {v}"))
+}
