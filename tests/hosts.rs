@@ -176,12 +176,18 @@ impl Hosts {
         out
     }
 
+    /// The pids of every process in namespace `i`.
+    fn pids(&self, i: usize) -> Vec<i32> {
+        let pids = ip(&["netns", "pids", &self.names[i]]).unwrap_or_else(|e| panic!("{e}"));
+        pids.split_whitespace()
+            .map(|pid| pid.parse().unwrap_or_else(|e| panic!("pid {pid:?}: {e}")))
+            .collect()
+    }
+
     /// Stop (SIGSTOP) every process in namespace `i`: the host is there but silent, as one
     /// whose power or cable went; its processes are killed with the guard.
     fn freeze(&self, i: usize) {
-        let pids = ip(&["netns", "pids", &self.names[i]]).unwrap_or_else(|e| panic!("{e}"));
-        for pid in pids.split_whitespace() {
-            let pid: i32 = pid.parse().unwrap_or_else(|e| panic!("pid {pid:?}: {e}"));
+        for pid in self.pids(i) {
             let _ = nix::sys::signal::kill(
                 nix::unistd::Pid::from_raw(pid),
                 nix::sys::signal::Signal::SIGSTOP,
@@ -414,6 +420,43 @@ fn a_stopped_agent_host_under_stall_is_detected_and_the_team_plays_on_degraded()
         "{}",
         reports[1]
     );
+}
+
+/// SIGTERM to the world's host mid-game: it and its processes are gone within a second (exit
+/// 128 + 15), the world's last word (`over`, and game-over observations) ends the other two
+/// hosts cleanly, and no process is left in any namespace.
+#[test]
+fn a_signalled_world_host_ends_within_a_second_and_the_other_hosts_follow() {
+    let mut hosts = Hosts::new("hosts-term");
+    let run = unique_run_id("hosts-term");
+    hosts.start(&run, &["--seed", "4"]);
+    let mut truth = TruthMonitor::open(&run);
+    truth.wait_tick(10, GAME);
+    drop(truth);
+    let at = hosts.procs.len() - 3;
+    let started = std::time::Instant::now();
+    send_signal(&[i64::from(hosts.procs[at].pid())], Signal::Term)
+        .unwrap_or_else(|e| panic!("{e}"));
+    let status = hosts.procs[at].expect_exit(GAME, "the world's host after SIGTERM");
+    let took = started.elapsed();
+    assert_eq!(status.code(), Some(128 + 15), "{status:?}");
+    println!(
+        "world's host SIGTERMed: ended after {:.0} ms",
+        took.as_secs_f64() * 1e3
+    );
+    assert!(took.as_secs_f64() < 1.0, "ended after {took:?}");
+    assert!(hosts.pids(0).is_empty(), "left in a: {:?}", hosts.pids(0));
+    let reports = hosts.finish_hosts(&[1, 2]);
+    for r in &reports {
+        assert_eq!(r["faults"].as_array().map(Vec::len), Some(0), "{r}");
+    }
+    for i in 1..3 {
+        assert!(
+            hosts.pids(i).is_empty(),
+            "left in host {i}: {:?}",
+            hosts.pids(i)
+        );
+    }
 }
 
 fn u64_at(v: &Value, key: &str) -> u64 {
