@@ -215,18 +215,21 @@ impl Hosts {
             .unwrap_or_else(|| panic!("no rx bytes in {out}"))
     }
 
-    /// The pid of the process on the pursuers' host (b) whose command line has `--id n`.
-    fn pursuer_pid(&self, n: u8) -> u32 {
-        let host = self.procs[self.procs.len() - 2].pid();
+    /// The pid of the child of host `i` (of the last `start`) whose command line `is`.
+    fn child_pid(&self, i: usize, what: &str, is: impl Fn(&[String]) -> bool) -> u32 {
+        let host = self.procs[self.procs.len() - 3 + i].pid();
         children_of(host)
             .into_iter()
-            .find(|&pid| {
-                proc_cmdline(pid).is_some_and(|c| {
-                    c.windows(2)
-                        .any(|w| w[0] == "--id" && w[1] == n.to_string())
-                })
-            })
-            .unwrap_or_else(|| panic!("no pursuer{n} among host b's children"))
+            .find(|&pid| proc_cmdline(pid).is_some_and(|c| is(&c)))
+            .unwrap_or_else(|| panic!("no {what} among host {i}'s children"))
+    }
+
+    /// The pid of the process on the pursuers' host (b) whose command line has `--id n`.
+    fn pursuer_pid(&self, n: u8) -> u32 {
+        self.child_pid(1, &format!("pursuer{n}"), |c| {
+            c.windows(2)
+                .any(|w| w[0] == "--id" && w[1] == n.to_string())
+        })
     }
 }
 
@@ -384,15 +387,16 @@ fn a_stopped_agent_host_under_stall_is_detected_and_the_team_plays_on_degraded()
     let first = missed
         .first()
         .unwrap_or_else(|| panic!("nothing missed: {world}"));
-    let missing: Vec<&str> = first["missing"]
-        .as_array()
-        .expect("missing")
-        .iter()
-        .filter_map(Value::as_str)
-        .collect();
+    let missing = |m: &Value, who: &str| {
+        m["missing"]
+            .as_array()
+            .is_some_and(|l| l.iter().any(|n| n == who))
+    };
+    // The first tick may already have had one of the two's commands (stopped mid-tick).
+    assert!(missing(first, "p1") || missing(first, "p2"), "{first}");
     assert!(
-        missing.contains(&"p1") && missing.contains(&"p2"),
-        "{first}"
+        missed.iter().any(|m| missing(m, "p1") && missing(m, "p2")),
+        "p1 and p2 never missed a tick together: {world}"
     );
     assert!(u64_at(first, "tick") >= at, "{first}");
     let waited = first["waited_ms"].as_f64().expect("waited_ms");
@@ -451,6 +455,49 @@ fn a_signalled_world_host_ends_within_a_second_and_the_other_hosts_follow() {
         assert_eq!(r["faults"].as_array().map(Vec::len), Some(0), "{r}");
     }
     for i in 1..3 {
+        assert!(
+            hosts.pids(i).is_empty(),
+            "left in host {i}: {:?}",
+            hosts.pids(i)
+        );
+    }
+}
+
+/// The world SIGKILLed on its host (no restarts): its host fails at once, and the hosts
+/// without it, which never get the world's last word, see its liveliness token gone, give it
+/// the tick deadline to come back, and end with an error saying so; nothing is left in any
+/// namespace.
+#[test]
+fn a_killed_world_ends_every_host_without_orphans() {
+    let mut hosts = Hosts::new("hosts-world");
+    let run = unique_run_id("hosts-world");
+    hosts.start(&run, &["--seed", "5", "--deadline-ms", "2000"]);
+    let mut truth = TruthMonitor::open(&run);
+    truth.wait_tick(10, GAME);
+    drop(truth);
+    let world = hosts.child_pid(0, "the world", |c| {
+        c.first().is_some_and(|p| p.ends_with("pegsim-world"))
+    });
+    send_signal(&[i64::from(world)], Signal::Kill).unwrap_or_else(|e| panic!("{e}"));
+    let at = hosts.procs.len() - 3;
+    for i in 0..3 {
+        let p = &mut hosts.procs[at + i];
+        let status = p.expect_exit(GAME, "a host after its world was killed");
+        assert_eq!(
+            status.code(),
+            Some(1),
+            "host {i}: {status:?}\n{}",
+            p.stderr()
+        );
+        if i > 0 {
+            assert!(
+                p.stderr().contains("the world (on another host) is gone"),
+                "{}",
+                p.stderr()
+            );
+        }
+    }
+    for i in 0..3 {
         assert!(
             hosts.pids(i).is_empty(),
             "left in host {i}: {:?}",

@@ -157,7 +157,7 @@ impl HostConfig {
             .as_ref()
             .map(HostEndpoints::follower)
             .unwrap_or_default();
-        let mut watch = ZenohWatch::new(&self.run.run_id, &zenoh, world_here);
+        let mut watch = ZenohWatch::new(&self.run.run_id, &zenoh, world_here, self.run.deadline);
         let supervised = supervise_roles(&self.run, &self.roles, &mut watch)?;
         if world_here {
             return Ok(HostOutcome::World(Box::new(world_report(

@@ -30,6 +30,10 @@ pub enum LaunchError {
     /// The supervisor could not open its Zenoh session or subscription (`pegsim host`).
     #[error("the supervisor cannot follow the run over Zenoh: {0}")]
     Network(#[source] pegsim_zenoh::ZenohError),
+    /// (`pegsim host` without the world) The world's liveliness token disappeared and did
+    /// not come back within a deadline, and the game had not ended.
+    #[error("the world (on another host) is gone: its liveliness token disappeared and did not come back within the tick deadline, before the game ended; this host's processes were stopped")]
+    WorldLost,
     /// A child failed.
     #[error("{role} (pid {pid}) {status}; stderr above says why")]
     Child {

@@ -37,6 +37,12 @@ pub struct Progress {
     pub tick: Option<u64>,
     /// The game has ended (a process's clean exit is then its part done, not a fault).
     pub game_over: bool,
+    /// (A host without the world) The world's process is gone (its liveliness token), for
+    /// whatever reason: the end of the game, a signal, a crash.
+    pub world_gone: bool,
+    /// (A host without the world) The world has been gone for longer than the watch waits
+    /// for it to come back: this host's processes have no game left to play.
+    pub world_lost: bool,
 }
 
 /// How a supervisor follows its run, on whatever transport the run uses.
@@ -85,16 +91,21 @@ const FOLLOW_WORLD: Duration = Duration::from_secs(3);
 
 /// On a host without the world, how long a clean exit waits for the news of the game's end
 /// before it counts as a fault: an agent ends on its last observation, which may come a moment
-/// before the world's `over` reaches the supervisor (two sessions, no order between them).
+/// before the world's `over` reaches the supervisor (two sessions, no order between them), or
+/// before the world's token is seen gone.
 const END_NEWS: Duration = Duration::from_secs(1);
 
-/// Follow `watch` until it says the game is over or `within` passes; whether it is over.
-fn game_over_within(watch: &mut impl RunWatch, progress: &mut Progress, within: Duration) -> bool {
+/// Follow `watch` until the game is over or the world gone, or `within` passes; whether it
+/// is. A process of pegsim's exits cleanly only on the game's end (its last observation) or
+/// on a signal, so a clean exit with the world gone is the end even if its last word (`over`)
+/// was lost with it.
+fn ended_within(watch: &mut impl RunWatch, progress: &mut Progress, within: Duration) -> bool {
     let until = Instant::now() + within;
     loop {
         watch.follow(progress);
-        if progress.game_over || Instant::now() >= until {
-            return progress.game_over;
+        let ended = progress.game_over || progress.world_gone;
+        if ended || Instant::now() >= until {
+            return ended;
         }
         watch.pause(Duration::from_millis(1));
     }
@@ -174,6 +185,10 @@ pub fn supervise(
             return Err(terminated(&mut children, watch, sig));
         }
         watch.follow(&mut progress);
+        if progress.world_lost && !progress.game_over {
+            stop_run(&mut children, watch, Duration::from_secs(1));
+            return Err(LaunchError::WorldLost);
+        }
         if let Some(now) = progress.tick {
             // Planned kills whose moment has come.
             // A second kill of a role waits until the first one's replacement is running.
@@ -213,7 +228,7 @@ pub fn supervise(
             let over = progress.game_over
                 || (status.success()
                     && world_at.is_none()
-                    && game_over_within(watch, &mut progress, END_NEWS));
+                    && ended_within(watch, &mut progress, END_NEWS));
             if status.success() && (role == ProcessRole::World || over) {
                 done[i] = true;
                 continue;

@@ -4,12 +4,15 @@
 //! SIGINT/SIGTERM, the removal of dead nodes, ground truth when the world is here); what only
 //! the network can say — that the game is over, when the world is elsewhere — comes from the
 //! world's last ground truth on `pegsim/<run-id>/over`, the one sample of the game a host
-//! without the world receives besides its own agents' traffic (docs/zenoh.md, key scoping).
+//! without the world receives besides its own agents' traffic (docs/zenoh.md, key scoping) —
+//! and that the world is gone, when its liveliness token disappears without that last word
+//! (a killed world, its host lost) and does not come back within the tick deadline.
 
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
+use pegsim_interfaces::names::ProcessRole;
 use pegsim_interfaces::GroundTruth;
-use pegsim_zenoh::{keys, Session, Subscriber, ZenohArgs, ZenohError};
+use pegsim_zenoh::{keys, AliveWatcher, Presence, Session, Subscriber, ZenohArgs, ZenohError};
 
 use super::{IceoryxWatch, LaunchError, Progress, RunWatch};
 
@@ -18,14 +21,30 @@ pub struct ZenohWatch {
     local: IceoryxWatch,
     run_id: String,
     zenoh: ZenohArgs,
-    over: Option<(Session, Subscriber<GroundTruth>)>,
+    over: Option<Link>,
+    world_here: bool,
+    /// How long the world may be gone before this host gives the game up.
+    patience: Duration,
+    world_gone_since: Option<Instant>,
+}
+
+struct Link {
+    // Declared before the session: the subscriptions go first.
+    over: Subscriber<GroundTruth>,
+    alive: AliveWatcher,
+    _session: Session,
 }
 
 impl ZenohWatch {
     /// A watch on run `run_id` through a session opened with `zenoh` (the host's flags);
     /// `world_here`: the world is one of this host's processes (its ground truth is read
-    /// locally, over iceoryx2).
-    pub fn new(run_id: &str, zenoh: &ZenohArgs, world_here: bool) -> ZenohWatch {
+    /// locally, over iceoryx2); else a world gone for longer than `patience` ends the run here.
+    pub fn new(
+        run_id: &str,
+        zenoh: &ZenohArgs,
+        world_here: bool,
+        patience: Duration,
+    ) -> ZenohWatch {
         let local = if world_here {
             IceoryxWatch::new(run_id)
         } else {
@@ -36,6 +55,9 @@ impl ZenohWatch {
             run_id: run_id.to_string(),
             zenoh: zenoh.clone(),
             over: None,
+            world_here,
+            patience,
+            world_gone_since: None,
         }
     }
 }
@@ -46,7 +68,12 @@ impl RunWatch for ZenohWatch {
         let open = || -> Result<_, ZenohError> {
             let session = self.zenoh.open()?;
             let over = Subscriber::declare(&session, &keys::game_over(&self.run_id)?)?;
-            Ok((session, over))
+            let alive = AliveWatcher::watch(&session, &self.run_id)?;
+            Ok(Link {
+                over,
+                alive,
+                _session: session,
+            })
         };
         self.over = Some(open().map_err(LaunchError::Network)?);
         Ok(())
@@ -54,9 +81,29 @@ impl RunWatch for ZenohWatch {
 
     fn follow(&mut self, progress: &mut Progress) {
         self.local.follow(progress);
-        let Some((_, over)) = &self.over else { return };
+        let Some(link) = &self.over else { return };
         loop {
-            match over.try_recv() {
+            match link.alive.next_change(Instant::now()) {
+                Ok(Some(change)) if change.role == ProcessRole::World => {
+                    self.world_gone_since =
+                        (change.presence == Presence::Disappeared).then(Instant::now);
+                }
+                Ok(Some(_)) => {}
+                Ok(None) => break,
+                Err(e) => {
+                    tracing::error!(error = %e, "the world's liveliness can no longer be seen");
+                    break;
+                }
+            }
+        }
+        if !self.world_here {
+            progress.world_gone = self.world_gone_since.is_some();
+            progress.world_lost |= self
+                .world_gone_since
+                .is_some_and(|since| since.elapsed() > self.patience);
+        }
+        loop {
+            match link.over.try_recv() {
                 Ok(Some(last)) => {
                     progress.game_over = true;
                     progress.tick = Some(progress.tick.map_or(last.tick, |t| t.max(last.tick)));
