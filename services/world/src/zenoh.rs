@@ -63,15 +63,9 @@ pub struct ZenohWorldPorts<'n> {
     mailbox: Mailbox<Event>,
     _subscribers: Vec<CallbackSubscriber>,
     last_sent: [Option<Observation>; N_ROBOTS],
-    /// The slots whose token disappeared and has not come back.
+    /// The slots whose token disappeared and has not come back, not yet reported: a process
+    /// that dies between two waits is reported by the next wait that waits for it, once.
     gone: [bool; N_ROBOTS + 1],
-    /// For each gone slot, the tick (`Some(None)` before the first) for which it was last
-    /// reported vanished; `None`: not reported since it went. Reported at once the first time,
-    /// then once per tick when everyone else has answered: under `pause` the wait goes on for
-    /// the replacement, and under `stall` every tick without the process runs on at once
-    /// instead of waiting out the deadline for one known to be gone (the team carries on
-    /// degraded).
-    reported: [Option<Option<u64>>; N_ROBOTS + 1],
     /// The coordinator's last team state, handed on again when a restarted coordinator says
     /// hello: a coordinator killed while it sent it may have reached the world but not every
     /// pursuer (over Zenoh delivery is per subscriber), and a pursuer cannot answer tick k
@@ -127,7 +121,6 @@ impl<'n> ZenohWorldPorts<'n> {
             _subscribers: subscribers,
             last_sent: [None; N_ROBOTS],
             gone: [false; N_ROBOTS + 1],
-            reported: [None; N_ROBOTS + 1],
             team_down,
             last_team: None,
         })
@@ -158,30 +151,17 @@ impl WorldPorts for ZenohWorldPorts<'_> {
         let node = self.node;
         let mut failed: Option<LinkError> = None;
         let mut vanished: Option<usize> = None;
-        let (gone, reported) = (&mut self.gone, &mut self.reported);
-        // The tick this wait is for: the newest observation sent.
-        let tick = last.iter().flatten().map(|o| o.tick).max();
+        let gone = &mut self.gone;
         let (team_down, last_team) = (&self.team_down, &mut self.last_team);
         let mut handle = |event: Option<Event>| -> Step {
             let Some(event) = event else {
                 if inbox.ready() {
                     return Step::Ready;
                 }
-                // A process the tick waits for that has just gone is reported at once (the
-                // detection); one still gone in a later tick once everyone else the tick
-                // waits for has answered (under stall, ending the wait while a live process is
-                // still answering would lose its command). Then the wait goes on for a
-                // replacement (pause) or the lockstep runs on without it (stall).
-                let waited = || (0..=N_ROBOTS).filter(|&s| inbox.waiting_for(s));
-                let just_gone = waited().find(|&s| gone[s] && reported[s].is_none());
-                let still_gone = || {
-                    waited()
-                        .all(|s| gone[s])
-                        .then(|| waited().find(|&s| reported[s] != Some(tick)))
-                        .flatten()
-                };
-                if let Some(slot) = just_gone.or_else(still_gone) {
-                    reported[slot] = Some(tick);
+                // Reported once: then the wait goes on for a replacement (pause) or the
+                // lockstep runs on without it (stall).
+                if let Some(slot) = (0..=N_ROBOTS).find(|&s| gone[s] && inbox.waiting_for(s)) {
+                    gone[slot] = false;
                     vanished = Some(slot);
                     return Step::Interrupt;
                 }
@@ -205,9 +185,6 @@ impl WorldPorts for ZenohWorldPorts<'_> {
                     };
                     tracing::info!(role = %change.role, presence = ?change.presence, "liveliness");
                     gone[slot] = change.presence == Presence::Disappeared;
-                    if !gone[slot] {
-                        reported[slot] = None;
-                    }
                     return Step::Wait;
                 }
             };

@@ -93,7 +93,8 @@ const FOLLOW_WORLD: Duration = Duration::from_secs(3);
 /// before it counts as a fault: an agent ends on its last observation, which may come a moment
 /// before the world's `over` reaches the supervisor (two sessions, no order between them), or
 /// before the world's token is seen gone.
-const END_NEWS: Duration = Duration::from_secs(1);
+/// Three seconds: on a loaded 2-core machine (the tests) the news took over one.
+const END_NEWS: Duration = Duration::from_secs(3);
 
 /// Follow `watch` until the game is over or the world gone, or `within` passes; whether it
 /// is. A process of pegsim's exits cleanly only on the game's end (its last observation) or
