@@ -15,6 +15,7 @@ pub mod config;
 pub mod detectbench;
 pub mod export;
 pub mod gamebench;
+pub mod host;
 pub mod launcher;
 pub mod live;
 pub mod mcap_export;

@@ -6,7 +6,8 @@
 //! `pegsim run` ([`crate::launcher`]) hands [`supervise`] the plan of all six processes and an
 //! [`IceoryxWatch`] on the run's ground truth; a second front end (one supervisor per host,
 //! starting only that host's processes) hands it its own plan and its own [`RunWatch`], and
-//! gets the same restarts, kills, signal handling and fault records without copying them.
+//! gets the same restarts, kills, signal handling and fault records without copying them:
+//! `pegsim host` ([`crate::host`]) hands it a [`ZenohWatch`].
 
 use std::path::PathBuf;
 use std::process::{Child, ExitStatus};
@@ -19,6 +20,7 @@ use pegsim_world::summary::{StartupRefusal, EXIT_REFUSED};
 mod children;
 mod error;
 mod iceoryx;
+mod zenoh;
 
 pub use crate::config::{Kill, Restart};
 use crate::report::{Fault, ProcessInfo, RecordingCheck};
@@ -26,6 +28,7 @@ use crate::signals;
 pub use children::{Children, Recipe};
 pub use error::LaunchError;
 pub use iceoryx::IceoryxWatch;
+pub use zenoh::ZenohWatch;
 
 /// What the supervisor knows of the game: the latest tick seen and whether it is over.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
@@ -34,6 +37,12 @@ pub struct Progress {
     pub tick: Option<u64>,
     /// The game has ended (a process's clean exit is then its part done, not a fault).
     pub game_over: bool,
+    /// (A host without the world) The world's process is gone (its liveliness token), for
+    /// whatever reason: the end of the game, a signal, a crash.
+    pub world_gone: bool,
+    /// (A host without the world) The world has been gone for longer than the watch waits
+    /// for it to come back: this host's processes have no game left to play.
+    pub world_lost: bool,
 }
 
 /// How a supervisor follows its run, on whatever transport the run uses.
@@ -79,6 +88,29 @@ pub const STOP_GRACE_ON_SIGNAL: Duration = Duration::from_millis(250);
 
 /// Once the world has ended the game, how long the others get to follow before they are stopped.
 const FOLLOW_WORLD: Duration = Duration::from_secs(3);
+
+/// On a host without the world, how long a clean exit waits for the news of the game's end
+/// before it counts as a fault: an agent ends on its last observation, which may come a moment
+/// before the world's `over` reaches the supervisor (two sessions, no order between them), or
+/// before the world's token is seen gone.
+/// Three seconds: on a loaded 2-core machine (the tests) the news took over one.
+const END_NEWS: Duration = Duration::from_secs(3);
+
+/// Follow `watch` until the game is over or the world gone, or `within` passes; whether it
+/// is. A process of pegsim's exits cleanly only on the game's end (its last observation) or
+/// on a signal, so a clean exit with the world gone is the end even if its last word (`over`)
+/// was lost with it.
+fn ended_within(watch: &mut impl RunWatch, progress: &mut Progress, within: Duration) -> bool {
+    let until = Instant::now() + within;
+    loop {
+        watch.follow(progress);
+        let ended = progress.game_over || progress.world_gone;
+        if ended || Instant::now() >= until {
+            return ended;
+        }
+        watch.pause(Duration::from_millis(1));
+    }
+}
 
 /// Stop every child (SIGTERM, then SIGKILL after `grace`) and remove what a killed one left.
 fn stop_run(children: &mut Children, watch: &mut impl RunWatch, grace: Duration) {
@@ -154,6 +186,10 @@ pub fn supervise(
             return Err(terminated(&mut children, watch, sig));
         }
         watch.follow(&mut progress);
+        if progress.world_lost && !progress.game_over {
+            stop_run(&mut children, watch, Duration::from_secs(1));
+            return Err(LaunchError::WorldLost);
+        }
         if let Some(now) = progress.tick {
             // Planned kills whose moment has come.
             // A second kill of a role waits until the first one's replacement is running.
@@ -190,7 +226,11 @@ pub fn supervise(
             let pid = children.procs[i].1.id();
             // A clean exit ends a process's part once the game is over (the world's exit is
             // the end of the game); before that it is a fault like any other.
-            if status.success() && (role == ProcessRole::World || progress.game_over) {
+            let over = progress.game_over
+                || (status.success()
+                    && world_at.is_none()
+                    && ended_within(watch, &mut progress, END_NEWS));
+            if status.success() && (role == ProcessRole::World || over) {
                 done[i] = true;
                 continue;
             }
