@@ -46,7 +46,7 @@ pub use ports::{
     FrameReceiver, FrameSender, Receiver, Sender, Waker,
 };
 pub use services::Limits;
-pub use wait::{launcher_pid, with_waiter, WaitOutcome, WaitStats, Waiter, POLL};
+pub use wait::{launcher_pid, with_waiter, WaitOutcome, WaitStats, Waiter, POLL, RESCUE};
 pub use writers::Writers;
 
 /// The iceoryx2 service flavour of pegsim: inter-process.

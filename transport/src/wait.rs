@@ -15,6 +15,13 @@ use crate::{Svc, TransportError, WaitStrategy, EVENT_GAME_OVER};
 /// poll that finds nothing does not, so the game never moves on the poll.
 pub const POLL: Duration = Duration::from_millis(2);
 
+/// How long a wait goes without any notification before it looks at its data anyway: the
+/// rescue from a notification that never comes (a restarted peer's first notifications can be
+/// lost, iceoryx2#1811) which would otherwise hold a `pause` game for good. Far above a tick,
+/// far below the deadline; a wait that a rescue look ends is counted
+/// ([`WaitStats::rescued`], and in [`WaitStats::advanced_by_poll`]), so it is never hidden.
+pub const RESCUE: Duration = Duration::from_millis(100);
+
 /// The parent process as it was when this process started (recorded by
 /// [`pegsim_process::init_tracing`], the first call of every binary's `main`): a launcher that
 /// dies during our start-up is noticed too.
@@ -77,6 +84,8 @@ enum LastLook {
     Suspect,
     /// A block after [`LastLook::Suspect`] timed out too: the wake-up was lost.
     FoundAfterPoll,
+    /// [`RESCUE`] passed without a notification: look at the data anyway.
+    Rescue,
     /// The poll timed out with nothing in the listener: nothing to look at.
     NothingCame,
 }
@@ -141,6 +150,9 @@ pub struct WaitStats {
     /// they cannot wake it in vain): left by a wait that found its data without blocking, or
     /// just arrived.
     pub pending_before_block: u64,
+    /// Waits that found their data on a look taken after [`RESCUE`] without any notification:
+    /// the notification was lost outright (also counted in `advanced_by_poll`).
+    pub rescued: u64,
 }
 
 impl WaitStats {
@@ -234,18 +246,26 @@ impl Waiter<'_> {
     ) -> Result<WaitOutcome, TransportError> {
         self.stats.waits += 1;
         let mut last = LastLook::Start;
+        let mut notified_at = Instant::now();
         loop {
             if !matches!(last, LastLook::NothingCame | LastLook::Suspect) {
                 if ready()? {
                     match last {
                         LastLook::Start => self.stats.ready_at_once += 1,
                         LastLook::FoundAfterPoll => self.stats.advanced_by_poll += 1,
+                        LastLook::Rescue => {
+                            self.stats.advanced_by_poll += 1;
+                            self.stats.rescued += 1;
+                        }
                         LastLook::Woken | LastLook::NothingCame | LastLook::Suspect => {}
                     }
                     return Ok(WaitOutcome::Ready);
                 }
                 if matches!(last, LastLook::Woken | LastLook::FoundAfterPoll) {
                     self.stats.woken_in_vain += 1;
+                }
+                if last == LastLook::Rescue {
+                    notified_at = Instant::now();
                 }
                 if self.game_over && self.end_on_game_over {
                     return Ok(WaitOutcome::GameOver);
@@ -279,6 +299,7 @@ impl Waiter<'_> {
             // [`drain_listener`]). Something new among them is looked at first.
             if self.drain_events() > 0 {
                 self.stats.pending_before_block += 1;
+                notified_at = Instant::now();
                 last = LastLook::Woken;
                 continue;
             }
@@ -303,6 +324,7 @@ impl Waiter<'_> {
             );
             self.game_over |= over;
             last = if notified {
+                notified_at = Instant::now();
                 self.stats.woken += 1;
                 if last == LastLook::Suspect {
                     self.stats.late_after_poll += 1;
@@ -320,11 +342,16 @@ impl Waiter<'_> {
                 // between its bit and its write to the socket: the wait blocks once more to
                 // tell which — the sender's write wakes it (late), a lost one never comes.
                 let late = socket_readable(self.listener);
-                match self.drain_events() {
+                let found = self.drain_events();
+                if found > 0 {
+                    notified_at = Instant::now();
+                }
+                match found {
                     0 if last == LastLook::Suspect => {
                         self.stats.pending_after_poll += 1;
                         LastLook::FoundAfterPoll
                     }
+                    0 if notified_at.elapsed() >= RESCUE => LastLook::Rescue,
                     0 => LastLook::NothingCame,
                     _ if late => {
                         // It would have woken the next block at once: a wake-up like any.

@@ -163,3 +163,43 @@ fn a_sample_without_its_notification_does_not_end_a_wait_on_the_poll() {
     })
     .expect("waitset");
 }
+
+/// A notification that never comes (a restarted peer's first ones can be lost) must not hold
+/// a game for good: after `RESCUE` without any notification the wait looks at its data, and
+/// says so in its counters.
+#[test]
+fn a_sample_whose_notification_never_comes_is_taken_by_the_rescue_look() {
+    let run = format!("rescue{}", std::process::id());
+    let (data, wake) = names(&run);
+    let node = open_node(&run, "listener").expect("node");
+    let rx = subscriber::<u64>(&node, &data).expect("subscriber");
+    let ear = listener(&node, &wake).expect("listener");
+    let sender = open_node(&run, "sender").expect("node");
+    let tx = publisher::<u64>(&sender, &data).expect("publisher");
+    with_waiter(&ear, WaitStrategy::Block, |waiter| {
+        let mut got = None;
+        let mut published = false;
+        let started = Instant::now();
+        let outcome = waiter
+            .wait_until(Instant::now() + Duration::from_secs(5), &mut || {
+                if !published {
+                    published = true;
+                    tx.send(9)?;
+                    return Ok(false);
+                }
+                rx.drain(|v| got = Some(v))?;
+                Ok(got.is_some())
+            })
+            .expect("wait");
+        let stats = waiter.stats();
+        assert_eq!(outcome, WaitOutcome::Ready, "{stats:?}");
+        assert_eq!(got, Some(9));
+        assert!(
+            started.elapsed() >= pegsim_transport::RESCUE,
+            "taken before the rescue time: {stats:?}"
+        );
+        assert_eq!(stats.rescued, 1, "{stats:?}");
+        assert_eq!(stats.advanced_by_poll, 1, "{stats:?}");
+    })
+    .expect("waitset");
+}
