@@ -60,6 +60,8 @@ cleanup() {
     done
     ip netns del "$NS_W" 2>/dev/null || true
     ip netns del "$NS_A" 2>/dev/null || true
+    # Each namespace's iceoryx2 domain (named after it) leaves its global segment behind.
+    rm -f /dev/shm/"$NS_W"* /dev/shm/"$NS_A"*
     exit "$rc"
 }
 trap cleanup EXIT INT TERM
