@@ -33,6 +33,7 @@ fi
 
 rm -f "$stamp"
 if [[ ! -x "$env_dir/bin/python" ]]; then
+    "$root/scripts/system-tools.sh" >&2 # python3-venv, where the system lacks it
     "$python" -m venv "$env_dir" >&2
 fi
 "$env_dir/bin/python" -m pip install --disable-pip-version-check --quiet \

@@ -41,6 +41,8 @@ const ENDPOINTS: [&str; 3] = [LISTEN, "tcp/10.77.1.1:7447", "tcp/10.77.2.1:7447"
 const ROLES: [&str; 3] = ["world,coordinator", "pursuer1,pursuer2,pursuer3", "evader"];
 
 fn ip(args: &[&str]) -> Result<String, String> {
+    static TOOLS: std::sync::OnceLock<Result<(), String>> = std::sync::OnceLock::new();
+    TOOLS.get_or_init(pegsim_e2e::ensure_system_tools).clone()?;
     let out = Command::new("ip").args(args).output().map_err(|e| {
         format!("cannot run `ip`: {e} (these tests need iproute2, root and network namespaces)")
     })?;

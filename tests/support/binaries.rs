@@ -133,6 +133,19 @@ pub fn repo() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }
 
+/// Install the system tools the tests need when they are missing (`scripts/system-tools.sh`:
+/// iproute2 for the network-namespace tests, python3-venv); an error says what is missing.
+pub fn ensure_system_tools() -> Result<(), String> {
+    let out = std::process::Command::new(repo().join("scripts/system-tools.sh"))
+        .output()
+        .map_err(|e| format!("scripts/system-tools.sh: {e}"))?;
+    if out.status.success() {
+        Ok(())
+    } else {
+        Err(String::from_utf8_lossy(&out.stderr).trim().to_string())
+    }
+}
+
 /// The project's Python, in the virtual environment `scripts/python-env.sh` makes (built on
 /// first use; later calls return at once).
 pub fn project_python() -> PathBuf {

@@ -19,6 +19,12 @@ struct Hosts {
 }
 
 fn ip(args: &[&str]) -> Result<(), String> {
+    // `ip` missing on a fresh machine: the project's own script installs iproute2.
+    static TOOLS: std::sync::Once = std::sync::Once::new();
+    TOOLS.call_once(|| {
+        let script = concat!(env!("CARGO_MANIFEST_DIR"), "/../scripts/system-tools.sh");
+        let _ = Command::new(script).status();
+    });
     let out = Command::new("ip")
         .args(args)
         .output()
