@@ -4,7 +4,8 @@
 # because some process polled instead of being woken (`advanced_by_poll`). Prints one line per
 # game that had any, then the totals; exits 1 if any tick advanced by the poll. Of those waits,
 # `lost` counts the ones whose poll found a notification that had not woken the process (a
-# lost wake-up proper); the others were late (the sample came before its notification).
+# lost wake-up proper); the others were late (the sample came before its notification) or
+# ended by the look a wait takes after 100 ms without any notification (`RESCUE`).
 # `notifies_slower_than_the_poll` counts the `notify` calls of the world and the agents that
 # took longer than the 2 ms poll (the sender preempted between its receiver's event bit and its
 # socket write: the receiver's poll then finds the bit without a wake-up, which it counts as

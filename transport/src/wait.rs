@@ -12,7 +12,7 @@ use crate::{Svc, TransportError, WaitStrategy, EVENT_GAME_OVER};
 /// How often a wait wakes up at the latest, to check the parent process (SIGINT/SIGTERM
 /// interrupt the wait themselves). After a poll timeout the listener is read: a notification
 /// found there (counted, [`WaitStats::advanced_by_poll`]) lets the wait look at its data; a
-/// poll that finds nothing does not, so the game never moves on the poll.
+/// poll that finds nothing does not (until [`RESCUE`]), so the game never moves on the poll.
 pub const POLL: Duration = Duration::from_millis(2);
 
 /// How long a wait goes without any notification before it looks at its data anyway: the
@@ -136,8 +136,9 @@ pub struct WaitStats {
     pub polled: u64,
     /// Waits whose condition was found true on a notification that a poll timeout found in
     /// the listener, its event bit set, its socket empty, and nothing coming in the next poll
-    /// either: the WaitSet had not been woken for it — a lost wake-up. The poll never moves a
-    /// wait on without a notification ([`Waiter::wait_until`]).
+    /// either: the WaitSet had not been woken for it — a lost wake-up; and the waits a
+    /// [`RESCUE`] look ended (also in `rescued`). The poll never moves a wait on without a
+    /// notification ([`Waiter::wait_until`]).
     pub advanced_by_poll: u64,
     /// Notifications found in the listener after a poll timeout, with its socket empty and
     /// none coming in the poll after: they had not woken the WaitSet (lost wake-ups).
@@ -237,8 +238,10 @@ impl Waiter<'_> {
     /// The poll ([`POLL`]) never moves a wait on by itself: after a poll timeout `ready` is
     /// called only if the listener holds a notification that did not wake the WaitSet
     /// ([`WaitStats::advanced_by_poll`] counts the waits that ended so). A sample whose
-    /// notification never comes (its sender killed between the two) is taken at the next
-    /// notification, or the wait runs into its deadline, where a missing process belongs.
+    /// notification never comes (its sender killed between the two, a restarted peer's
+    /// notifier not yet connected) is taken at the next notification, or by the look taken
+    /// after [`RESCUE`] without any ([`WaitStats::rescued`]), or the wait runs into its
+    /// deadline, where a missing process belongs.
     pub fn wait_until(
         &mut self,
         deadline: Instant,
@@ -246,7 +249,9 @@ impl Waiter<'_> {
     ) -> Result<WaitOutcome, TransportError> {
         self.stats.waits += 1;
         let mut last = LastLook::Start;
-        let mut notified_at = Instant::now();
+        // When the wait last heard from its listener (or took a rescue look): the clock of
+        // [`RESCUE`].
+        let mut heard_at = Instant::now();
         loop {
             if !matches!(last, LastLook::NothingCame | LastLook::Suspect) {
                 if ready()? {
@@ -265,7 +270,7 @@ impl Waiter<'_> {
                     self.stats.woken_in_vain += 1;
                 }
                 if last == LastLook::Rescue {
-                    notified_at = Instant::now();
+                    heard_at = Instant::now();
                 }
                 if self.game_over && self.end_on_game_over {
                     return Ok(WaitOutcome::GameOver);
@@ -299,7 +304,7 @@ impl Waiter<'_> {
             // [`drain_listener`]). Something new among them is looked at first.
             if self.drain_events() > 0 {
                 self.stats.pending_before_block += 1;
-                notified_at = Instant::now();
+                heard_at = Instant::now();
                 last = LastLook::Woken;
                 continue;
             }
@@ -324,7 +329,7 @@ impl Waiter<'_> {
             );
             self.game_over |= over;
             last = if notified {
-                notified_at = Instant::now();
+                heard_at = Instant::now();
                 self.stats.woken += 1;
                 if last == LastLook::Suspect {
                     self.stats.late_after_poll += 1;
@@ -335,23 +340,20 @@ impl Waiter<'_> {
                 // A notification that came without waking the WaitSet is taken here, so that
                 // it cannot hold the listener's state for the next one. With its socket
                 // readable it came after the timeout (late, not lost); with the socket empty
-                // it had not woken anyone: a lost wake-up, or a sender caught between setting
-                // its event bit and writing to the socket.
-                //
-                // Bits with an empty socket are either a lost wake-up or a sender caught
-                // between its bit and its write to the socket: the wait blocks once more to
-                // tell which — the sender's write wakes it (late), a lost one never comes.
+                // it is a lost wake-up or a sender caught between setting its event bit and
+                // writing to the socket: the wait blocks once more to tell which — the
+                // sender's write wakes it (late), a lost one never comes.
                 let late = socket_readable(self.listener);
                 let found = self.drain_events();
                 if found > 0 {
-                    notified_at = Instant::now();
+                    heard_at = Instant::now();
                 }
                 match found {
                     0 if last == LastLook::Suspect => {
                         self.stats.pending_after_poll += 1;
                         LastLook::FoundAfterPoll
                     }
-                    0 if notified_at.elapsed() >= RESCUE => LastLook::Rescue,
+                    0 if heard_at.elapsed() >= RESCUE => LastLook::Rescue,
                     0 => LastLook::NothingCame,
                     _ if late => {
                         // It would have woken the next block at once: a wake-up like any.

@@ -138,7 +138,8 @@ pub struct LatencyReport {
     /// Of `advanced_by_poll_by`, the waits whose poll found a notification waiting in the
     /// listener that had not woken it: lost wake-ups proper. The rest were late (the sample
     /// came before its notification: a sender preempted between the two for longer than the
-    /// poll).
+    /// poll), or ended by a look after 100 ms without any notification
+    /// (`pegsim_transport::RESCUE`).
     pub lost_wakeups_by: BTreeMap<String, u64>,
     /// What the world's waits did (iceoryx2 only): blocks, wake-ups, polls.
     #[serde(default, skip_serializing_if = "Option::is_none")]
