@@ -10,9 +10,12 @@ use std::io::{BufRead, BufReader, Write};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
+use std::cell::Cell;
+
+use iceoryx2::port::listener::Listener;
 use pegsim_transport::{
-    listener, notifier, open_node, publisher, subscriber, with_waiter, Domain, WaitOutcome,
-    WaitStrategy, DOMAIN_ENV, EVENT_DATA,
+    listener, notifier, open_node, publisher, subscriber, with_waiter, Domain, IpcNode, Receiver,
+    Sender, Svc, TransportError, WaitOutcome, WaitStrategy, Waker, DOMAIN_ENV, EVENT_DATA,
 };
 
 const CHILD: &str = "PEGSIM_WAKE_CHILD";
@@ -104,38 +107,68 @@ fn a_notification_sent_at_the_start_of_a_run_wakes_its_listener() {
     }
 }
 
+/// Both sides of one wake-up pair in this process, each on its own node: the listener's
+/// subscriber and listener, the sender's publisher and notifier.
+struct Pair {
+    rx: Receiver<u64>,
+    ear: Listener<Svc>,
+    tx: Sender<u64>,
+    waker: Waker,
+    _nodes: (IpcNode, IpcNode),
+}
+
+impl Pair {
+    fn new(run: &str) -> Pair {
+        let (data, wake) = names(run);
+        let node = open_node(run, "listener").expect("node");
+        let sender = open_node(run, "sender").expect("node");
+        Pair {
+            rx: subscriber::<u64>(&node, &data).expect("subscriber"),
+            ear: listener(&node, &wake).expect("listener"),
+            tx: publisher::<u64>(&sender, &data).expect("publisher"),
+            waker: notifier(&sender, &wake).expect("notifier"),
+            _nodes: (node, sender),
+        }
+    }
+
+    /// `ready()` for a wait whose sample comes without its notification: the wait's first
+    /// look (before it blocks) finds nothing and publishes `value`, unnotified, while the wait
+    /// goes on to block and poll; later looks take it into `got`. `looks` counts the looks.
+    fn publish_unnotified_on_first_look<'a>(
+        &'a self,
+        value: u64,
+        got: &'a mut Option<u64>,
+        looks: &'a Cell<u32>,
+    ) -> impl FnMut() -> Result<bool, TransportError> + 'a {
+        move || {
+            looks.set(looks.get() + 1);
+            if looks.get() == 1 {
+                self.tx.send(value)?;
+                return Ok(false);
+            }
+            self.rx.drain(|v| *got = Some(v))?;
+            Ok(got.is_some())
+        }
+    }
+}
+
 /// The poll never moves a wait on by itself: a sample published without its notification
 /// (a sender killed between the two) is not taken on a poll timeout, so the wait runs into
 /// its deadline — where a missing process belongs — instead of hiding the missing wake-up
-/// behind the 2 ms poll. The same sample with its notification is taken at once.
+/// behind the 2 ms poll. The same sample with its notification is taken at once. (The
+/// deadline is well inside `RESCUE`, after which a wait looks anyway: the next test.)
 #[test]
 fn a_sample_without_its_notification_does_not_end_a_wait_on_the_poll() {
-    let run = format!("nopoll{}", std::process::id());
-    let (data, wake) = names(&run);
-    let node = open_node(&run, "listener").expect("node");
-    let rx = subscriber::<u64>(&node, &data).expect("subscriber");
-    let ear = listener(&node, &wake).expect("listener");
-    let sender = open_node(&run, "sender").expect("node");
-    let tx = publisher::<u64>(&sender, &data).expect("publisher");
-    let waker = notifier(&sender, &wake).expect("notifier");
-    with_waiter(&ear, WaitStrategy::Block, |waiter| {
-        let looks = std::cell::Cell::new(0u32);
+    let pair = Pair::new(&format!("nopoll{}", std::process::id()));
+    with_waiter(&pair.ear, WaitStrategy::Block, |waiter| {
+        let looks = Cell::new(0u32);
         let mut late = None;
         let deadline = Instant::now() + Duration::from_millis(40);
-        let mut published = false;
         let outcome = waiter
-            .wait_until(deadline, &mut || {
-                looks.set(looks.get() + 1);
-                if !published {
-                    // The wait's first look (before it blocks) finds nothing; the sample comes
-                    // now, with no notification, while the wait blocks and polls.
-                    published = true;
-                    tx.send(8)?;
-                    return Ok(false);
-                }
-                rx.drain(|v| late = Some(v))?;
-                Ok(late.is_some())
-            })
+            .wait_until(
+                deadline,
+                &mut pair.publish_unnotified_on_first_look(8, &mut late, &looks),
+            )
             .expect("wait");
         let stats = waiter.stats();
         assert_eq!(
@@ -150,10 +183,10 @@ fn a_sample_without_its_notification_does_not_end_a_wait_on_the_poll() {
         );
         assert!(stats.polled >= 2, "the wait did not poll: {stats:?}");
         // With its notification the sample ends the next wait at once.
-        waker.wake(EVENT_DATA).expect("wake");
+        pair.waker.wake(EVENT_DATA).expect("wake");
         let outcome = waiter
             .wait_until(Instant::now() + Duration::from_secs(5), &mut || {
-                rx.drain(|v| late = Some(v))?;
+                pair.rx.drain(|v| late = Some(v))?;
                 Ok(late.is_some())
             })
             .expect("wait");
@@ -169,27 +202,16 @@ fn a_sample_without_its_notification_does_not_end_a_wait_on_the_poll() {
 /// says so in its counters.
 #[test]
 fn a_sample_whose_notification_never_comes_is_taken_by_the_rescue_look() {
-    let run = format!("rescue{}", std::process::id());
-    let (data, wake) = names(&run);
-    let node = open_node(&run, "listener").expect("node");
-    let rx = subscriber::<u64>(&node, &data).expect("subscriber");
-    let ear = listener(&node, &wake).expect("listener");
-    let sender = open_node(&run, "sender").expect("node");
-    let tx = publisher::<u64>(&sender, &data).expect("publisher");
-    with_waiter(&ear, WaitStrategy::Block, |waiter| {
+    let pair = Pair::new(&format!("rescue{}", std::process::id()));
+    with_waiter(&pair.ear, WaitStrategy::Block, |waiter| {
+        let looks = Cell::new(0u32);
         let mut got = None;
-        let mut published = false;
         let started = Instant::now();
         let outcome = waiter
-            .wait_until(Instant::now() + Duration::from_secs(5), &mut || {
-                if !published {
-                    published = true;
-                    tx.send(9)?;
-                    return Ok(false);
-                }
-                rx.drain(|v| got = Some(v))?;
-                Ok(got.is_some())
-            })
+            .wait_until(
+                Instant::now() + Duration::from_secs(5),
+                &mut pair.publish_unnotified_on_first_look(9, &mut got, &looks),
+            )
             .expect("wait");
         let stats = waiter.stats();
         assert_eq!(outcome, WaitOutcome::Ready, "{stats:?}");
