@@ -355,6 +355,88 @@ fn a_pursuer_killed_on_its_host_is_restarted_there_and_the_game_is_the_same() {
     assert!(waited < 1000.0, "noticed after {waited} ms: {world}");
 }
 
+/// (c) A whole agent host frozen under `stall` (every process in namespace b, its `pegsim host`
+/// too, SIGSTOPped: a host that hangs, or loses power, without closing anything): the world
+/// notices through Zenoh's lease that pursuers 1 and 2 vanished — before its 5 s deadline —
+/// and plays on without them, waiting for them no more, so the game ends with the team of
+/// pursuer 3 alone (on host c with the evader) and at most one missed deadline per frozen
+/// robot (the two stop one after the other: one may answer a last tick the other does not).
+#[test]
+fn a_frozen_agent_host_under_stall_is_noticed_and_the_game_ends_with_a_smaller_team() {
+    let mut hosts = Hosts::new("hosts-freeze");
+    let run = unique_run_id("hosts-freeze");
+    hosts.start_with(
+        &run,
+        ["world,coordinator", "pursuer1,pursuer2", "pursuer3,evader"],
+        &["--seed", "2", "--policy", "stall", "--restart", "never"],
+    );
+    let mut truth = TruthMonitor::open(&run);
+    truth.wait_tick(20, GAME);
+    drop(truth);
+    let frozen = hosts.pids(1);
+    assert!(frozen.len() >= 3, "host b runs {frozen:?}");
+    let targets: Vec<i64> = frozen.iter().map(|&p| i64::from(p)).collect();
+    send_signal(&targets, Signal::Stop).unwrap_or_else(|e| panic!("{e}"));
+    let reports = hosts.finish_hosts(&[0, 2]);
+    let world = &reports[0];
+    assert!(world["outcome"].is_string(), "{world}");
+    let missed = world["missed_deadlines"]
+        .as_array()
+        .expect("missed_deadlines");
+    let ticks = world["ticks"].as_u64().expect("ticks");
+    println!(
+        "host b frozen: the world missed {} then played {} ticks without them; tick wall time {}",
+        serde_json::to_string(missed).unwrap_or_default(),
+        world["played_without"],
+        world["tick_wall_us"]
+    );
+    assert!(
+        (1..=2).contains(&missed.len()),
+        "the world waited for the frozen host more than once per robot: {world}"
+    );
+    for p in ["p1", "p2"] {
+        // The tick at which the world missed it, through the lease, before its deadline.
+        let first = missed
+            .iter()
+            .find(|m| {
+                m["missing"]
+                    .as_array()
+                    .is_some_and(|w| w.iter().any(|n| n == p))
+            })
+            .unwrap_or_else(|| panic!("the world never missed {p}: {world}"));
+        let waited = first["waited_ms"].as_f64().expect("waited_ms");
+        assert!(
+            waited < 5000.0,
+            "{p} noticed after {waited} ms, not through the lease (deadline 5000 ms): {world}"
+        );
+        // From then on every tick without it, up to the last (which has no commands, or has).
+        let at = first["tick"].as_u64().expect("tick");
+        let n = world["played_without"][p].as_u64().expect("played_without");
+        assert!(
+            (ticks - at - 1..=ticks - at).contains(&n),
+            "{p}, missed at tick {at} of {ticks}, was played without {n} times: {world}"
+        );
+    }
+    // Only the frozen robots (and the coordinator, when it held the team state for them).
+    for m in missed {
+        let who = m["missing"].as_array().expect("missing");
+        assert!(
+            who.iter()
+                .all(|n| n == "p1" || n == "p2" || n == "coordinator"),
+            "only the frozen robots were missed: {world}"
+        );
+    }
+    for p in ["p3", "evader"] {
+        assert_eq!(world["played_without"][p].as_u64(), Some(0), "{world}");
+    }
+    assert_eq!(
+        reports[1]["faults"].as_array().map(Vec::len),
+        Some(0),
+        "{}",
+        reports[1]
+    );
+}
+
 /// SIGTERM to the world's host mid-game: it and its processes are gone within a second (exit
 /// 128 + 15), the world's last word (`over`, and game-over observations) ends the other two
 /// hosts cleanly, and no process is left in any namespace.

@@ -66,6 +66,7 @@ fn signal_and_check(run: &mut Run, signal: Signal, run_ids: &[String], state: &s
         Signal::Int => nix::sys::signal::Signal::SIGINT,
         Signal::Term => nix::sys::signal::Signal::SIGTERM,
         Signal::Kill => nix::sys::signal::Signal::SIGKILL,
+        Signal::Stop => nix::sys::signal::Signal::SIGSTOP,
     };
     // Straight from this process (kill(1) would add its own start-up to the measured time).
     let sent = Instant::now();

@@ -16,6 +16,9 @@ pub enum Signal {
     Term,
     /// SIGKILL: no clean-up at all.
     Kill,
+    /// SIGSTOP: the process is frozen (as on a host that hangs); only SIGKILL or SIGCONT
+    /// move it again.
+    Stop,
 }
 
 impl Signal {
@@ -24,6 +27,7 @@ impl Signal {
             Signal::Int => "INT",
             Signal::Term => "TERM",
             Signal::Kill => "KILL",
+            Signal::Stop => "STOP",
         }
     }
 
@@ -33,6 +37,7 @@ impl Signal {
             Signal::Int => 2,
             Signal::Term => 15,
             Signal::Kill => 9,
+            Signal::Stop => 19,
         }
     }
 }

@@ -239,6 +239,13 @@ pub struct Lockstep<P: WorldPorts> {
     pub hops: HopRecorder,
     /// The newest tick whose team state has reached the world.
     team_seen: Option<u64>,
+    /// Under `stall`, the robots that missed a deadline or vanished and have not been heard
+    /// from since: the lockstep does not wait for them, so a process lost for good (a host
+    /// gone) costs one deadline, not one per tick. Any message of theirs (a late command, a
+    /// restarted process's hello) makes them waited for again.
+    absent: [bool; N_ROBOTS],
+    /// Ticks played without each robot's command because it was [`Lockstep::absent`].
+    pub played_without: [u64; N_ROBOTS],
 }
 
 impl<P: WorldPorts> Lockstep<P> {
@@ -255,6 +262,8 @@ impl<P: WorldPorts> Lockstep<P> {
             missed: Vec::new(),
             hops: HopRecorder::new(settings.sensor_bytes),
             team_seen: None,
+            absent: [false; N_ROBOTS],
+            played_without: [0; N_ROBOTS],
         }
     }
 
@@ -368,6 +377,9 @@ struct TickInbox<'h> {
     pending: [Option<WheelCommand>; N_ROBOTS],
     /// The newest tick whose team state has come (carried from tick to tick).
     team_seen: Option<u64>,
+    /// Robots not waited for (see [`Lockstep::absent`]; carried from tick to tick); a message
+    /// of theirs clears the mark.
+    absent: [bool; N_ROBOTS],
     /// Transports whose connection is the hello check the first messages instead.
     check_first: bool,
     hops: &'h mut HopRecorder,
@@ -392,6 +404,9 @@ impl Inbox for TickInbox<'_> {
                 if c.version != PROTOCOL_VERSION || c.agent as usize != i {
                     return Ok(resend);
                 }
+                // Heard from: waited for again from now on (a late command of an earlier
+                // tick, or a hello, means the process is there and answers this tick next).
+                self.absent[i] = false;
                 if c.tick == self.tick {
                     if self.pending[i].is_none() {
                         self.hops.command(i, &c, received);
@@ -427,12 +442,15 @@ impl Inbox for TickInbox<'_> {
     }
 
     fn ready(&self) -> bool {
-        self.pending.iter().all(Option::is_some)
+        self.pending
+            .iter()
+            .zip(&self.absent)
+            .all(|(command, &absent)| command.is_some() || absent)
     }
 
     fn waiting_for(&self, slot: usize) -> bool {
         match self.pending.get(slot) {
-            Some(command) => command.is_none(),
+            Some(command) => command.is_none() && !self.absent[slot],
             None => slot == N_ROBOTS && self.coordinator_holds(),
         }
     }
@@ -495,6 +513,7 @@ impl<P: WorldPorts> WorldLink for Lockstep<P> {
             tick,
             pending: [None; N_ROBOTS],
             team_seen: self.team_seen,
+            absent: self.absent,
             check_first: !tolerant,
             hops: &mut self.hops,
         };
@@ -535,6 +554,27 @@ impl<P: WorldPorts> WorldLink for Lockstep<P> {
                         );
                     }
                     if self.policy == LossPolicy::Stall {
+                        // Run on without them, and stop waiting for them: a robot that
+                        // vanished is absent at once (the others still get their deadline), one
+                        // that let the deadline pass is absent with every robot still missing.
+                        match outcome {
+                            Waited::Vanished(slot) => {
+                                if let Some(absent) = inbox.absent.get_mut(slot) {
+                                    *absent = true;
+                                }
+                                // A vanished coordinator holds no robot: its pursuers act
+                                // alone and answer within their deadline.
+                                if !inbox.ready() {
+                                    continue;
+                                }
+                            }
+                            _ => {
+                                for (absent, command) in inbox.absent.iter_mut().zip(&inbox.pending)
+                                {
+                                    *absent |= command.is_none();
+                                }
+                            }
+                        }
                         break;
                     }
                 }
@@ -542,6 +582,12 @@ impl<P: WorldPorts> WorldLink for Lockstep<P> {
         }
         let pending = inbox.pending;
         self.team_seen = inbox.team_seen;
+        self.absent = inbox.absent;
+        for (i, command) in pending.iter().enumerate() {
+            if command.is_none() && self.absent[i] {
+                self.played_without[i] += 1;
+            }
+        }
         if let Some(t) = self.tick_started.take() {
             self.tick_micros.push(t.elapsed().as_micros() as u64);
         }
@@ -553,5 +599,156 @@ impl<P: WorldPorts> WorldLink for Lockstep<P> {
         }
         self.hops.collected();
         Ok(pending)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Ports whose robots answer (or not) as the test says, at once: a wait hands the inbox
+    /// the current tick's command of every robot in `answering`, plus whatever the test
+    /// queued, and ends `Ready` if that is enough, else as `then` says (the deadline passed, or
+    /// a process vanished: a real transport reports a vanished process once, but the lockstep
+    /// must not wait for it again either way). No time passes: the lockstep's bookkeeping is
+    /// what is tested.
+    struct Scripted {
+        tick: u64,
+        answering: [bool; N_ROBOTS],
+        queued: Vec<WheelCommand>,
+        then: Waited,
+        waits: usize,
+        /// (robot, wait): that robot starts answering from that wait on (counted from 1).
+        late: Option<(usize, usize)>,
+    }
+
+    impl Scripted {
+        fn command(agent: usize, tick: u64) -> WheelCommand {
+            WheelCommand {
+                agent: agent as u8,
+                tick,
+                ..WheelCommand::default()
+            }
+        }
+    }
+
+    impl WorldPorts for Scripted {
+        fn send_truth(&mut self, truth: &GroundTruth) -> Result<(), LinkError> {
+            self.tick = truth.tick;
+            Ok(())
+        }
+        fn stage_frame(&mut self, _: usize, _: u64) -> Result<(), LinkError> {
+            Ok(())
+        }
+        fn send_observation(&mut self, _: usize, _: &Observation) -> Result<(), LinkError> {
+            Ok(())
+        }
+        fn wait(&mut self, _: Instant, inbox: &mut dyn Inbox) -> Result<Waited, LinkError> {
+            self.waits += 1;
+            if let Some((robot, from)) = self.late {
+                self.answering[robot] |= self.waits >= from;
+            }
+            let arrivals: Vec<WheelCommand> = (0..N_ROBOTS)
+                .filter(|&i| self.answering[i])
+                .map(|i| Scripted::command(i, self.tick))
+                .chain(self.queued.drain(..))
+                .collect();
+            for c in arrivals {
+                inbox.arrived(Arrival::Command(c.agent as usize, c))?;
+            }
+            Ok(if inbox.ready() {
+                Waited::Ready
+            } else {
+                self.then.clone()
+            })
+        }
+    }
+
+    fn stalling(silent: usize, then: Waited) -> Lockstep<Scripted> {
+        let mut answering = [true; N_ROBOTS];
+        answering[silent] = false;
+        let ports = Scripted {
+            tick: 0,
+            answering,
+            queued: Vec::new(),
+            then,
+            waits: 0,
+            late: None,
+        };
+        let settings = Settings {
+            deadline: Duration::from_millis(1),
+            pacing: None,
+            policy: LossPolicy::Stall,
+            sensor_bytes: 0,
+        };
+        Lockstep::new(ports, settings)
+    }
+
+    /// Play `tick`; which robots had a command.
+    fn play(link: &mut Lockstep<Scripted>, tick: u64) -> [bool; N_ROBOTS] {
+        let observations = [Observation::default(); N_ROBOTS];
+        let truth = GroundTruth {
+            tick,
+            ..GroundTruth::default()
+        };
+        link.publish(&observations, &truth).expect("publish");
+        link.collect(tick).expect("collect").map(|c| c.is_some())
+    }
+
+    #[test]
+    fn under_stall_a_robot_that_missed_its_deadline_is_not_waited_for_until_heard_from() {
+        let mut link = stalling(1, Waited::TimedOut);
+        for tick in 0..5 {
+            assert_eq!(
+                play(&mut link, tick),
+                [true, false, true, true],
+                "tick {tick}"
+            );
+        }
+        // One wait ran into the deadline; the four ticks after it did not wait for robot 1.
+        assert_eq!(link.missed.len(), 1, "{:?}", link.missed);
+        assert_eq!(link.missed[0].missing, ["p1"]);
+        assert_eq!(link.played_without, [0, 5, 0, 0]);
+        // Its late command of tick 4 arrives: from then on it is waited for again.
+        link.ports.queued.push(Scripted::command(1, 4));
+        link.ports.answering[1] = true;
+        assert_eq!(play(&mut link, 5), [true; N_ROBOTS]);
+        assert_eq!(link.played_without, [0, 5, 0, 0]);
+        link.ports.answering[1] = false;
+        assert_eq!(play(&mut link, 6), [true, false, true, true]);
+        assert_eq!(link.missed.len(), 2, "waited for again, and missed again");
+    }
+
+    #[test]
+    fn under_stall_a_vanished_robot_is_absent_at_once_and_a_hello_brings_it_back() {
+        let mut link = stalling(0, Waited::Vanished(0));
+        for tick in 0..3 {
+            assert_eq!(
+                play(&mut link, tick),
+                [false, true, true, true],
+                "tick {tick}"
+            );
+        }
+        assert_eq!(link.missed.len(), 1);
+        assert_eq!(link.played_without, [3, 0, 0, 0]);
+        // Each tick after the first is one wait, ready at once.
+        assert_eq!(link.ports.waits, 3);
+        // A replacement's hello: waited for from the next arrival on.
+        link.ports.queued.push(Scripted::command(0, HELLO_TICK));
+        link.ports.answering[0] = true;
+        assert_eq!(play(&mut link, 3), [true; N_ROBOTS]);
+        assert_eq!(link.played_without, [3, 0, 0, 0]);
+    }
+
+    #[test]
+    fn under_pause_a_robot_that_missed_its_deadline_is_still_waited_for() {
+        let mut link = stalling(2, Waited::TimedOut);
+        link.policy = LossPolicy::Pause;
+        // It answers on the third wait: the tick holds for it through two missed deadlines.
+        link.ports.late = Some((2, 3));
+        assert_eq!(play(&mut link, 0), [true; N_ROBOTS]);
+        assert_eq!(link.ports.waits, 3);
+        assert_eq!(link.missed.len(), 1, "one missed tick, reported once");
+        assert_eq!(link.played_without, [0; N_ROBOTS]);
     }
 }

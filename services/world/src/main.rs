@@ -18,7 +18,8 @@ use pegsim_world::lockstep::{LinkError, Lockstep, MissedDeadline, Pacing, Settin
 use pegsim_world::recording::{Header, Recorder, FORMAT_VERSION};
 use pegsim_world::service::{self, FrameSink, LoopError};
 use pegsim_world::summary::{
-    json_line, ForeignSamples, StartupRefusal, TickWall, WorldReport, EXIT_REFUSED,
+    json_line, played_without, ForeignSamples, PlayedWithout, StartupRefusal, TickWall,
+    WorldReport, EXIT_REFUSED,
 };
 use pegsim_world::uds::UdsWorldPorts;
 use pegsim_world::zenoh::ZenohWorldPorts;
@@ -64,7 +65,13 @@ struct Args {
 
 /// What a played game leaves for the report: tick wall times, missed deadlines, latencies and
 /// the samples ignored for their writer.
-type Played = (Vec<u64>, Vec<MissedDeadline>, LatencyReport, ForeignSamples);
+struct Played {
+    micros: Vec<u64>,
+    missed: Vec<MissedDeadline>,
+    played_without: PlayedWithout,
+    latency: LatencyReport,
+    foreign_samples: ForeignSamples,
+}
 
 fn run(args: Args) -> Result<(), (ExitCode, String)> {
     let usage = |m: String| (ExitCode::from(2), m);
@@ -187,7 +194,7 @@ fn run(args: Args) -> Result<(), (ExitCode, String)> {
             .map_err(|e| fail(e.to_string()))?
         }
     };
-    let (micros, missed, latency, foreign_samples) = outcome.map_err(|e| match e {
+    let played = outcome.map_err(|e| match e {
         // Refused at start-up: say who and why on stdout too, for the launcher's report.
         LoopError::Link(LinkError::Refused { role, reason }) => {
             let refusal = StartupRefusal {
@@ -212,13 +219,14 @@ fn run(args: Args) -> Result<(), (ExitCode, String)> {
     }
     let report = WorldReport {
         game: GameSummary::from_world(&world, &args.run.transport.to_string()),
-        tick_wall_us: TickWall::of(micros),
-        missed_deadline_ticks: missed.len(),
-        missed_deadlines: missed,
+        tick_wall_us: TickWall::of(played.micros),
+        missed_deadline_ticks: played.missed.len(),
+        missed_deadlines: played.missed,
+        played_without: played.played_without,
         wait: args.run.wait.to_string(),
-        advanced_by_poll: latency.advanced_by_poll,
-        latency,
-        foreign_samples,
+        advanced_by_poll: played.latency.advanced_by_poll,
+        latency: played.latency,
+        foreign_samples: played.foreign_samples,
     };
     println!("{}", json_line(&report).map_err(|e| fail(e.to_string()))?);
     Ok(())
@@ -245,12 +253,13 @@ fn play<P: WorldPorts>(
         }
     }
     played?;
-    Ok((
-        std::mem::take(&mut link.tick_micros),
-        std::mem::take(&mut link.missed),
-        link.hops.report(),
-        link.foreign_samples(),
-    ))
+    Ok(Played {
+        micros: std::mem::take(&mut link.tick_micros),
+        missed: std::mem::take(&mut link.missed),
+        played_without: played_without(&link.played_without),
+        latency: link.hops.report(),
+        foreign_samples: link.foreign_samples(),
+    })
 }
 
 fn main() -> ExitCode {

@@ -193,6 +193,11 @@ pub struct WorldReport {
     pub missed_deadline_ticks: usize,
     /// Every missed deadline (tick, who, how long the world waited).
     pub missed_deadlines: Vec<crate::lockstep::MissedDeadline>,
+    /// Under `stall`: ticks played without each robot's command because it had missed a
+    /// deadline or vanished and had not been heard from since (not waited for), by robot
+    /// name; 0 everywhere in a run without faults.
+    #[serde(default)]
+    pub played_without: PlayedWithout,
     /// The processes' wait strategy.
     pub wait: String,
     /// Ticks whose lockstep moved on because a wait polled, not because a notification woke
@@ -204,6 +209,17 @@ pub struct WorldReport {
     /// service (`cmd/<agent>`, `team/down` counted by the world; `team/up` by the coordinator,
     /// added by the launcher). 0 everywhere in a run that only its own processes touched.
     pub foreign_samples: ForeignSamples,
+}
+
+/// Ticks played without a robot's command, by robot name.
+pub type PlayedWithout = std::collections::BTreeMap<String, u64>;
+
+/// [`PlayedWithout`] from counts by robot index.
+pub fn played_without(counts: &[u64; pegsim_interfaces::N_ROBOTS]) -> PlayedWithout {
+    pegsim_interfaces::AgentId::ALL
+        .iter()
+        .map(|a| (a.name(), counts[a.index()]))
+        .collect()
 }
 
 /// Samples ignored for their writer, by service name below `pegsim/<run>/`.
