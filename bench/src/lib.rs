@@ -67,6 +67,7 @@
 #![allow(clippy::disallowed_methods)]
 
 pub mod cli;
+pub mod delay;
 mod futex;
 pub mod game;
 mod game_report;

@@ -1,0 +1,418 @@
+//! The delaying TCP relay `pegsim-delay`: a user-space stand-in for `tc qdisc … netem delay`
+//! on a kernel without `sch_netem` (issue 11's latency cases, `scripts/zenoh-netem.sh`).
+//!
+//! `pegsim-delay --listen ADDR:PORT --to ADDR:PORT --delay-ms D` accepts TCP connections on
+//! `--listen`; for each it opens one connection to `--to` and forwards both directions. Each
+//! direction has a reader thread, which stamps every chunk it reads (up to [`CHUNK`] bytes) with
+//! the time it was read and queues it, and a writer thread, which sleeps until the chunk is due
+//! (read + D) and writes it whole: order is kept, and no byte leaves before D has passed since
+//! the relay read it. A clean end of one direction (FIN) is passed on after D too, as a
+//! half-close; a reset or a failed write closes the whole pair. `TCP_NODELAY` is set on both
+//! sockets, so that a chunk is not held back again by Nagle's algorithm after its delay.
+//!
+//! What is *not* delayed: connection set-up (the client's connect completes when the relay
+//! accepts; the relay then connects to `--to` at once), and the relay's own cost (a thread
+//! wake-up and a copy per chunk, which a run with `--delay-ms 0` measures). With two legs per
+//! round trip, a request and its answer cost 2·D plus twice the relay's cost. The queue of a
+//! direction holds at most [`QUEUE`] chunks; a sender faster than that waits (TCP back
+//! pressure), as on a link of limited bandwidth.
+//!
+//! It runs until SIGTERM or SIGINT, then prints one JSON line on stdout, the [`Summary`]: the
+//! connections accepted, those whose `--to` could not be reached, those still open, and the
+//! bytes forwarded (written on) each way, so that a script can prove that traffic went through
+//! it; then it exits 0. Before it accepts anything it says on stderr
+//! `pegsim-delay: listening on ADDR:PORT, …` (the bound address: `--listen` port 0 picks a free
+//! one). Bad flags, a `--listen` address this host does not have or cannot bind: a message
+//! naming the flag and exit code 2.
+
+use std::io::{self, Read, Write};
+use std::net::{Shutdown, SocketAddr, TcpListener, TcpStream};
+use std::process::ExitCode;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::mpsc::{self, Receiver, SyncSender};
+use std::sync::Arc;
+use std::thread;
+use std::time::{Duration, Instant};
+
+use clap::Parser;
+use nix::sys::signal::{SigSet, Signal};
+use serde::Serialize;
+
+/// The most bytes one read takes (one chunk of the queue).
+pub const CHUNK: usize = 64 * 1024;
+
+/// Chunks one direction's queue holds before its reader waits (at most 64 MiB in flight).
+pub const QUEUE: usize = 1024;
+
+/// How long the relay tries to connect to `--to` for one accepted connection.
+pub const CONNECT_TIMEOUT: Duration = Duration::from_secs(5);
+
+/// The largest `--delay-ms` taken (a minute; more is surely a typo).
+pub const MAX_DELAY_MS: f64 = 60_000.0;
+
+/// The command line of `pegsim-delay`.
+#[derive(Debug, Parser)]
+#[command(
+    name = "pegsim-delay",
+    about = "Forward TCP connections from --listen to --to, each chunk D ms after it was read (a user-space netem delay)",
+    long_about = "Forward TCP connections from --listen to --to, each chunk D ms after it was read (a user-space netem delay). \
+                  Runs until SIGTERM/SIGINT, then prints one JSON line on stdout: connections, refused, open, \
+                  bytes_to_target, bytes_to_client."
+)]
+pub struct DelayArgs {
+    /// Where to accept connections (port 0: a free one, printed on stderr).
+    #[arg(long, value_name = "ADDR:PORT")]
+    pub listen: SocketAddr,
+    /// Where to forward each accepted connection.
+    #[arg(long, value_name = "ADDR:PORT")]
+    pub to: SocketAddr,
+    /// Delay of each direction, milliseconds (decimals allowed; 0: forward at once).
+    #[arg(long = "delay-ms", value_name = "D", value_parser = parse_delay, allow_negative_numbers = true)]
+    pub delay: Duration,
+}
+
+/// `--delay-ms`: a finite number of milliseconds from 0 to [`MAX_DELAY_MS`].
+pub fn parse_delay(text: &str) -> Result<Duration, String> {
+    let ms: f64 = text
+        .trim()
+        .parse()
+        .map_err(|_| format!("{text:?} is not a number of milliseconds"))?;
+    if !ms.is_finite() || !(0.0..=MAX_DELAY_MS).contains(&ms) {
+        return Err(format!(
+            "{text:?}: the delay must be between 0 and {MAX_DELAY_MS} ms"
+        ));
+    }
+    Ok(Duration::from_secs_f64(ms / 1000.0))
+}
+
+/// Why the relay could not start.
+#[derive(Debug, thiserror::Error)]
+pub enum DelayError {
+    /// `--listen` and `--to` are the same address.
+    #[error("--to {0} is the --listen address: the relay would forward to itself")]
+    Loop(SocketAddr),
+    /// `--listen` could not be bound.
+    #[error("--listen {addr}: cannot listen there: {source}")]
+    Listen {
+        /// The address.
+        addr: SocketAddr,
+        /// Why.
+        #[source]
+        source: io::Error,
+    },
+}
+
+/// What the relay has done so far (updated by its threads as they go).
+#[derive(Debug, Default)]
+pub struct Counts {
+    /// Connections accepted on `--listen`.
+    pub accepted: AtomicU64,
+    /// Accepted connections whose `--to` could not be reached (closed at once).
+    pub refused: AtomicU64,
+    /// Connection pairs not yet closed in both directions.
+    pub open: AtomicU64,
+    /// Bytes written to `--to` (from the clients).
+    pub to_target: AtomicU64,
+    /// Bytes written back to the clients (from `--to`).
+    pub to_client: AtomicU64,
+}
+
+/// The JSON line printed at the end.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Summary {
+    /// The bound `--listen` address.
+    pub listen: String,
+    /// `--to`.
+    pub to: String,
+    /// `--delay-ms`.
+    pub delay_ms: f64,
+    /// Connections accepted.
+    pub connections: u64,
+    /// Of those, the ones whose `--to` could not be reached.
+    pub refused: u64,
+    /// Connection pairs still open at the end.
+    pub open: u64,
+    /// Bytes forwarded from the clients to `--to`.
+    pub bytes_to_target: u64,
+    /// Bytes forwarded from `--to` back to the clients.
+    pub bytes_to_client: u64,
+}
+
+/// A bound relay, ready to [`serve`](Relay::serve).
+#[derive(Debug)]
+pub struct Relay {
+    listener: TcpListener,
+    to: SocketAddr,
+    delay: Duration,
+    counts: Arc<Counts>,
+}
+
+impl Relay {
+    /// Bind `listen`; connections will go to `to`, each direction delayed by `delay`.
+    pub fn bind(listen: SocketAddr, to: SocketAddr, delay: Duration) -> Result<Relay, DelayError> {
+        if listen == to {
+            return Err(DelayError::Loop(to));
+        }
+        let listener = TcpListener::bind(listen).map_err(|source| DelayError::Listen {
+            addr: listen,
+            source,
+        })?;
+        Ok(Relay {
+            listener,
+            to,
+            delay,
+            counts: Arc::default(),
+        })
+    }
+
+    /// The address it listens on (the port picked, for `--listen` port 0).
+    pub fn local_addr(&self) -> SocketAddr {
+        // A bound listener always has one; fall back to the port-0 form rather than panic.
+        self.listener
+            .local_addr()
+            .unwrap_or_else(|_| SocketAddr::from(([0, 0, 0, 0], 0)))
+    }
+
+    /// Its counters, to read while it serves.
+    pub fn counts(&self) -> Arc<Counts> {
+        Arc::clone(&self.counts)
+    }
+
+    /// The summary of what it has done so far.
+    pub fn summary_of(
+        counts: &Counts,
+        listen: SocketAddr,
+        to: SocketAddr,
+        delay: Duration,
+    ) -> Summary {
+        Summary {
+            listen: listen.to_string(),
+            to: to.to_string(),
+            delay_ms: delay.as_secs_f64() * 1000.0,
+            connections: counts.accepted.load(Ordering::Relaxed),
+            refused: counts.refused.load(Ordering::Relaxed),
+            open: counts.open.load(Ordering::Relaxed),
+            bytes_to_target: counts.to_target.load(Ordering::Relaxed),
+            bytes_to_client: counts.to_client.load(Ordering::Relaxed),
+        }
+    }
+
+    /// Accept and forward connections, each on threads of its own, for ever.
+    pub fn serve(self) {
+        let mut n = 0u64;
+        loop {
+            match self.listener.accept() {
+                Ok((client, from)) => {
+                    n += 1;
+                    self.counts.accepted.fetch_add(1, Ordering::Relaxed);
+                    let (to, delay, counts) = (self.to, self.delay, Arc::clone(&self.counts));
+                    let spawned = thread::Builder::new()
+                        .name(format!("conn{n}"))
+                        .spawn(move || connection(n, client, from, to, delay, &counts));
+                    if let Err(e) = spawned {
+                        eprintln!(
+                            "pegsim-delay: connection {n} from {from}: no thread for it: {e}"
+                        );
+                    }
+                }
+                Err(e) => {
+                    // Out of descriptors or memory, or a connection reset before it was taken:
+                    // say so and go on, without spinning on a lasting failure.
+                    eprintln!("pegsim-delay: accept: {e}");
+                    thread::sleep(Duration::from_millis(10));
+                }
+            }
+        }
+    }
+}
+
+/// One accepted connection: reach `to`, then forward both ways until both are closed.
+fn connection(
+    n: u64,
+    client: TcpStream,
+    from: SocketAddr,
+    to: SocketAddr,
+    delay: Duration,
+    counts: &Counts,
+) {
+    let target = match TcpStream::connect_timeout(&to, CONNECT_TIMEOUT) {
+        Ok(t) => t,
+        Err(e) => {
+            counts.refused.fetch_add(1, Ordering::Relaxed);
+            eprintln!(
+                "pegsim-delay: connection {n} from {from}: cannot connect to {to}: {e}; closed"
+            );
+            return;
+        }
+    };
+    counts.open.fetch_add(1, Ordering::Relaxed);
+    if let Err(e) = forward(&client, &target, delay, counts) {
+        eprintln!("pegsim-delay: connection {n} from {from}: {e}");
+    }
+    counts.open.fetch_sub(1, Ordering::Relaxed);
+}
+
+/// The four threads of a pair (a reader and a writer each way); returns when all have ended.
+fn forward(
+    client: &TcpStream,
+    target: &TcpStream,
+    delay: Duration,
+    counts: &Counts,
+) -> io::Result<()> {
+    for s in [client, target] {
+        s.set_nodelay(true)?;
+    }
+    let (up_tx, up_rx) = mpsc::sync_channel(QUEUE);
+    let (down_tx, down_rx) = mpsc::sync_channel(QUEUE);
+    let (c_read, t_read) = (client.try_clone()?, target.try_clone()?);
+    thread::scope(|s| {
+        s.spawn(move || read_chunks(c_read, delay, &up_tx));
+        s.spawn(move || read_chunks(t_read, delay, &down_tx));
+        s.spawn(move || write_chunks(down_rx, target, client, &counts.to_client));
+        write_chunks(up_rx, client, target, &counts.to_target);
+    });
+    Ok(())
+}
+
+/// What a reader queues: bytes, or the end of its direction, each due at a time.
+enum Chunk {
+    Data(Instant, Vec<u8>),
+    /// The sender closed its side cleanly (FIN).
+    End(Instant),
+    /// The read failed (a reset): the pair is closed (as a close, not a reset).
+    Failed(Instant),
+}
+
+/// Read `src` into the queue, each chunk stamped due `delay` after it was read, until it ends.
+fn read_chunks(mut src: TcpStream, delay: Duration, queue: &SyncSender<Chunk>) {
+    let mut buf = vec![0u8; CHUNK];
+    loop {
+        let read = src.read(&mut buf);
+        let due = Instant::now() + delay;
+        let chunk = match read {
+            Ok(0) => Chunk::End(due),
+            Ok(n) => Chunk::Data(due, buf[..n].to_vec()),
+            Err(e) if e.kind() == io::ErrorKind::Interrupted => continue,
+            Err(_) => Chunk::Failed(due),
+        };
+        let last = !matches!(chunk, Chunk::Data(..));
+        // A writer that has gone (its side failed) has closed both sockets already.
+        if queue.send(chunk).is_err() || last {
+            return;
+        }
+    }
+}
+
+/// Write each queued chunk of `src` to `dst` when it is due, counting the bytes written.
+fn write_chunks(queue: Receiver<Chunk>, src: &TcpStream, mut dst: &TcpStream, written: &AtomicU64) {
+    let close_both = || {
+        let _ = src.shutdown(Shutdown::Both);
+        let _ = dst.shutdown(Shutdown::Both);
+    };
+    for chunk in queue {
+        let due = match &chunk {
+            Chunk::Data(due, _) | Chunk::End(due) | Chunk::Failed(due) => *due,
+        };
+        if let Some(wait) = due.checked_duration_since(Instant::now()) {
+            thread::sleep(wait);
+        }
+        match chunk {
+            Chunk::Data(_, bytes) => match dst.write_all(&bytes) {
+                Ok(()) => {
+                    written.fetch_add(bytes.len() as u64, Ordering::Relaxed);
+                }
+                Err(_) => return close_both(),
+            },
+            Chunk::End(_) => {
+                let _ = dst.shutdown(Shutdown::Write);
+                return;
+            }
+            Chunk::Failed(_) => return close_both(),
+        }
+    }
+}
+
+/// `pegsim-delay`'s main: see the module docs.
+pub fn main() -> ExitCode {
+    // clap prints its own errors, naming the flag, and exits 2.
+    let args = DelayArgs::parse();
+    // SIGTERM and SIGINT are taken by this thread alone (sigwait below): block them before any
+    // other thread exists, so that every thread inherits the mask.
+    let mut signals = SigSet::empty();
+    signals.add(Signal::SIGTERM);
+    signals.add(Signal::SIGINT);
+    if let Err(e) = signals.thread_block() {
+        eprintln!("pegsim-delay: cannot block SIGTERM/SIGINT: {e}");
+        return ExitCode::FAILURE;
+    }
+    // The kernel's default timer slack (50 µs) would add itself to every chunk's sleep; threads
+    // inherit the slack of the thread that makes them.
+    let _ = nix::sys::prctl::set_timerslack(1_000);
+    let relay = match Relay::bind(args.listen, args.to, args.delay) {
+        Ok(r) => r,
+        Err(e) => {
+            eprintln!("pegsim-delay: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    let (listen, counts) = (relay.local_addr(), relay.counts());
+    eprintln!(
+        "pegsim-delay: listening on {listen}, forwarding to {}, {} ms each way",
+        args.to,
+        args.delay.as_secs_f64() * 1000.0
+    );
+    if let Err(e) = thread::Builder::new()
+        .name("accept".into())
+        .spawn(move || relay.serve())
+    {
+        eprintln!("pegsim-delay: cannot start: {e}");
+        return ExitCode::FAILURE;
+    }
+    if let Err(e) = signals.wait() {
+        eprintln!("pegsim-delay: waiting for SIGTERM: {e}");
+    }
+    let summary = Relay::summary_of(&counts, listen, args.to, args.delay);
+    match serde_json::to_string(&summary) {
+        Ok(line) => println!("{line}"),
+        Err(e) => {
+            eprintln!("pegsim-delay: summary: {e}");
+            return ExitCode::FAILURE;
+        }
+    }
+    ExitCode::SUCCESS
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn delays_parse_in_milliseconds_with_decimals() {
+        assert_eq!(parse_delay("0"), Ok(Duration::ZERO));
+        assert_eq!(parse_delay("5"), Ok(Duration::from_millis(5)));
+        assert_eq!(parse_delay("0.25"), Ok(Duration::from_micros(250)));
+        assert_eq!(parse_delay("60000"), Ok(Duration::from_secs(60)));
+    }
+
+    #[test]
+    fn bad_delays_are_refused_saying_why() {
+        for (text, why) in [
+            ("-1", "between 0 and"),
+            ("60001", "between 0 and"),
+            ("nan", "between 0 and"),
+            ("inf", "between 0 and"),
+            ("5ms", "not a number"),
+            ("", "not a number"),
+        ] {
+            let e = parse_delay(text).expect_err(text);
+            assert!(e.contains(why), "{text}: {e}");
+        }
+    }
+
+    #[test]
+    fn a_relay_to_itself_is_refused() {
+        let addr: SocketAddr = "127.0.0.1:47000".parse().expect("addr");
+        let e = Relay::bind(addr, addr, Duration::ZERO).expect_err("loop");
+        assert!(e.to_string().contains("--to 127.0.0.1:47000"), "{e}");
+    }
+}
