@@ -27,7 +27,11 @@
 #   link`) each way, up to the packets' headers (at most 128 bytes a packet on average); a
 #   direct Zenoh link (kilobytes of observations a tick) would break that. The relay costs a
 #   thread wake-up and a copy per message on top of d (measured: d = 0 is played both direct and
-#   through the relay, and the difference is printed).
+#   through the relay, and the difference is printed). netem delays in the kernel, where the
+#   machine's other work cannot hold a packet back; the relay is a user-space process, so it
+#   runs at real-time priority (`chrt $RELAY_CHRT`, default `-f 10`: SCHED_FIFO 10; it sleeps
+#   but for a copy per message) lest a busy machine add its scheduling delay to every message;
+#   RELAY_CHRT= (empty) runs it as an ordinary process.
 #
 # Each seed in $SEEDS (default "1 2 3") is played per delay in $DELAYS (ms; default "0 1 5"): the
 # processes are started here, each in its namespace (`ip netns exec`), with the flags `pegsim
@@ -39,8 +43,8 @@
 # 0 ms (direct or relay), ≤ 2·d + 500 µs under delay d; in relay cases also the bytes the relays
 # forwarded and the veth's counters.
 #
-# Environment: DELAYS, SEEDS, DELAY_BY, BIN (the binaries; default target/release, built if
-# missing), OUT (the worlds', relays' JSON and every log; default results/zenoh-netem).
+# Environment: DELAYS, SEEDS, DELAY_BY, RELAY_CHRT, BIN (the binaries; default target/release,
+# built if missing), OUT (the worlds', relays' JSON and every log; default results/zenoh-netem).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -49,6 +53,7 @@ SEEDS=${SEEDS:-"1 2 3"}
 DELAY_BY=${DELAY_BY:-auto}
 BIN=${BIN:-target/release}
 OUT=${OUT:-results/zenoh-netem}
+RELAY_CHRT=${RELAY_CHRT-"-f 10"}
 
 if [ "$(id -u)" != 0 ]; then
     echo "zenoh-netem.sh: needs root (ip netns, tc)" >&2
@@ -126,7 +131,7 @@ if [ "$DELAY_BY" = auto ]; then
     DELAY_BY=$([ "$NETEM" = yes ] && echo netem || echo relay)
 fi
 if [ "$DELAY_BY" = relay ]; then
-    echo "delays by a user-space TCP relay (pegsim-delay, d each way plus its own cost), not by netem$([ "$NETEM" = no ] && echo ': this kernel has no netem qdisc')"
+    echo "delays by a user-space TCP relay (pegsim-delay, d each way plus its own cost; $([ -n "$RELAY_CHRT" ] && echo "chrt $RELAY_CHRT" || echo "ordinary priority")), not by netem$([ "$NETEM" = no ] && echo ': this kernel has no netem qdisc')"
 fi
 
 # The cases: "d mode". Under the relay, d = 0 is played both direct and through the relay (the
@@ -158,8 +163,9 @@ veth_stats() {
 start_relay() {
     local name=$1 log=$OUT/$1.log
     : >"$log"
-    in_ns "$NS_W" "$BIN/pegsim-delay" --listen "$2" --to "$3" --delay-ms "$4" \
-        >"$OUT/$name.json" 2>"$log" &
+    # shellcheck disable=SC2086 # RELAY_CHRT is chrt's flags, split on purpose
+    in_ns "$NS_W" ${RELAY_CHRT:+chrt $RELAY_CHRT} "$BIN/pegsim-delay" --listen "$2" --to "$3" \
+        --delay-ms "$4" >"$OUT/$name.json" 2>"$log" &
     local pid=$!
     PIDS+=("$pid")
     RELAYS+=("$pid")
@@ -195,6 +201,7 @@ for c in "${CASES[@]}"; do
         done
     fi
     relayed=(0 0 0 0 0 0) # to the world's side, back, veth tx, tx packets, rx, rx packets
+    relays=()             # the relays' JSON summaries of the case
     for seed in $SEEDS; do
         tag="$mode-d$d-s$seed"
         run="zb${TAG}${mode}d${d}s${seed}"
@@ -266,6 +273,7 @@ for c in "${CASES[@]}"; do
                     exit 1
                 fi
             done
+            relays+=("$OUT/relay-world-$tag.json" "$OUT/relay-coordinator-$tag.json")
             sums=($up $down $tx $txp $rx $rxp)
             for i in 0 1 2 3 4 5; do
                 relayed[i]=$((relayed[i] + sums[i]))
@@ -293,6 +301,7 @@ for c in "${CASES[@]}"; do
         hdr_tx=$(((relayed[2] - relayed[0]) * 10 / relayed[3]))
         hdr_rx=$(((relayed[4] - relayed[1]) * 10 / relayed[5]))
         echo "             relayed ${relayed[0]} B agents → world, ${relayed[1]} B back; the agents' veth: tx ${relayed[2]} B in ${relayed[3]} packets, rx ${relayed[4]} B in ${relayed[5]} packets: $((hdr_tx / 10)).$((hdr_tx % 10)) / $((hdr_rx / 10)).$((hdr_rx % 10)) B a packet more than relayed (headers: nothing bypassed the relays)"
+        jq -rs '"             the relays wrote each chunk late beyond d by p50 \(map(.late_us_p50) | sort | .[length/2|floor] | . * 10 | round / 10) µs (median of the \(length) relays), p99 \(map(.late_us_p99) | max | round) µs, max \(map(.late_us_max) | max | round) µs (largest); \(map(.chunks) | add) chunks"' "${relays[@]}"
     fi
 done
 if [ -n "${P50["0 direct"]:-}" ] && [ -n "${P50["0 relay"]:-}" ]; then

@@ -20,7 +20,7 @@
 //! It runs until SIGTERM or SIGINT, then prints one JSON line on stdout, the [`Summary`]: the
 //! connections accepted, those whose `--to` could not be reached, those still open, and the
 //! bytes forwarded (written on) each way, so that a script can prove that traffic went through
-//! it; then it exits 0. Before it accepts anything it says on stderr
+//! it, and how late the chunks were written beyond D (its own cost); then it exits 0. Before it accepts anything it says on stderr
 //! `pegsim-delay: listening on ADDR:PORT, …` (the bound address: `--listen` port 0 picks a free
 //! one). Bad flags, a `--listen` address this host does not have or cannot bind: a message
 //! naming the flag and exit code 2.
@@ -30,11 +30,12 @@ use std::net::{Shutdown, SocketAddr, TcpListener, TcpStream};
 use std::process::ExitCode;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::mpsc::{self, Receiver, SyncSender};
-use std::sync::Arc;
+use std::sync::{Arc, Mutex, PoisonError};
 use std::thread;
 use std::time::{Duration, Instant};
 
 use clap::Parser;
+use hdrhistogram::Histogram;
 use nix::sys::signal::{SigSet, Signal};
 use serde::Serialize;
 
@@ -57,7 +58,7 @@ pub const MAX_DELAY_MS: f64 = 60_000.0;
     about = "Forward TCP connections from --listen to --to, each chunk D ms after it was read (a user-space netem delay)",
     long_about = "Forward TCP connections from --listen to --to, each chunk D ms after it was read (a user-space netem delay). \
                   Runs until SIGTERM/SIGINT, then prints one JSON line on stdout: connections, refused, open, \
-                  bytes_to_target, bytes_to_client."
+                  bytes_to_target, bytes_to_client, chunks, late_us_p50/p99/max."
 )]
 pub struct DelayArgs {
     /// Where to accept connections (port 0: a free one, printed on stderr).
@@ -103,7 +104,7 @@ pub enum DelayError {
 }
 
 /// What the relay has done so far (updated by its threads as they go).
-#[derive(Debug, Default)]
+#[derive(Debug)]
 pub struct Counts {
     /// Connections accepted on `--listen`.
     pub accepted: AtomicU64,
@@ -115,6 +116,23 @@ pub struct Counts {
     pub to_target: AtomicU64,
     /// Bytes written back to the clients (from `--to`).
     pub to_client: AtomicU64,
+    /// How late each chunk was written, ns: from its due time (read + D) to the end of its
+    /// write; the relay's own cost on top of D (thread wake-ups, the copy, the write call).
+    pub late: Mutex<Histogram<u64>>,
+}
+
+impl Default for Counts {
+    fn default() -> Counts {
+        Counts {
+            accepted: AtomicU64::new(0),
+            refused: AtomicU64::new(0),
+            open: AtomicU64::new(0),
+            to_target: AtomicU64::new(0),
+            to_client: AtomicU64::new(0),
+            // Auto-resizing, 3 significant digits: `new` fails only for more than 5 digits.
+            late: Mutex::new(Histogram::new(3).unwrap_or_else(|_| unreachable!("3 digits"))),
+        }
+    }
 }
 
 /// The JSON line printed at the end.
@@ -136,6 +154,15 @@ pub struct Summary {
     pub bytes_to_target: u64,
     /// Bytes forwarded from `--to` back to the clients.
     pub bytes_to_client: u64,
+    /// Chunks written (both ways).
+    pub chunks: u64,
+    /// How late a chunk was written beyond its delay (read → written, minus D), µs: median,
+    /// 99th percentile, largest. The relay's own cost per pass.
+    pub late_us_p50: f64,
+    /// See `late_us_p50`.
+    pub late_us_p99: f64,
+    /// See `late_us_p50`.
+    pub late_us_max: f64,
 }
 
 /// A bound relay, ready to [`serve`](Relay::serve).
@@ -185,6 +212,8 @@ impl Relay {
         to: SocketAddr,
         delay: Duration,
     ) -> Summary {
+        let late = counts.late.lock().unwrap_or_else(PoisonError::into_inner);
+        let us = |ns: u64| ns as f64 / 1000.0;
         Summary {
             listen: listen.to_string(),
             to: to.to_string(),
@@ -194,6 +223,10 @@ impl Relay {
             open: counts.open.load(Ordering::Relaxed),
             bytes_to_target: counts.to_target.load(Ordering::Relaxed),
             bytes_to_client: counts.to_client.load(Ordering::Relaxed),
+            chunks: late.len(),
+            late_us_p50: us(late.value_at_quantile(0.5)),
+            late_us_p99: us(late.value_at_quantile(0.99)),
+            late_us_max: us(late.max()),
         }
     }
 
@@ -268,8 +301,8 @@ fn forward(
     thread::scope(|s| {
         s.spawn(move || read_chunks(c_read, delay, &up_tx));
         s.spawn(move || read_chunks(t_read, delay, &down_tx));
-        s.spawn(move || write_chunks(down_rx, target, client, &counts.to_client));
-        write_chunks(up_rx, client, target, &counts.to_target);
+        s.spawn(move || write_chunks(down_rx, target, client, &counts.to_client, &counts.late));
+        write_chunks(up_rx, client, target, &counts.to_target, &counts.late);
     });
     Ok(())
 }
@@ -303,8 +336,15 @@ fn read_chunks(mut src: TcpStream, delay: Duration, queue: &SyncSender<Chunk>) {
     }
 }
 
-/// Write each queued chunk of `src` to `dst` when it is due, counting the bytes written.
-fn write_chunks(queue: Receiver<Chunk>, src: &TcpStream, mut dst: &TcpStream, written: &AtomicU64) {
+/// Write each queued chunk of `src` to `dst` when it is due, counting the bytes written and
+/// how late each chunk was.
+fn write_chunks(
+    queue: Receiver<Chunk>,
+    src: &TcpStream,
+    mut dst: &TcpStream,
+    written: &AtomicU64,
+    late: &Mutex<Histogram<u64>>,
+) {
     let close_both = || {
         let _ = src.shutdown(Shutdown::Both);
         let _ = dst.shutdown(Shutdown::Both);
@@ -319,6 +359,9 @@ fn write_chunks(queue: Receiver<Chunk>, src: &TcpStream, mut dst: &TcpStream, wr
         match chunk {
             Chunk::Data(_, bytes) => match dst.write_all(&bytes) {
                 Ok(()) => {
+                    let ns = Instant::now().saturating_duration_since(due).as_nanos();
+                    let mut late = late.lock().unwrap_or_else(PoisonError::into_inner);
+                    let _ = late.record(u64::try_from(ns).unwrap_or(u64::MAX));
                     written.fetch_add(bytes.len() as u64, Ordering::Relaxed);
                 }
                 Err(_) => return close_both(),

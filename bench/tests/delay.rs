@@ -3,7 +3,7 @@
 //! at once, and never before the delay (a lower bound by the test's own clock: the relay
 //! cannot read a byte before it is written, and holds it for the delay; no upper bound is
 //! asserted, a loaded machine may be late). Its JSON summary on SIGTERM counts what it
-//! forwarded; a target that cannot be reached closes the client; bad flags exit 2.
+//! forwarded and how late; a target that cannot be reached closes the client; bad flags exit 2.
 
 use std::io::{BufRead, BufReader, Read, Write};
 use std::net::{Shutdown, SocketAddr, TcpListener, TcpStream};
@@ -246,6 +246,20 @@ fn bytes_arrive_intact_in_order_and_not_before_the_delay_both_ways_on_several_co
         Some(DELAY.as_millis() as f64),
         "{summary}"
     );
+    // Every chunk is timed: at least as many as the bytes fill reads of the relay's chunk size.
+    let chunk = pegsim_bench::delay::CHUNK as u64;
+    assert!(field("chunks") >= (up + down).div_ceil(chunk), "{summary}");
+    let late = |k: &str| {
+        summary[k]
+            .as_f64()
+            .unwrap_or_else(|| panic!("{k} in {summary}"))
+    };
+    let (p50, p99, max) = (
+        late("late_us_p50"),
+        late("late_us_p99"),
+        late("late_us_max"),
+    );
+    assert!(0.0 <= p50 && p50 <= p99 && p99 <= max, "{summary}");
 }
 
 #[test]
