@@ -185,103 +185,118 @@ start_relay() {
 # the relays would carry observations (2000 B) and team states (2488 B) a tick on its own.
 HEADER_MAX=128
 
-echo "uptime: $(uptime)"
-printf '%-12s %-6s %-5s %6s %9s %9s %-20s  %s\n' case load seeds ticks "tick p50" "tick p99" goal "cpu/tick by process, world wake/tick"
-declare -A P50
-for c in "${CASES[@]}"; do
-    set -- $c
-    d=$1
-    mode=$2
-    worlds=()
-    load=$(cut -d' ' -f1 /proc/loadavg)
+# play SEED CASE: one game of the seed in the case ("d mode"), its hash checked; in relay cases
+# the relays' byte counts checked against the veth's. Adds the world's JSON, the load average
+# before the game and, for the relay, its JSON and byte sums to the case's lists.
+declare -A WORLDS LOADS RELAY_JSON RELAYED
+play() {
+    local seed=$1 c=$2
+    local d=${c% *} mode=${c#* }
+    local tag="$mode-d$d-s$seed" run="zb${TAG}${mode}d${d}s${seed}"
+    local common=(--run-id "$run" --transport zenoh --policy pause --deadline-ms 5000)
+    local world_listen coord_net agent_net before after world game pid
+    LOADS[$c]+=" $(cut -d' ' -f1 /proc/loadavg)"
     if [ "$mode" = netem ]; then
         for pair in "$NS_W $VETH_W" "$NS_A $VETH_A"; do
             set -- $pair
             tc -n "$1" qdisc replace dev "$2" root netem delay "${d}ms"
         done
     fi
-    relayed=(0 0 0 0 0 0) # to the world's side, back, veth tx, tx packets, rx, rx packets
-    relays=()             # the relays' JSON summaries of the case
-    for seed in $SEEDS; do
-        tag="$mode-d$d-s$seed"
-        run="zb${TAG}${mode}d${d}s${seed}"
-        common=(--run-id "$run" --transport zenoh --policy pause --deadline-ms 5000)
-        PIDS=()
-        RELAYS=()
-        if [ "$mode" = relay ]; then
-            start_relay "relay-world-$tag" "$ADDR_W:$PORT" "127.0.0.1:$PORT" "$d"
-            start_relay "relay-coordinator-$tag" "$ADDR_W:$COORD_PORT" "127.0.0.1:$COORD_PORT" "$d"
-            world_listen=(--zenoh-listen "tcp/127.0.0.1:$PORT")
-            coord_net=(--zenoh-connect "tcp/127.0.0.1:$PORT" --zenoh-listen "tcp/127.0.0.1:$COORD_PORT")
-            agent_net=(--zenoh-connect "tcp/$ADDR_W:$PORT" --zenoh-connect "tcp/$ADDR_W:$COORD_PORT"
-                --zenoh-listen "tcp/127.0.0.1:0")
-        else
-            world_listen=(--zenoh-listen "tcp/$ADDR_W:$PORT")
-            coord_net=(--zenoh-connect "tcp/$ADDR_W:$PORT")
-            agent_net=(--zenoh-connect "tcp/$ADDR_W:$PORT")
-        fi
-        before=($(veth_stats))
-        in_ns "$NS_W" "$BIN/pegsim-world" "${common[@]}" --seed "$seed" "${world_listen[@]}" \
-            >"$OUT/world-$tag.json" 2>"$OUT/world-$tag.log" &
-        world=$!
-        PIDS+=("$world")
-        game=("$world")
-        in_ns "$NS_W" "$BIN/pegsim-coordinator" "${common[@]}" "${coord_net[@]}" \
-            2>"$OUT/coordinator-$tag.log" >/dev/null &
+    PIDS=()
+    RELAYS=()
+    if [ "$mode" = relay ]; then
+        start_relay "relay-world-$tag" "$ADDR_W:$PORT" "127.0.0.1:$PORT" "$d"
+        start_relay "relay-coordinator-$tag" "$ADDR_W:$COORD_PORT" "127.0.0.1:$COORD_PORT" "$d"
+        world_listen=(--zenoh-listen "tcp/127.0.0.1:$PORT")
+        coord_net=(--zenoh-connect "tcp/127.0.0.1:$PORT" --zenoh-listen "tcp/127.0.0.1:$COORD_PORT")
+        agent_net=(--zenoh-connect "tcp/$ADDR_W:$PORT" --zenoh-connect "tcp/$ADDR_W:$COORD_PORT"
+            --zenoh-listen "tcp/127.0.0.1:0")
+    else
+        world_listen=(--zenoh-listen "tcp/$ADDR_W:$PORT")
+        coord_net=(--zenoh-connect "tcp/$ADDR_W:$PORT")
+        agent_net=(--zenoh-connect "tcp/$ADDR_W:$PORT")
+    fi
+    before=($(veth_stats))
+    in_ns "$NS_W" "$BIN/pegsim-world" "${common[@]}" --seed "$seed" "${world_listen[@]}" \
+        >"$OUT/world-$tag.json" 2>"$OUT/world-$tag.log" &
+    world=$!
+    PIDS+=("$world")
+    game=("$world")
+    in_ns "$NS_W" "$BIN/pegsim-coordinator" "${common[@]}" "${coord_net[@]}" \
+        2>"$OUT/coordinator-$tag.log" >/dev/null &
+    PIDS+=($!)
+    game+=($!)
+    for id in 1 2 3; do
+        in_ns "$NS_A" "$BIN/pegsim-pursuer" "${common[@]}" "${agent_net[@]}" --id "$id" \
+            2>"$OUT/pursuer$id-$tag.log" >/dev/null &
         PIDS+=($!)
         game+=($!)
-        for id in 1 2 3; do
-            in_ns "$NS_A" "$BIN/pegsim-pursuer" "${common[@]}" "${agent_net[@]}" --id "$id" \
-                2>"$OUT/pursuer$id-$tag.log" >/dev/null &
-            PIDS+=($!)
-            game+=($!)
-        done
-        in_ns "$NS_A" "$BIN/pegsim-evader" "${common[@]}" "${agent_net[@]}" \
-            2>"$OUT/evader-$tag.log" >/dev/null &
-        PIDS+=($!)
-        game+=($!)
-        if ! wait "$world"; then
-            echo "$d ms $mode seed $seed: the world failed; see $OUT/world-$tag.log" >&2
-            exit 1
-        fi
-        for pid in "${game[@]:1}"; do
-            wait "$pid" || { echo "$d ms $mode seed $seed: a process failed (logs in $OUT)" >&2; exit 1; }
-        done
-        for pid in "${RELAYS[@]}"; do
-            kill -TERM "$pid"
-            wait "$pid" || { echo "$d ms $mode seed $seed: a relay failed (logs in $OUT)" >&2; exit 1; }
-        done
-        after=($(veth_stats))
-        PIDS=()
-        worlds+=("$OUT/world-$tag.json")
-        hash=$(jq -r .trajectory_hash "$OUT/world-$tag.json")
-        if [ "$hash" != "${SIM_HASH[$seed]}" ]; then
-            echo "$d ms $mode seed $seed: hash $hash, pegsim sim: ${SIM_HASH[$seed]}: NOT the same game" >&2
-            exit 1
-        fi
-        if [ "$mode" = relay ]; then
-            # What the relays forwarded must account for what crossed the veth, each way.
-            read -r up down < <(jq -rs '"\(map(.bytes_to_target) | add) \(map(.bytes_to_client) | add)"' \
-                "$OUT/relay-world-$tag.json" "$OUT/relay-coordinator-$tag.json")
-            tx=$((after[0] - before[0])) txp=$((after[1] - before[1]))
-            rx=$((after[2] - before[2])) rxp=$((after[3] - before[3]))
-            for way in "agents → world $tx $txp $up" "world → agents $rx $rxp $down"; do
-                set -- $way
-                bytes=$4 packets=$5 relay=$6
-                if [ "$relay" -gt "$bytes" ] || [ $((bytes - relay)) -gt $((packets * HEADER_MAX)) ]; then
-                    echo "$d ms relay seed $seed: $1 $2 $3: the veth carried $bytes bytes in $packets packets, the relays forwarded $relay: traffic BYPASSED the relay" >&2
-                    exit 1
-                fi
-            done
-            relays+=("$OUT/relay-world-$tag.json" "$OUT/relay-coordinator-$tag.json")
-            sums=($up $down $tx $txp $rx $rxp)
-            for i in 0 1 2 3 4 5; do
-                relayed[i]=$((relayed[i] + sums[i]))
-            done
-        fi
     done
+    in_ns "$NS_A" "$BIN/pegsim-evader" "${common[@]}" "${agent_net[@]}" \
+        2>"$OUT/evader-$tag.log" >/dev/null &
+    PIDS+=($!)
+    game+=($!)
+    if ! wait "$world"; then
+        echo "$d ms $mode seed $seed: the world failed; see $OUT/world-$tag.log" >&2
+        exit 1
+    fi
+    for pid in "${game[@]:1}"; do
+        wait "$pid" || { echo "$d ms $mode seed $seed: a process failed (logs in $OUT)" >&2; exit 1; }
+    done
+    for pid in "${RELAYS[@]}"; do
+        kill -TERM "$pid"
+        wait "$pid" || { echo "$d ms $mode seed $seed: a relay failed (logs in $OUT)" >&2; exit 1; }
+    done
+    after=($(veth_stats))
+    PIDS=()
+    WORLDS[$c]+=" $OUT/world-$tag.json"
+    hash=$(jq -r .trajectory_hash "$OUT/world-$tag.json")
+    if [ "$hash" != "${SIM_HASH[$seed]}" ]; then
+        echo "$d ms $mode seed $seed: hash $hash, pegsim sim: ${SIM_HASH[$seed]}: NOT the same game" >&2
+        exit 1
+    fi
+    if [ "$mode" = relay ]; then
+        # What the relays forwarded must account for what crossed the veth, each way.
+        local up down tx txp rx rxp bytes packets relay i
+        read -r up down < <(jq -rs '"\(map(.bytes_to_target) | add) \(map(.bytes_to_client) | add)"' \
+            "$OUT/relay-world-$tag.json" "$OUT/relay-coordinator-$tag.json")
+        tx=$((after[0] - before[0])) txp=$((after[1] - before[1]))
+        rx=$((after[2] - before[2])) rxp=$((after[3] - before[3]))
+        for way in "agents → world $tx $txp $up" "world → agents $rx $rxp $down"; do
+            set -- $way
+            bytes=$4 packets=$5 relay=$6
+            if [ "$relay" -gt "$bytes" ] || [ $((bytes - relay)) -gt $((packets * HEADER_MAX)) ]; then
+                echo "$d ms relay seed $seed: $1 $2 $3: the veth carried $bytes bytes in $packets packets, the relays forwarded $relay: traffic BYPASSED the relay" >&2
+                exit 1
+            fi
+        done
+        RELAY_JSON[$c]+=" $OUT/relay-world-$tag.json $OUT/relay-coordinator-$tag.json"
+        # to the world's side, back, veth tx, tx packets, rx, rx packets
+        local sums=($up $down $tx $txp $rx $rxp) had=(${RELAYED[$c]:-0 0 0 0 0 0})
+        for i in 0 1 2 3 4 5; do
+            sums[i]=$((sums[i] + had[i]))
+        done
+        RELAYED[$c]="${sums[*]}"
+    fi
+}
+
+# Seed by seed, every case back to back: a load that drifts (a shared machine) then weighs on
+# all cases alike, rather than on whichever case happened to run during a build.
+echo "uptime: $(uptime)"
+for seed in $SEEDS; do
+    for c in "${CASES[@]}"; do
+        play "$seed" "$c"
+    done
+done
+
+printf '%-12s %-11s %-5s %6s %9s %9s %-20s  %s\n' case load seeds ticks "tick p50" "tick p99" goal "cpu/tick by process, world wake/tick"
+declare -A P50
+for c in "${CASES[@]}"; do
+    d=${c% *}
+    mode=${c#* }
     # Over the seeds: ticks, the median of the tick medians, the largest p99, CPU by process
-    # (mean of the games), the world's wake-ups per tick.
+    # (mean of the games), the world's wake-ups per tick; the load: least–most before a game.
+    load=$(tr ' ' '\n' <<<"${LOADS[$c]}" | sed '/^$/d' | sort -n | sed -n '1p;$p' | paste -sd-)
     line=$(jq -rs --arg case "${d}ms $mode" --arg load "$load" --arg seeds "$(echo $SEEDS | tr ' ' ,)" '
         def median: sort | if length % 2 == 1 then .[length/2|floor] else (.[length/2-1] + .[length/2]) / 2 end;
         (map(.latency.hops.tick.p50_ns) | median) as $p50
@@ -292,21 +307,23 @@ for c in "${CASES[@]}"; do
             | [$k[] as $p | "\($p) \((map(.[$p]) | add / length / 1000 * 10 | round / 10)) µs"] | join(", ")) as $cpu
         | (map(.latency.world_waits.woken / .ticks) | add / length * 100 | round / 100) as $wake
         | "\($case)\t\($load)\t\($seeds)\t\(map(.ticks) | add)\t\($p50 / 1000 * 10 | round / 10) µs\t\($p99 / 1000 * 10 | round / 10) µs\t\(if $p50 <= $goal then "met" else "NOT MET" end) (≤ \($goal / 1000) µs)\t\($cpu); world wake \($wake)\t\($p50 | floor)"
-    ' "${worlds[@]}")
+    ' ${WORLDS[$c]})
     IFS=$'\t' read -r -a col <<<"$line"
-    printf '%-12s %-6s %-5s %6s %9s %9s %-20s  %s\n' "${col[@]:0:8}"
+    printf '%-12s %-11s %-5s %6s %9s %9s %-20s  %s\n' "${col[@]:0:8}"
     P50[$c]=${col[8]}
     if [ "$mode" = relay ]; then
+        relayed=(${RELAYED[$c]})
         # Bytes on the veth beyond the relayed ones, per packet (tenths), each way.
         hdr_tx=$(((relayed[2] - relayed[0]) * 10 / relayed[3]))
         hdr_rx=$(((relayed[4] - relayed[1]) * 10 / relayed[5]))
         echo "             relayed ${relayed[0]} B agents → world, ${relayed[1]} B back; the agents' veth: tx ${relayed[2]} B in ${relayed[3]} packets, rx ${relayed[4]} B in ${relayed[5]} packets: $((hdr_tx / 10)).$((hdr_tx % 10)) / $((hdr_rx / 10)).$((hdr_rx % 10)) B a packet more than relayed (headers: nothing bypassed the relays)"
-        jq -rs '"             the relays wrote each chunk late beyond d by p50 \(map(.late_us_p50) | sort | .[length/2|floor] | . * 10 | round / 10) µs (median of the \(length) relays), p99 \(map(.late_us_p99) | max | round) µs, max \(map(.late_us_max) | max | round) µs (largest); \(map(.chunks) | add) chunks"' "${relays[@]}"
+        jq -rs '"             the relays wrote each chunk late beyond d by p50 \(map(.late_us_p50) | sort | .[length/2|floor] | . * 10 | round / 10) µs (median of the \(length) relays), p99 \(map(.late_us_p99) | max | round) µs, max \(map(.late_us_max) | max | round) µs (largest); \(map(.chunks) | add) chunks"' ${RELAY_JSON[$c]}
     fi
 done
 if [ -n "${P50["0 direct"]:-}" ] && [ -n "${P50["0 relay"]:-}" ]; then
     echo "the relay's own cost at 0 ms (two relay passes a tick): tick p50 through the relay minus direct: $(( (P50["0 relay"] - P50["0 direct"]) / 1000 )) µs"
 fi
 echo "every game played was the one of pegsim sim (seeds $SEEDS); worlds' and relays' JSON in $OUT"
-[ "$DELAY_BY" = relay ] && echo "the delays are a user-space relay's (pegsim-delay), not netem's"
-exit 0
+if [ "$DELAY_BY" = relay ]; then
+    echo "the delays are a user-space relay's (pegsim-delay), not netem's"
+fi
