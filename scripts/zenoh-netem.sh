@@ -33,15 +33,17 @@
 #   but for a copy per message) lest a busy machine add its scheduling delay to every message;
 #   RELAY_CHRT= (empty) runs it as an ordinary process.
 #
-# Each seed in $SEEDS (default "1 2 3") is played per delay in $DELAYS (ms; default "0 1 5"): the
+# Each seed in $SEEDS (default "1 2 3") is played per delay in $DELAYS (ms; default "0 1 5"),
+# seed by seed with the cases of a seed back to back (a drifting load weighs on all alike): the
 # processes are started here, each in its namespace (`ip netns exec`), with the flags `pegsim
 # run --transport zenoh` gives them. The world's summary (JSON on stdout) gives the trajectory
 # hash and the per-hop latencies; the hash must be the one of `pegsim sim` for the seed (the
-# script fails otherwise). Printed per case: the load average before it, tick p50 / p99 over
-# all seeds' ticks (the median of the games' medians, the largest p99), CPU per tick by process
-# (the world's stamps), the world's wake-ups per tick, and the goals judged: tick p50 ≤ 500 µs at
-# 0 ms (direct or relay), ≤ 2·d + 500 µs under delay d; in relay cases also the bytes the relays
-# forwarded and the veth's counters.
+# script fails otherwise). Printed per case at the end: the load average (least–most before its
+# games), tick p50 / p99 over all seeds' ticks (the median of the games' medians, the largest
+# p99), CPU per tick by process (the world's stamps), the world's wake-ups per tick, and the
+# goals judged: tick p50 ≤ 500 µs at 0 ms (direct or relay), ≤ 2·d + 500 µs under delay d; in
+# relay cases also the bytes the relays forwarded against the veth's counters and how late the
+# relays wrote the chunks beyond d (their own timing, `late_us_*` in their JSON).
 #
 # Environment: DELAYS, SEEDS, DELAY_BY, RELAY_CHRT, BIN (the binaries; default target/release,
 # built if missing), OUT (the worlds', relays' JSON and every log; default results/zenoh-netem).
