@@ -299,12 +299,25 @@ fn forward(
     let (down_tx, down_rx) = mpsc::sync_channel(QUEUE);
     let (c_read, t_read) = (client.try_clone()?, target.try_clone()?);
     thread::scope(|s| {
-        s.spawn(move || read_chunks(c_read, delay, &up_tx));
-        s.spawn(move || read_chunks(t_read, delay, &down_tx));
-        s.spawn(move || write_chunks(down_rx, target, client, &counts.to_client, &counts.late));
+        let builder = || thread::Builder::new();
+        let started = builder()
+            .spawn_scoped(s, move || read_chunks(c_read, delay, &up_tx))
+            .and_then(|_| builder().spawn_scoped(s, move || read_chunks(t_read, delay, &down_tx)))
+            .and_then(|_| {
+                builder().spawn_scoped(s, move || {
+                    write_chunks(down_rx, target, client, &counts.to_client, &counts.late)
+                })
+            });
+        if let Err(e) = started {
+            // Out of threads: close the pair, so that the threads already started end (their
+            // reads see the end, and a writer whose reader never started has no sender).
+            let _ = client.shutdown(Shutdown::Both);
+            let _ = target.shutdown(Shutdown::Both);
+            return Err(io::Error::new(e.kind(), format!("no thread for it: {e}")));
+        }
         write_chunks(up_rx, client, target, &counts.to_target, &counts.late);
-    });
-    Ok(())
+        Ok(())
+    })
 }
 
 /// What a reader queues: bytes, or the end of its direction, each due at a time.
