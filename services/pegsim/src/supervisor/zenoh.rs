@@ -86,7 +86,7 @@ impl RunWatch for ZenohWatch {
             match link.alive.next_change(Instant::now()) {
                 Ok(Some(change)) if change.role == ProcessRole::World => {
                     // Logged: a host whose session never hears of its world cannot see it go
-                    // either (docs/zenoh.md, "Known problems").
+                    // either (docs/zenoh.md, the status's known problem).
                     tracing::info!(presence = ?change.presence, "the world's liveliness token");
                     self.world_gone_since =
                         (change.presence == Presence::Disappeared).then(Instant::now);
