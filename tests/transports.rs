@@ -50,6 +50,14 @@ fn assert_latency_complete(what: &str, run: &Value, sensor: bool) {
         Some(0),
         "{what}: every sensor frame read whole"
     );
+    // Slow notifications are counted for every process, the coordinator's by the launcher.
+    for who in ["world", "evader", "p1", "p2", "p3", "coordinator"] {
+        assert!(
+            lat["slow_notifies_by"][who].is_u64(),
+            "{what}: no count of {who}'s slow notifications: {}",
+            lat["slow_notifies_by"]
+        );
+    }
 }
 
 /// The run had six processes, none is still running, and it left no node or service.

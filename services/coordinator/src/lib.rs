@@ -16,12 +16,17 @@ pub mod zenoh;
 use pegsim_interfaces::{TeamMessage, TeamState, N_PURSUERS, PROTOCOL_VERSION};
 
 /// What the coordinator prints on stdout (one JSON line) when it ends: the samples it ignored
-/// because no pursuer of the run wrote them, by service (`team/up`). The launcher adds them
-/// to the run's `foreign_samples`.
+/// because no pursuer of the run wrote them, by service (`team/up`), and its notifications
+/// slower than the poll. The launcher adds them to the run's `foreign_samples` and
+/// `latency.slow_notifies_by` (the coordinator's team state has no spare byte to carry the
+/// count to the world each tick, as the agents' commands do).
 #[derive(Debug, Clone, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
 pub struct CoordinatorReport {
     /// Samples ignored for their writer, by service.
     pub foreign_samples: std::collections::BTreeMap<String, u64>,
+    /// Its `notify` calls that took longer than the poll ([`pegsim_transport::slow_wakes`]).
+    #[serde(default)]
+    pub slow_notifies: u64,
 }
 
 /// Why a message was not relayed.

@@ -50,6 +50,7 @@ fn main() -> ExitCode {
     if !matches!(played, Err(TransportError::Duplicate { .. })) {
         let report = CoordinatorReport {
             foreign_samples: [("team/up".to_string(), foreign)].into(),
+            slow_notifies: pegsim_transport::slow_wakes(),
         };
         // Not println!: a closed stdout must not turn a clean end into a panic.
         if let Ok(line) = serde_json::to_string(&report) {

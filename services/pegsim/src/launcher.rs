@@ -185,11 +185,16 @@ pub fn world_report(cfg: &RunConfig, supervised: Supervised) -> Result<RunReport
     };
     let mut world =
         parse_world_report(printed(ProcessRole::World)).map_err(LaunchError::Summary)?;
-    // The coordinator's count of foreign team messages (a killed coordinator's is lost with
-    // it; a user's coordinator reports none).
+    // The coordinator's count of foreign team messages and of its slow notifications (a
+    // killed coordinator's are lost with it, a restarted one's count its last life; a user's
+    // coordinator reports none).
     let coordinator = printed(ProcessRole::Coordinator);
     if let Ok(r) = serde_json::from_str::<CoordinatorReport>(coordinator.trim()) {
         world.foreign_samples.extend(r.foreign_samples);
+        world
+            .latency
+            .slow_notifies_by
+            .insert("coordinator".to_string(), r.slow_notifies);
     }
     Ok(RunReport {
         world,

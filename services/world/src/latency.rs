@@ -145,7 +145,9 @@ pub struct LatencyReport {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub world_waits: Option<pegsim_transport::WaitStats>,
     /// By sender (`world`, `evader`, `p1`..; iceoryx2): notifications that took longer than
-    /// the 2 ms poll inside `notify` (an agent's: ticks whose command said so). The sender was
+    /// the 2 ms poll inside `notify` (an agent's: ticks whose command said so; the
+    /// coordinator's, `coordinator`, added by the launcher from the coordinator's own count at
+    /// its end, so only in a `pegsim run`'s report). The sender was
     /// preempted between its receiver's event bit and the socket write that wakes it; a
     /// receiver whose poll ran out in between finds the bit without a wake-up, which its wait
     /// counts as lost (`lost_wakeups_by`): a late sender, not a lost notification.
