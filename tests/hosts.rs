@@ -417,15 +417,9 @@ fn a_frozen_agent_host_under_stall_is_noticed_and_the_game_ends_with_a_smaller_t
             "{p}, missed at tick {at} of {ticks}, was played without {n} times: {world}"
         );
     }
-    // Only the frozen robots (and the coordinator, when it held the team state for them).
-    for m in missed {
-        let who = m["missing"].as_array().expect("missing");
-        assert!(
-            who.iter()
-                .all(|n| n == "p1" || n == "p2" || n == "coordinator"),
-            "only the frozen robots were missed: {world}"
-        );
-    }
+    // (A record names who had not answered when the world noticed the loss: when p1 vanishes
+    // a tick after p2, p3 may simply not have answered yet, a few ms into that tick; only
+    // `played_without` says who was not waited for.)
     for p in ["p3", "evader"] {
         assert_eq!(world["played_without"][p].as_u64(), Some(0), "{world}");
     }

@@ -462,11 +462,12 @@ impl TickInbox<'_> {
         self.tick >= 1 && self.team_seen.is_none_or(|t| t + 1 < self.tick)
     }
 
-    /// Who has not answered yet: agents by name, then `coordinator` if the team state the
-    /// pursuers need for this tick has not come either.
+    /// Who has not answered yet (robots not waited for, [`Lockstep::absent`], are not
+    /// named again): agents by name, then `coordinator` if the team state the pursuers need
+    /// for this tick has not come either.
     fn missing(&self) -> Vec<String> {
         (0..N_ROBOTS)
-            .filter(|&i| self.pending[i].is_none())
+            .filter(|&i| self.pending[i].is_none() && !self.absent[i])
             .map(who)
             .chain(self.coordinator_holds().then(|| "coordinator".to_string()))
             .collect()

@@ -34,6 +34,10 @@ pub enum LaunchError {
     /// not come back within a deadline, and the game had not ended.
     #[error("the world (on another host) is gone: its liveliness token disappeared and did not come back within the tick deadline, before the game ended; this host's processes were stopped")]
     WorldLost,
+    /// (`pegsim host` without the world) The world's liveliness token was not seen within
+    /// this long, so this host's processes were never started.
+    #[error("no world of this run was seen on the Zenoh network within {0:?}, so this host's processes were not started: is the world's host up, and do --zenoh-connect / --zenoh-listen reach it?")]
+    WorldNeverSeen(Duration),
     /// A child failed.
     #[error("{role} (pid {pid}) {status}; stderr above says why")]
     Child {

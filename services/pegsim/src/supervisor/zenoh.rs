@@ -28,6 +28,10 @@ pub struct ZenohWatch {
     world_gone_since: Option<Instant>,
 }
 
+/// How long a host without the world waits for the world's token before it gives up, without
+/// starting its processes (the agents' own idle limit, `--idle-ms`, is 60 s too).
+const WORLD_JOIN_WAIT: Duration = Duration::from_secs(60);
+
 struct Link {
     // Declared before the session: the subscriptions go first.
     over: Subscriber<GroundTruth>,
@@ -75,7 +79,32 @@ impl RunWatch for ZenohWatch {
                 _session: session,
             })
         };
-        self.over = Some(open().map_err(LaunchError::Network)?);
+        let link = self.over.insert(open().map_err(LaunchError::Network)?);
+        if !self.world_here {
+            // This host's processes start once the world is seen: a session that is still in
+            // its connect back-off (Zenoh retries after 0.1, 0.2, 0.4, 0.8, then every 1 s)
+            // when a short-lived world comes and goes would never hear of it, nor of its end.
+            let limit = Instant::now() + WORLD_JOIN_WAIT;
+            loop {
+                let step = (Instant::now() + Duration::from_millis(100)).min(limit);
+                match link
+                    .alive
+                    .wait_for(ProcessRole::World, Presence::Appeared, step)
+                {
+                    Ok(true) => break,
+                    Ok(false) => {}
+                    Err(e) => return Err(LaunchError::Network(e)),
+                }
+                self.local.pause(Duration::ZERO);
+                if let Some(signal) = super::signals::requested() {
+                    return Err(LaunchError::Terminated(signal));
+                }
+                if Instant::now() >= limit {
+                    return Err(LaunchError::WorldNeverSeen(WORLD_JOIN_WAIT));
+                }
+            }
+            tracing::info!("the world's liveliness token is there; starting this host's processes");
+        }
         Ok(())
     }
 
@@ -85,8 +114,6 @@ impl RunWatch for ZenohWatch {
         loop {
             match link.alive.next_change(Instant::now()) {
                 Ok(Some(change)) if change.role == ProcessRole::World => {
-                    // Logged: a host whose session never hears of its world cannot see it go
-                    // either (docs/zenoh.md, the status's known problem).
                     tracing::info!(presence = ?change.presence, "the world's liveliness token");
                     self.world_gone_since =
                         (change.presence == Presence::Disappeared).then(Instant::now);
