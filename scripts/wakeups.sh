@@ -6,10 +6,10 @@
 # `lost` counts the ones whose poll found a notification that had not woken the process (a
 # lost wake-up proper); the others were late (the sample came before its notification) or
 # ended by the look a wait takes after 100 ms without any notification (`RESCUE`).
-# `notifies_slower_than_the_poll` counts the `notify` calls of the world and the agents that
-# took longer than the 2 ms poll (the sender preempted between its receiver's event bit and its
-# socket write: the receiver's poll then finds the bit without a wake-up, which it counts as
-# lost).
+# `notifies_slower_than_the_poll` counts the `notify` calls of every process (the coordinator's
+# as it reports them at its end) that took longer than the 2 ms poll (the sender preempted
+# between its receiver's event bit and its socket write: the receiver's poll then finds the bit
+# without a wake-up, which it counts as lost).
 #
 # Environment: RUNS (default 1000), SEEDS (default 10: seeds 1..SEEDS), WAIT (default block),
 # PEGSIM (default target/release/pegsim; built if it is the default and missing).
@@ -38,7 +38,8 @@ lost = sum(lat.get("lost_wakeups_by", {}).values())
 print(w.get("advanced_by_poll", -1), w.get("tick_wall_us", {}).get("n", 0),
       w.get("tick_wall_us", {}).get("median", 0), lost, sum(lat.get("slow_notifies_by", {}).values()),
       json.dumps(lat.get("advanced_by_poll_by", {}), separators=(",", ":")) + " lost " +
-      json.dumps(lat.get("lost_wakeups_by", {}), separators=(",", ":")))
+      json.dumps(lat.get("lost_wakeups_by", {}), separators=(",", ":")) + " slow notifies " +
+      json.dumps(lat.get("slow_notifies_by", {}), separators=(",", ":")))
 ')
     if [ "$adv" -lt 0 ]; then
         echo "game $i (seed $seed): the summary has no advanced_by_poll" >&2
