@@ -259,15 +259,6 @@ fn load_file(path: &Path) -> Result<(Config, FileSets), ZenohError> {
     Ok((config, Box::new(sets)))
 }
 
-/// This session's Zenoh id and those of the peers it is linked to now (for diagnostics: which
-/// processes a session actually reaches).
-pub fn peers(session: &Session) -> (String, Vec<String>) {
-    let info = session.info();
-    let own = info.zid().wait().to_string();
-    let peers = info.peers_zid().wait().map(|z| z.to_string()).collect();
-    (own, peers)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -79,10 +79,6 @@ impl<'n> ZenohWorldPorts<'n> {
     /// world's iceoryx2 node (its seat, signals, and ground truth for the local supervisor).
     pub fn open(node: &'n IpcNode, run_id: &str, zenoh: &ZenohArgs) -> Result<Self, LinkError> {
         let session = zenoh.open().map_err(zenoh_error)?;
-        tracing::info!(
-            zid = %pegsim_zenoh::session::peers(&session).0,
-            "the world's Zenoh session"
-        );
         let mailbox = Mailbox::new(launcher_pid());
         let mut subscribers = Vec::new();
         let mut observations = Vec::new();
