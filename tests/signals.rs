@@ -62,12 +62,8 @@ fn signal_and_check(run: &mut Run, signal: Signal, run_ids: &[String], state: &s
             );
         }
     }
-    let number = match signal {
-        Signal::Int => nix::sys::signal::Signal::SIGINT,
-        Signal::Term => nix::sys::signal::Signal::SIGTERM,
-        Signal::Kill => nix::sys::signal::Signal::SIGKILL,
-        Signal::Stop => nix::sys::signal::Signal::SIGSTOP,
-    };
+    let number = nix::sys::signal::Signal::try_from(signal.number())
+        .unwrap_or_else(|e| panic!("{signal:?} is no Linux signal: {e}"));
     // Straight from this process (kill(1) would add its own start-up to the measured time).
     let sent = Instant::now();
     nix::sys::signal::kill(nix::unistd::Pid::from_raw(launcher_pid as i32), number)
