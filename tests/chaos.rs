@@ -126,25 +126,23 @@ fn pause_drill_over_every_target_gives_the_fault_free_game() {
     }
 }
 
-/// Over Zenoh the same pause drill (coordinator, pursuers, evader killed and restarted) gives
-/// the fault-free game, and the world notices each death through the liveliness tokens, well
-/// before the deadline. (A world killed over Zenoh is not drilled: its agents do not find the
-/// restarted world yet, see docs/zenoh.md.)
-#[test]
-fn zenoh_pause_drill_gives_the_fault_free_game_and_liveliness_detects_before_the_deadline() {
+/// One game of `pegsim chaos` over Zenoh under `pause` (deadline 2 s) with `kills` kills of
+/// `targets`, checked to have finished clean with the fault-free game; its report.
+#[track_caller]
+fn zenoh_pause_drill(label: &str, kills: &str, seed: &str, targets: &str) -> Value {
     let report = chaos(
-        "chaos-zenoh",
+        label,
         &[
             "--transport",
             "zenoh",
             "--runs",
             "1",
             "--kills",
-            "3",
+            kills,
             "--seed",
-            "11",
+            seed,
             "--targets",
-            "coordinator,pursuer,evader",
+            targets,
             "--policy",
             "pause",
             "--deadline-ms",
@@ -153,10 +151,19 @@ fn zenoh_pause_drill_gives_the_fault_free_game_and_liveliness_detects_before_the
     );
     assert_finished_and_clean(&report);
     assert_eq!(report["equal_hashes"], report["runs"], "{report}");
+    report
+}
+
+/// Over Zenoh the same pause drill (coordinator, pursuers, evader killed and restarted) gives
+/// the fault-free game, and the world notices each death through the liveliness tokens, well
+/// before the deadline (`world_detection_ms`: median, p99, max over the drill's misses).
+#[test]
+fn zenoh_pause_drill_gives_the_fault_free_game_and_liveliness_detects_before_the_deadline() {
+    let report = zenoh_pause_drill("chaos-zenoh", "3", "11", "coordinator,pursuer,evader");
     let detections = report["world_detection_ms"]
         .as_array()
         .expect("world_detection_ms");
-    assert_eq!(detections.len(), 3, "one detection per kill: {report}");
+    assert_eq!(detections.len(), 3, "median, p99, max: {report}");
     for d in detections {
         let ms = d.as_f64().expect("ms");
         assert!(
@@ -164,6 +171,31 @@ fn zenoh_pause_drill_gives_the_fault_free_game_and_liveliness_detects_before_the
             "detected after {ms} ms, not through liveliness (deadline 2000 ms): {report}"
         );
     }
+}
+
+/// Over Zenoh a killed world is restarted, resumes from its recording and finds its agents
+/// again: what it put before their sessions had reconnected went to nobody, and it sends each
+/// agent its observation again once the agent's subscription (or token) reaches it. Two world
+/// kills a game, `pause`: the fault-free game, each world back within the deadline, and the
+/// last world waited for nobody past a deadline.
+#[test]
+fn zenoh_world_killed_twice_is_restarted_and_the_game_is_the_fault_free_one() {
+    let report = zenoh_pause_drill("chaos-zenoh-world", "2", "3", "world");
+    let faults = restarted_faults(&report);
+    assert_eq!(faults.len(), 2, "{report}");
+    for f in &faults {
+        assert_eq!(f["role"], "world", "{f}");
+        let back = f["recovery_ms"].as_f64().expect("recovery_ms");
+        assert!(back < 2000.0, "the world was back after {back} ms: {f}");
+    }
+    assert!(
+        report["world_detection_ms"]
+            .as_array()
+            .expect("world_detection_ms")
+            .iter()
+            .all(Value::is_null),
+        "the restarted world missed a deadline: {report}"
+    );
 }
 
 /// `stall`: the clock runs on without a dead pursuer, whose robot stands still from its death

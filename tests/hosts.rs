@@ -215,6 +215,13 @@ impl Hosts {
             .unwrap_or_else(|| panic!("no {what} among host {i}'s children"))
     }
 
+    /// The pid of the world (a child of host a).
+    fn world_pid(&self) -> u32 {
+        self.child_pid(0, "the world", |c| {
+            c.first().is_some_and(|p| p.ends_with("pegsim-world"))
+        })
+    }
+
     /// The pid of the process on the pursuers' host (b) whose command line has `--id n`.
     fn pursuer_pid(&self, n: u8) -> u32 {
         self.child_pid(1, &format!("pursuer{n}"), |c| {
@@ -223,6 +230,28 @@ impl Hosts {
         })
     }
 }
+
+/// The one fault of host report `report`: `role`'s process `victim`, restarted; the fault.
+#[track_caller]
+fn the_one_restart<'r>(report: &'r Value, role: &str, victim: u32) -> &'r Value {
+    let faults = report["faults"].as_array().expect("faults");
+    assert_eq!(faults.len(), 1, "{report}");
+    let fault = &faults[0];
+    assert_eq!(fault["role"], role, "{report}");
+    assert_eq!(fault["pid"].as_u64(), Some(u64::from(victim)), "{report}");
+    assert!(fault["restarted_pid"].is_u64(), "not restarted: {report}");
+    fault
+}
+
+/// Game flags of the restart tests: `pause`, every dead process restarted after 100 ms.
+const PAUSE_AND_RESTART: [&str; 6] = [
+    "--policy",
+    "pause",
+    "--restart",
+    "always",
+    "--backoff-ms",
+    "100",
+];
 
 impl Drop for Hosts {
     fn drop(&mut self) {
@@ -296,19 +325,7 @@ fn a_pursuer_killed_on_its_host_is_restarted_there_and_the_game_is_the_same() {
     let mut hosts = Hosts::new("hosts-kill");
     let run = unique_run_id("hosts-kill");
     let seed = 3;
-    hosts.start(
-        &run,
-        &[
-            "--seed",
-            "3",
-            "--policy",
-            "pause",
-            "--restart",
-            "always",
-            "--backoff-ms",
-            "100",
-        ],
-    );
+    hosts.start(&run, &[&["--seed", "3"][..], &PAUSE_AND_RESTART].concat());
     // The world's host is in the test's own domain: follow its ground truth there.
     let mut truth = TruthMonitor::open(&run);
     truth.wait_tick(20, GAME);
@@ -329,18 +346,7 @@ fn a_pursuer_killed_on_its_host_is_restarted_there_and_the_game_is_the_same() {
     drop(truth);
     let [world, pursuers, _] = hosts.finish();
     assert_same_game("a pursuer killed across hosts", &world, &sim_json(seed));
-    let faults = pursuers["faults"].as_array().expect("faults");
-    assert_eq!(faults.len(), 1, "{pursuers}");
-    assert_eq!(faults[0]["role"], "pursuer2", "{pursuers}");
-    assert_eq!(
-        faults[0]["pid"].as_u64(),
-        Some(u64::from(victim)),
-        "{pursuers}"
-    );
-    assert!(
-        faults[0]["restarted_pid"].is_u64(),
-        "not restarted: {pursuers}"
-    );
+    the_one_restart(&pursuers, "pursuer2", victim);
     assert_eq!(world["faults"].as_array().map(Vec::len), Some(0), "{world}");
     // The world saw it gone through liveliness, long before its 5 s deadline.
     let missed = world["missed_deadlines"]
@@ -353,6 +359,45 @@ fn a_pursuer_killed_on_its_host_is_restarted_there_and_the_game_is_the_same() {
     let waited = missed[0]["waited_ms"].as_f64().expect("waited_ms");
     println!("pursuer2 SIGKILLed in its namespace: the world noticed after {waited:.1} ms");
     assert!(waited < 1000.0, "noticed after {waited} ms: {world}");
+}
+
+/// A world SIGKILLed on its host under `pause --restart always`: its host restarts it there,
+/// the restarted world resumes from its recording and listens on the same endpoint, the other
+/// hosts' sessions reconnect to it and it sends each agent its observation again as soon as the
+/// agent's subscription reaches it (what it put before that went to nobody), and the game is
+/// the game of `pegsim sim`. The agent hosts see no fault of their own.
+#[test]
+fn a_world_killed_on_its_host_is_restarted_there_and_the_game_is_the_same() {
+    let mut hosts = Hosts::new("hosts-reworld");
+    let run = unique_run_id("hosts-reworld");
+    let seed = 6;
+    let seed_flag = seed.to_string();
+    hosts.start(
+        &run,
+        &[&["--seed", &seed_flag][..], &PAUSE_AND_RESTART].concat(),
+    );
+    let mut truth = TruthMonitor::open(&run);
+    truth.wait_tick(20, GAME);
+    drop(truth);
+    let victim = hosts.world_pid();
+    send_signal(&[i64::from(victim)], Signal::Kill).unwrap_or_else(|e| panic!("{e}"));
+    let [world, pursuers, evader] = hosts.finish();
+    assert_same_game("a world killed across hosts", &world, &sim_json(seed));
+    let fault = the_one_restart(&world, "world", victim);
+    println!(
+        "the world SIGKILLed in its namespace: restarted, back in the game after {} ms; the \
+         restarted world missed {}",
+        fault["recovery_ms"], world["missed_deadlines"]
+    );
+    // The restarted world found every agent within the tick: it missed no deadline.
+    assert_eq!(
+        world["missed_deadlines"].as_array().map(Vec::len),
+        Some(0),
+        "{world}"
+    );
+    for r in [&pursuers, &evader] {
+        assert_eq!(r["faults"].as_array().map(Vec::len), Some(0), "{r}");
+    }
 }
 
 /// (c) A whole agent host frozen under `stall` (every process in namespace b, its `pegsim host`
@@ -479,9 +524,7 @@ fn a_killed_world_ends_every_host_without_orphans() {
     let mut truth = TruthMonitor::open(&run);
     truth.wait_tick(10, GAME);
     drop(truth);
-    let world = hosts.child_pid(0, "the world", |c| {
-        c.first().is_some_and(|p| p.ends_with("pegsim-world"))
-    });
+    let world = hosts.world_pid();
     send_signal(&[i64::from(world)], Signal::Kill).unwrap_or_else(|e| panic!("{e}"));
     let at = hosts.procs.len() - 3;
     for i in 0..3 {

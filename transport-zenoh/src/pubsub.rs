@@ -63,6 +63,40 @@ impl<T: Message> Publisher<T> {
             })
     }
 
+    /// Send `event()` to `tx` each time this publisher goes from no matching subscriber to at
+    /// least one (Zenoh's matching status), for as long as the publisher lives.
+    ///
+    /// Zenoh routes a publication only to the subscribers its session knows of *at that
+    /// moment*: a message put while a peer's subscription is still on its way (a session that
+    /// just connected or reconnected) reaches nobody, reliably or not. A sender that must not
+    /// lose such a message sends it again on this event. (A subscriber on a wildcard that
+    /// covers the key, a monitor's `pegsim/<run>/**`, keeps the status matching, and then no
+    /// event comes; the liveliness tokens are the second signal for that case.)
+    pub fn on_matching<E: Send + 'static>(
+        &self,
+        tx: std::sync::mpsc::Sender<E>,
+        event: impl Fn() -> E + Send + Sync + 'static,
+    ) -> Result<(), ZenohError> {
+        let tx = std::sync::Mutex::new(tx);
+        self.inner
+            .matching_listener()
+            .callback(move |status| {
+                if status.matching() {
+                    if let Ok(tx) = tx.lock() {
+                        // The receiving loop has ended: nothing is waiting for it any more.
+                        let _ = tx.send(event());
+                    }
+                }
+            })
+            .background()
+            .wait()
+            .map_err(|source| ZenohError::Declare {
+                what: "matching listener",
+                key: self.key.clone(),
+                source,
+            })
+    }
+
     /// The key expression.
     pub fn key(&self) -> &str {
         &self.key

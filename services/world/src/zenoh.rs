@@ -29,6 +29,8 @@ enum Event {
     Command(usize, Result<WheelCommand, RefusedMessage>),
     Team(Result<TeamState, RefusedMessage>),
     Presence(PresenceChange),
+    /// Agent `i`'s observation key has a subscriber again (its session connected).
+    Matched(usize),
 }
 
 fn zenoh_error(e: ZenohError) -> LinkError {
@@ -85,7 +87,11 @@ impl<'n> ZenohWorldPorts<'n> {
         for agent in AgentId::ALL {
             let i = agent.index();
             let topic = keys::observation(run_id, agent).map_err(zenoh_error)?;
-            observations.push(Publisher::declare(&session, &topic).map_err(zenoh_error)?);
+            let observation = Publisher::declare(&session, &topic).map_err(zenoh_error)?;
+            observation
+                .on_matching(mailbox.sender(), move || Event::Matched(i))
+                .map_err(zenoh_error)?;
+            observations.push(observation);
             let topic = keys::command(run_id, agent).map_err(zenoh_error)?;
             subscribers.push(
                 subscribe_into(&session, &topic, mailbox.sender(), move |c| {
@@ -125,6 +131,25 @@ impl<'n> ZenohWorldPorts<'n> {
             last_team: None,
         })
     }
+}
+
+/// Send agent `slot` its last observation again, if it has one (the coordinator's slot has
+/// none): a restarted agent said hello, or an agent's session (re)connected, so that what was
+/// put before its subscription reached this session went to nobody (a restarted world's first
+/// tick, a link that came back). A duplicate is harmless: the agent answers it with the same
+/// command, which the tick takes once.
+fn send_again(
+    observations: &[Publisher<Observation>],
+    last: &[Option<Observation>; N_ROBOTS],
+    slot: usize,
+    why: &str,
+) -> Result<(), LinkError> {
+    let (Some(publisher), Some(Some(obs))) = (observations.get(slot), last.get(slot)) else {
+        return Ok(());
+    };
+    publisher.put(obs).map_err(zenoh_error)?;
+    tracing::info!(who = %who(slot), why, "observation sent again");
+    Ok(())
 }
 
 impl WorldPorts for ZenohWorldPorts<'_> {
@@ -185,6 +210,23 @@ impl WorldPorts for ZenohWorldPorts<'_> {
                     };
                     tracing::info!(role = %change.role, presence = ?change.presence, "liveliness");
                     gone[slot] = change.presence == Presence::Disappeared;
+                    let appeared = change.presence == Presence::Appeared;
+                    if appeared && inbox.waiting_for(slot) {
+                        if let Err(e) = send_again(observations, last, slot, "its token appeared") {
+                            failed = Some(e);
+                            return Step::Interrupt;
+                        }
+                    }
+                    return Step::Wait;
+                }
+                Event::Matched(i) => {
+                    if inbox.waiting_for(i) {
+                        if let Err(e) = send_again(observations, last, i, "its subscriber appeared")
+                        {
+                            failed = Some(e);
+                            return Step::Interrupt;
+                        }
+                    }
                     return Step::Wait;
                 }
             };
@@ -201,12 +243,9 @@ impl WorldPorts for ZenohWorldPorts<'_> {
                         }
                     }
                     for (i, _) in resend.iter().enumerate().filter(|(_, &r)| r) {
-                        if let Some(obs) = &last[i] {
-                            if let Err(e) = observations[i].put(obs) {
-                                failed = Some(zenoh_error(e));
-                                return Step::Interrupt;
-                            }
-                            tracing::info!(who = %who(i), "a restarted process said hello; observation sent again");
+                        if let Err(e) = send_again(observations, last, i, "it said hello") {
+                            failed = Some(e);
+                            return Step::Interrupt;
                         }
                     }
                     Step::Wait
