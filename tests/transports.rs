@@ -129,12 +129,13 @@ fn uds_seed_4_spin_then_block_equals_sim() {
     uds_run_equals_sim(4, &["--wait", "spin-then-block"]);
 }
 
-/// A 64 KiB frame per agent per tick, over both transports: the same game, every frame read.
+/// A 64 KiB frame per agent per tick, over every transport: the same game, every frame read
+/// whole (the world checks each command's checksum of its frame).
 #[test]
 fn sensor_frames_do_not_change_the_game() {
     let seed = 2;
     let sim = sim_json(seed);
-    for transport in ["iceoryx2", "uds"] {
+    for transport in ["iceoryx2", "uds", "zenoh"] {
         let run_id = unique_run_id(&format!("sensor-{transport}"));
         let run = run_json(
             seed,
@@ -163,10 +164,6 @@ fn uds_refuses_restarts_and_bad_frame_sizes() {
         ),
         (vec!["--sensor-bytes", "100"], "multiple of 8"),
         (vec!["--transport", "tcp"], "iceoryx2, uds or zenoh"),
-        (
-            vec!["--transport", "zenoh", "--sensor-bytes", "64K"],
-            "Zenoh carries no sensor frames",
-        ),
     ] {
         let out = pegsim_e2e::command(pegsim_e2e::bin("pegsim"))
             .arg("run")

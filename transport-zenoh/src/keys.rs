@@ -7,7 +7,6 @@ use pegsim_interfaces::names::{self, ProcessRole};
 use pegsim_interfaces::{AgentId, GroundTruth, Observation, TeamMessage, TeamState, WheelCommand};
 
 use crate::error::ZenohError;
-use crate::wire::Message;
 
 /// A key expression and the message type published on it.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -16,7 +15,7 @@ pub struct Topic<T> {
     message: PhantomData<fn() -> T>,
 }
 
-impl<T: Message> Topic<T> {
+impl<T> Topic<T> {
     fn new(key: String) -> Topic<T> {
         Topic {
             key,
@@ -51,6 +50,17 @@ pub fn observation(run_id: &str, agent: AgentId) -> Result<Topic<Observation>, Z
 /// `pegsim/<run-id>/cmd/<agent>`: one agent's wheel commands to the world.
 pub fn command(run_id: &str, agent: AgentId) -> Result<Topic<WheelCommand>, ZenohError> {
     Ok(Topic::new(names::command(checked(run_id)?, agent)))
+}
+
+/// The payload type of a sensor-frame key: a header and the frame's words
+/// ([`crate::wire::encode_frame`]), not a fixed-size [`crate::wire::Message`].
+#[derive(Debug, Clone, Copy)]
+pub struct SensorFrame;
+
+/// `pegsim/<run-id>/sensor/<agent>`: the world's synthetic sensor frame for one agent
+/// (`--sensor-bytes`), sent just before that agent's observation.
+pub fn sensor(run_id: &str, agent: AgentId) -> Result<Topic<SensorFrame>, ZenohError> {
+    Ok(Topic::new(names::sensor(checked(run_id)?, agent)))
 }
 
 /// `pegsim/<run-id>/team/up`: the pursuers' team messages to the coordinator.
@@ -115,6 +125,10 @@ mod tests {
         let cmd = command(run, AgentId::Evader).expect("cmd");
         assert_eq!(cmd.key(), "pegsim/r-1_x/cmd/evader");
         assert_eq!(team_up(run).expect("up").key(), "pegsim/r-1_x/team/up");
+        assert_eq!(
+            sensor(run, p2).expect("sensor").key(),
+            "pegsim/r-1_x/sensor/p2"
+        );
         assert_eq!(
             team_down(run).expect("down").key(),
             "pegsim/r-1_x/team/down"

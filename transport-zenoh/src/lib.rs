@@ -31,10 +31,13 @@ pub use error::ZenohError;
 pub use keys::Topic;
 pub use liveliness::{AliveToken, AliveWatcher, Presence, PresenceChange};
 pub use mailbox::{
-    subscribe_into, watch_into, CallbackSubscriber, MailStats, MailWait, Mailbox, Step,
+    subscribe_into, subscribe_raw_into, watch_into, CallbackSubscriber, MailStats, MailWait,
+    Mailbox, Step,
 };
 pub use pubsub::{Publisher, Subscriber};
 pub use session::ZenohArgs;
-pub use wire::{Message, RefusedMessage};
+pub use wire::{decode_frame, FrameOnWire, Message, RefusedMessage};
+/// A received sample (its payload read later: a sensor frame).
+pub use zenoh::sample::Sample;
 /// The Zenoh session type, for the processes that hold one.
 pub use zenoh::Session;

@@ -8,7 +8,7 @@
 use std::sync::mpsc::{channel, Receiver, RecvTimeoutError, Sender};
 use std::time::{Duration, Instant};
 
-use zenoh::sample::SampleKind;
+use zenoh::sample::{Sample, SampleKind};
 use zenoh::{Session, Wait};
 
 use crate::error::ZenohError;
@@ -41,13 +41,26 @@ pub fn subscribe_into<T: Message, E: Send + 'static>(
     tx: Sender<E>,
     to_event: impl Fn(Result<T, RefusedMessage>) -> E + Send + Sync + 'static,
 ) -> Result<CallbackSubscriber, ZenohError> {
+    subscribe_raw_into(session, topic, tx, move |sample| {
+        let bytes = sample.payload().to_bytes();
+        to_event(decode(sample.key_expr().as_str(), &bytes))
+    })
+}
+
+/// Subscribe to `topic`; each sample, as it came (for payloads that are read later, in the
+/// process's own thread: a sensor frame), is mapped by `to_event` and sent to `tx`.
+pub fn subscribe_raw_into<T, E: Send + 'static>(
+    session: &Session,
+    topic: &Topic<T>,
+    tx: Sender<E>,
+    to_event: impl Fn(Sample) -> E + Send + Sync + 'static,
+) -> Result<CallbackSubscriber, ZenohError> {
     let key = topic.key().to_string();
     let tx = std::sync::Mutex::new(tx);
     let inner = session
         .declare_subscriber(key.clone())
         .callback(move |sample| {
-            let bytes = sample.payload().to_bytes();
-            let event = to_event(decode(sample.key_expr().as_str(), &bytes));
+            let event = to_event(sample);
             if let Ok(tx) = tx.lock() {
                 // The receiving loop has ended: nothing is waiting for it any more.
                 let _ = tx.send(event);

@@ -15,8 +15,8 @@ use zenoh::sample::Sample;
 use zenoh::{Session, Wait};
 
 use crate::error::ZenohError;
-use crate::keys::Topic;
-use crate::wire::{decode, Message};
+use crate::keys::{SensorFrame, Topic};
+use crate::wire::{decode, encode_frame, Message};
 
 /// Publishes messages of type `T` on one key expression.
 pub struct Publisher<T> {
@@ -25,7 +25,7 @@ pub struct Publisher<T> {
     message: PhantomData<fn(T)>,
 }
 
-impl<T: Message> Publisher<T> {
+impl<T> Publisher<T> {
     /// Declare a publisher on `topic`.
     pub fn declare(session: &Session, topic: &Topic<T>) -> Result<Publisher<T>, ZenohError> {
         let key = topic.key().to_string();
@@ -44,11 +44,6 @@ impl<T: Message> Publisher<T> {
             key,
             message: PhantomData,
         })
-    }
-
-    /// Send `msg` (its bytes, as docs/layouts.md tables them).
-    pub fn put(&self, msg: &T) -> Result<(), ZenohError> {
-        self.put_bytes(msg.to_wire())
     }
 
     /// Send raw bytes on this key: for tests of the receivers' checks, and for relaying a
@@ -100,6 +95,27 @@ impl<T: Message> Publisher<T> {
     /// The key expression.
     pub fn key(&self) -> &str {
         &self.key
+    }
+}
+
+impl<T: Message> Publisher<T> {
+    /// Send `msg` (its bytes, as docs/layouts.md tables them).
+    pub fn put(&self, msg: &T) -> Result<(), ZenohError> {
+        self.put_bytes(msg.to_wire())
+    }
+}
+
+impl Publisher<SensorFrame> {
+    /// Send agent `agent`'s sensor frame of `tick`: `frame_bytes` bytes that `fill` writes
+    /// after the header ([`crate::wire::encode_frame`]).
+    pub fn put_frame(
+        &self,
+        agent: u8,
+        tick: u64,
+        frame_bytes: usize,
+        fill: impl FnOnce(&mut [u8]),
+    ) -> Result<(), ZenohError> {
+        self.put_bytes(encode_frame(agent, tick, frame_bytes, fill))
     }
 }
 

@@ -41,6 +41,8 @@ pub enum Refusal {
     Size,
     /// The payload's `version` is not [`PROTOCOL_VERSION`].
     Version,
+    /// A sensor frame's payload is not a [`FRAME_HEADER`]-byte header and whole 8-byte words.
+    FrameLength,
 }
 
 /// A payload that is not a message of this protocol: refused, never read.
@@ -71,6 +73,14 @@ impl std::fmt::Display for RefusedMessage {
         let why = match self.why {
             Refusal::Size => "wrong size",
             Refusal::Version => "wrong protocol version",
+            Refusal::FrameLength => {
+                return write!(
+                    f,
+                    "refused a {} on {}: {} bytes, version {version} (this process reads a \
+                     {FRAME_HEADER}-byte header and whole 8-byte words, version {}); wrong size",
+                    self.message, self.key, self.size, self.expected_version
+                );
+            }
         };
         write!(
             f,
@@ -102,6 +112,71 @@ pub fn decode<T: Message>(key: &str, bytes: &[u8]) -> Result<T, RefusedMessage> 
         return Err(refuse(Refusal::Version));
     }
     Ok(T::from_wire(bytes))
+}
+
+/// A sensor frame's header size: `version` (u32), `agent` (u8), 3 zero bytes, `tick` (u64).
+pub const FRAME_HEADER: usize = 16;
+
+/// The type name of a sensor frame on the wire (it is not a fixed-size [`Message`]).
+pub const FRAME_TYPE_NAME: &str = "pegsim::SensorFrame";
+
+/// A sensor frame read off the wire: its header's fields and its words, not yet summed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct FrameOnWire<'a> {
+    /// The robot index the world wrote it for.
+    pub agent: u8,
+    /// The tick it belongs to.
+    pub tick: u64,
+    /// The frame: whole little-endian 64-bit words.
+    pub words: &'a [u8],
+}
+
+/// The payload of agent `agent`'s sensor frame of `tick`: the header, then `frame_bytes`
+/// bytes that `fill` writes (every one of them; the buffer starts zeroed).
+pub fn encode_frame(
+    agent: u8,
+    tick: u64,
+    frame_bytes: usize,
+    fill: impl FnOnce(&mut [u8]),
+) -> Vec<u8> {
+    let mut payload = vec![0u8; FRAME_HEADER + frame_bytes];
+    payload[..4].copy_from_slice(&PROTOCOL_VERSION.to_le_bytes());
+    payload[4] = agent;
+    payload[8..16].copy_from_slice(&tick.to_le_bytes());
+    fill(&mut payload[FRAME_HEADER..]);
+    payload
+}
+
+/// The sensor frame in `bytes`, received on `key`, or why it was refused: a payload shorter
+/// than the header or whose frame is not whole 8-byte words ([`Refusal::FrameLength`]), or of
+/// another protocol version. The words are not read here (the agent sums them when it reads
+/// the frame).
+pub fn decode_frame<'a>(key: &str, bytes: &'a [u8]) -> Result<FrameOnWire<'a>, RefusedMessage> {
+    let version = bytes
+        .get(..4)
+        .map(|b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]));
+    let refuse = |why| RefusedMessage {
+        message: FRAME_TYPE_NAME,
+        key: key.to_string(),
+        size: bytes.len(),
+        version,
+        expected_size: FRAME_HEADER,
+        expected_version: PROTOCOL_VERSION,
+        why,
+    };
+    if bytes.len() < FRAME_HEADER || !(bytes.len() - FRAME_HEADER).is_multiple_of(8) {
+        return Err(refuse(Refusal::FrameLength));
+    }
+    if version != Some(PROTOCOL_VERSION) {
+        return Err(refuse(Refusal::Version));
+    }
+    let mut tick = [0u8; 8];
+    tick.copy_from_slice(&bytes[8..16]);
+    Ok(FrameOnWire {
+        agent: bytes[4],
+        tick: u64::from_le_bytes(tick),
+        words: &bytes[FRAME_HEADER..],
+    })
 }
 
 /// Messages without padding: their bytes are the payload.
@@ -239,6 +314,27 @@ impl Message for GroundTruth {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_frame_reads_back_and_a_torn_or_foreign_one_is_refused() {
+        let payload = encode_frame(2, 0x0102_0304_0506_0708, 24, |b| b.fill(7));
+        assert_eq!(payload.len(), FRAME_HEADER + 24);
+        let frame = decode_frame("k", &payload).expect("a whole frame");
+        assert_eq!((frame.agent, frame.tick), (2, 0x0102_0304_0506_0708));
+        assert_eq!(frame.words, &[7u8; 24][..]);
+        // An empty frame is a frame.
+        assert!(decode_frame("k", &encode_frame(0, 1, 0, |_| ())).is_ok());
+        for cut in [0, 3, FRAME_HEADER - 1, FRAME_HEADER + 5, payload.len() - 1] {
+            let e = decode_frame("k", &payload[..cut]).expect_err("torn");
+            assert_eq!(e.why, Refusal::FrameLength, "{cut} bytes");
+            assert!(e.to_string().contains("16-byte header"), "{e}");
+        }
+        let mut other = payload.clone();
+        other[..4].copy_from_slice(&(PROTOCOL_VERSION + 1).to_le_bytes());
+        let e = decode_frame("k", &other).expect_err("another version");
+        assert_eq!(e.why, Refusal::Version);
+        assert_eq!(e.version, Some(PROTOCOL_VERSION + 1));
+    }
 
     fn sample_truth() -> GroundTruth {
         let mut t = GroundTruth {

@@ -326,12 +326,6 @@ impl RunConfig {
         }
         let sensor_bytes = flags.sensor_bytes as u64;
         pegsim_transport::sensor::check_size(sensor_bytes).map_err(usage)?;
-        if sensor_bytes > 0 && flags.transport == TransportKind::Zenoh {
-            return Err(usage(
-                "--sensor-bytes needs --transport iceoryx2 or uds: Zenoh carries no sensor frames yet"
-                    .into(),
-            ));
-        }
         // Checked with or without --realtime: a bad value is a mistake either way.
         let speed = limits::check_speed(flags.speed).map_err(usage)?;
         let restart = match flags.game.restart {

@@ -344,21 +344,9 @@ pub fn run(args: &GameArgs) -> anyhow::Result<Vec<GameResult>> {
         user_agents.is_empty() || args.transport.contains(&GameTransport::Iceoryx2),
         "--agent plays your program over iceoryx2 (docs/protocol.md): add iceoryx2 to --transport"
     );
-    anyhow::ensure!(
-        !args.transport.contains(&GameTransport::Zenoh) || args.sensor_bytes.contains(&0),
-        "--transport zenoh plays without sensor frames (Zenoh carries none yet): add 0 to --sensor-bytes"
-    );
     let mut cases = Vec::new();
     for &transport in &args.transport {
         for &b in &args.sensor_bytes {
-            if transport == GameTransport::Zenoh && b > 0 {
-                if !args.quiet {
-                    eprintln!(
-                        "zenoh: no case with {b}-byte sensor frames (Zenoh carries none yet)"
-                    );
-                }
-                continue;
-            }
             let case = |wait, user_agents| Case {
                 transport,
                 wait,

@@ -66,12 +66,6 @@ impl RunArgs {
             eprintln!("{program}: {e}");
             return Err(ExitCode::from(2));
         }
-        if self.sensor_bytes > 0 && self.transport == pegsim_transport::TransportKind::Zenoh {
-            eprintln!(
-                "{program}: --sensor-bytes needs --transport iceoryx2 or uds: Zenoh carries no sensor frames yet"
-            );
-            return Err(ExitCode::from(2));
-        }
         Ok(())
     }
 }
@@ -163,6 +157,7 @@ pub fn agent_main(
             agent,
             &run.zenoh,
             idle,
+            run.sensor_bytes,
             team_patience,
             &mut decide_and_corrupt,
         ),

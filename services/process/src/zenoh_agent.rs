@@ -3,19 +3,22 @@
 //! only (`pegsim/<run>/obs/<agent>`) and, a pursuer, to `pegsim/<run>/team/down` — never to
 //! ground truth or another agent's key, so Zenoh routes nothing else to the agent's host. What
 //! arrives goes through subscriber callbacks into the agent's one [`Mailbox`], on which the
-//! lockstep blocks with its deadline. The agent's liveliness token
+//! lockstep blocks with its deadline. With `--sensor-bytes` it also subscribes to its own
+//! sensor-frame key (`pegsim/<run>/sensor/<agent>`); a frame is held as it came and read
+//! (summed) only once its observation is in, as over iceoryx2, so that reading it is never
+//! counted in the observation's hop. The agent's liveliness token
 //! (`pegsim/<run>/alive/<role>`) tells the world it is there, and when it is gone.
 
 use std::time::{Duration, Instant};
 
 use pegsim_interfaces::names::ProcessRole;
 use pegsim_interfaces::{AgentId, Observation, TeamMessage, TeamState, WheelCommand};
-use pegsim_transport::agent::{lockstep, AgentExit, AgentInbox, AgentPorts, Decide};
+use pegsim_transport::agent::{lockstep, AgentExit, AgentInbox, AgentPorts, Decide, FrameRead};
 use pegsim_transport::clock::now_ns;
-use pegsim_transport::{launcher_pid, open_node, IpcNode, TransportError, WaitOutcome};
+use pegsim_transport::{launcher_pid, open_node, sensor, IpcNode, TransportError, WaitOutcome};
 use pegsim_zenoh::{
-    keys, subscribe_into, AliveToken, CallbackSubscriber, MailWait, Mailbox, Publisher,
-    RefusedMessage, Step, ZenohArgs, ZenohError,
+    decode_frame, keys, subscribe_into, subscribe_raw_into, AliveToken, CallbackSubscriber,
+    MailWait, Mailbox, Publisher, RefusedMessage, Sample, Step, ZenohArgs, ZenohError,
 };
 
 /// What reaches an agent's mailbox (with the time it came, for the benchmark's stamps).
@@ -24,6 +27,8 @@ use pegsim_zenoh::{
 enum Event {
     Observation(Result<Observation, RefusedMessage>, u64),
     Team(Result<TeamState, RefusedMessage>),
+    /// A sensor frame, not read yet.
+    Frame(Sample),
 }
 
 fn zenoh_error(agent: AgentId, e: ZenohError) -> TransportError {
@@ -37,6 +42,7 @@ pub fn run(
     agent: AgentId,
     zenoh: &ZenohArgs,
     idle: Duration,
+    sensor_bytes: u64,
     team_patience: Option<Duration>,
     decide: &mut Decide,
 ) -> Result<AgentExit, TransportError> {
@@ -51,6 +57,13 @@ pub fn run(
         Event::Observation(o, now_ns())
     })
     .map_err(err)?];
+    let frames = sensor_bytes > 0;
+    if frames {
+        let topic = keys::sensor(run_id, agent).map_err(err)?;
+        subscribers.push(
+            subscribe_raw_into(&session, &topic, mailbox.sender(), Event::Frame).map_err(err)?,
+        );
+    }
     let team = match agent {
         AgentId::Pursuer(_) => {
             let down = keys::team_down(run_id).map_err(err)?;
@@ -70,6 +83,8 @@ pub fn run(
         mailbox,
         commands,
         team,
+        frames,
+        unread_frame: None,
         _subscribers: subscribers,
     };
     lockstep(&mut ports, agent.index() as u8, idle, team_patience, decide)
@@ -82,6 +97,9 @@ struct ZenohAgentPorts<'n> {
     mailbox: Mailbox<Event>,
     commands: Publisher<WheelCommand>,
     team: Option<Publisher<TeamMessage>>,
+    frames: bool,
+    /// The newest frame that came, until its observation is in.
+    unread_frame: Option<Sample>,
     _subscribers: Vec<CallbackSubscriber>,
 }
 
@@ -104,14 +122,21 @@ impl AgentPorts for ZenohAgentPorts<'_> {
         until: Instant,
         inbox: &mut dyn AgentInbox,
     ) -> Result<WaitOutcome, TransportError> {
+        let unread_frame = &mut self.unread_frame;
         let mut handle = |event: Option<Event>| -> Step {
             match event {
                 None if inbox.ready() => return Step::Ready,
                 None => {}
                 Some(Event::Observation(Ok(o), received_ns)) => inbox.observation(o, received_ns),
                 Some(Event::Team(Ok(s))) => inbox.team(s),
+                Some(Event::Frame(sample)) => *unread_frame = Some(sample),
                 Some(Event::Observation(Err(refused), _) | Event::Team(Err(refused))) => {
                     tracing::warn!(%refused, "message refused");
+                }
+            }
+            if inbox.has_observation() {
+                if let Some(sample) = unread_frame.take() {
+                    read_frame(&sample, inbox);
                 }
             }
             Step::Wait
@@ -135,6 +160,20 @@ impl AgentPorts for ZenohAgentPorts<'_> {
     }
 
     fn has_frames(&self) -> bool {
-        false
+        self.frames
+    }
+}
+
+/// Read a sensor frame that came as `sample` whole (its checksum) and hand it to `inbox`; a
+/// payload that is not a frame of this protocol is refused (logged), not read.
+fn read_frame(sample: &Sample, inbox: &mut dyn AgentInbox) {
+    let bytes = sample.payload().to_bytes();
+    match decode_frame(sample.key_expr().as_str(), &bytes) {
+        Ok(frame) => inbox.frame(FrameRead {
+            tick: frame.tick,
+            sum: sensor::checksum(frame.words),
+            done_ns: now_ns(),
+        }),
+        Err(refused) => tracing::warn!(%refused, "sensor frame refused"),
     }
 }

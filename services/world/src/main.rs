@@ -169,8 +169,13 @@ fn run(args: Args) -> Result<(), (ExitCode, String)> {
             play(Lockstep::new(ports, settings), &mut world, sink, None)
         })(),
         TransportKind::Zenoh => (|| {
-            let ports = ZenohWorldPorts::open(&node, &args.run.run_id, &args.run.zenoh)
-                .map_err(LoopError::Link)?;
+            let ports = ZenohWorldPorts::open(
+                &node,
+                &args.run.run_id,
+                &args.run.zenoh,
+                args.run.sensor_bytes,
+            )
+            .map_err(LoopError::Link)?;
             // As over iceoryx2: a resumed world's agents are waiting; one that is not says
             // hello and is handed its observation again.
             let hellos = (!resuming).then_some(startup);

@@ -14,7 +14,8 @@ use std::time::{Duration, Instant};
 
 use pegsim_interfaces::names::{self, ProcessRole};
 use pegsim_interfaces::{AgentId, GroundTruth, Observation, TeamState, WheelCommand, N_ROBOTS};
-use pegsim_transport::{launcher_pid, publisher, IpcNode, Sender, WaitStats};
+use pegsim_transport::{launcher_pid, publisher, sensor, IpcNode, Sender, WaitStats};
+use pegsim_zenoh::keys::SensorFrame;
 use pegsim_zenoh::{
     keys, subscribe_into, watch_into, AliveToken, CallbackSubscriber, MailWait, Mailbox, Presence,
     PresenceChange, Publisher, RefusedMessage, Step, ZenohArgs, ZenohError,
@@ -55,7 +56,7 @@ pub struct ZenohWorldPorts<'n> {
     node: &'n IpcNode,
     _session: pegsim_zenoh::Session,
     _alive: AliveToken,
-    observations: Vec<Publisher<Observation>>,
+    to_agents: ToAgents,
     truth: Publisher<GroundTruth>,
     /// The last ground truth goes here when the game ends (the coordinator's end).
     over: Publisher<GroundTruth>,
@@ -79,13 +80,25 @@ pub struct ZenohWorldPorts<'n> {
 impl<'n> ZenohWorldPorts<'n> {
     /// Open the world's session (from `zenoh`) and ports of run `run_id`; `node` is the
     /// world's iceoryx2 node (its seat, signals, and ground truth for the local supervisor).
-    pub fn open(node: &'n IpcNode, run_id: &str, zenoh: &ZenohArgs) -> Result<Self, LinkError> {
+    /// With `sensor_bytes` above 0 each agent also gets its sensor frame of every tick on
+    /// `pegsim/<run>/sensor/<agent>`, just before its observation.
+    pub fn open(
+        node: &'n IpcNode,
+        run_id: &str,
+        zenoh: &ZenohArgs,
+        sensor_bytes: u64,
+    ) -> Result<Self, LinkError> {
         let session = zenoh.open().map_err(zenoh_error)?;
         let mailbox = Mailbox::new(launcher_pid());
         let mut subscribers = Vec::new();
         let mut observations = Vec::new();
+        let mut frames = Vec::new();
         for agent in AgentId::ALL {
             let i = agent.index();
+            if sensor_bytes > 0 {
+                let topic = keys::sensor(run_id, agent).map_err(zenoh_error)?;
+                frames.push(Publisher::declare(&session, &topic).map_err(zenoh_error)?);
+            }
             let topic = keys::observation(run_id, agent).map_err(zenoh_error)?;
             let observation = Publisher::declare(&session, &topic).map_err(zenoh_error)?;
             observation
@@ -118,7 +131,11 @@ impl<'n> ZenohWorldPorts<'n> {
             node,
             _session: session,
             _alive: alive,
-            observations,
+            to_agents: ToAgents {
+                observations,
+                frames,
+                frame_bytes: sensor_bytes as usize,
+            },
             truth,
             over,
             last_truth: GroundTruth::default(),
@@ -133,23 +150,50 @@ impl<'n> ZenohWorldPorts<'n> {
     }
 }
 
-/// Send agent `slot` its last observation again, if it has one (the coordinator's slot has
-/// none): a restarted agent said hello, or an agent's session (re)connected, so that what was
-/// put before its subscription reached this session went to nobody (a restarted world's first
-/// tick, a link that came back). A duplicate is harmless: the agent answers it with the same
-/// command, which the tick takes once.
-fn send_again(
-    observations: &[Publisher<Observation>],
-    last: &[Option<Observation>; N_ROBOTS],
-    slot: usize,
-    why: &str,
-) -> Result<(), LinkError> {
-    let (Some(publisher), Some(Some(obs))) = (observations.get(slot), last.get(slot)) else {
-        return Ok(());
-    };
-    publisher.put(obs).map_err(zenoh_error)?;
-    tracing::info!(who = %who(slot), why, "observation sent again");
-    Ok(())
+/// What the world sends each agent: its observations and (with `--sensor-bytes`) frames.
+struct ToAgents {
+    observations: Vec<Publisher<Observation>>,
+    /// One per agent, or none without frames.
+    frames: Vec<Publisher<SensorFrame>>,
+    frame_bytes: usize,
+}
+
+impl ToAgents {
+    /// Send agent `agent` its sensor frame of `tick` (if the run has frames).
+    fn frame(&self, agent: usize, tick: u64) -> Result<(), LinkError> {
+        let Some(frames) = self.frames.get(agent) else {
+            return Ok(());
+        };
+        let base = sensor::base(tick, agent as u8);
+        frames
+            .put_frame(agent as u8, tick, self.frame_bytes, |words| {
+                sensor::fill(words, base)
+            })
+            .map_err(zenoh_error)
+    }
+
+    /// Send agent `slot` its last observation again, and its frame first, if it has one (the
+    /// coordinator's slot has none): a restarted agent said hello, or an agent's session
+    /// (re)connected, so that what was put before its subscription reached this session went
+    /// to nobody (a restarted world's first tick, a link that came back). A duplicate is
+    /// harmless: the agent answers it with the same command, which the tick takes once.
+    fn send_again(
+        &self,
+        last: &[Option<Observation>; N_ROBOTS],
+        slot: usize,
+        why: &str,
+    ) -> Result<(), LinkError> {
+        let (Some(publisher), Some(Some(obs))) = (self.observations.get(slot), last.get(slot))
+        else {
+            return Ok(());
+        };
+        if obs.sensor_bytes > 0 {
+            self.frame(slot, obs.tick)?;
+        }
+        publisher.put(obs).map_err(zenoh_error)?;
+        tracing::info!(who = %who(slot), why, "observation sent again");
+        Ok(())
+    }
 }
 
 impl WorldPorts for ZenohWorldPorts<'_> {
@@ -159,19 +203,22 @@ impl WorldPorts for ZenohWorldPorts<'_> {
         self.truth.put(truth).map_err(zenoh_error)
     }
 
-    fn stage_frame(&mut self, _: usize, _: u64) -> Result<(), LinkError> {
-        // Refused at start-up (the world's main): no sensor frames over Zenoh yet.
-        Ok(())
+    /// The frame is put before the observation, on the same session: Zenoh keeps the order of
+    /// one session's puts to one peer, so the frame is there when the observation is.
+    fn stage_frame(&mut self, agent: usize, tick: u64) -> Result<(), LinkError> {
+        self.to_agents.frame(agent, tick)
     }
 
     fn send_observation(&mut self, agent: usize, obs: &Observation) -> Result<(), LinkError> {
-        self.observations[agent].put(obs).map_err(zenoh_error)?;
+        self.to_agents.observations[agent]
+            .put(obs)
+            .map_err(zenoh_error)?;
         self.last_sent[agent] = Some(*obs);
         Ok(())
     }
 
     fn wait(&mut self, until: Instant, inbox: &mut dyn Inbox) -> Result<Waited, LinkError> {
-        let observations = &self.observations;
+        let to_agents = &self.to_agents;
         let last = &self.last_sent;
         let node = self.node;
         let mut failed: Option<LinkError> = None;
@@ -212,7 +259,7 @@ impl WorldPorts for ZenohWorldPorts<'_> {
                     gone[slot] = change.presence == Presence::Disappeared;
                     let appeared = change.presence == Presence::Appeared;
                     if appeared && inbox.waiting_for(slot) {
-                        if let Err(e) = send_again(observations, last, slot, "its token appeared") {
+                        if let Err(e) = to_agents.send_again(last, slot, "its token appeared") {
                             failed = Some(e);
                             return Step::Interrupt;
                         }
@@ -221,8 +268,7 @@ impl WorldPorts for ZenohWorldPorts<'_> {
                 }
                 Event::Matched(i) => {
                     if inbox.waiting_for(i) {
-                        if let Err(e) = send_again(observations, last, i, "its subscriber appeared")
-                        {
+                        if let Err(e) = to_agents.send_again(last, i, "its subscriber appeared") {
                             failed = Some(e);
                             return Step::Interrupt;
                         }
@@ -243,7 +289,7 @@ impl WorldPorts for ZenohWorldPorts<'_> {
                         }
                     }
                     for (i, _) in resend.iter().enumerate().filter(|(_, &r)| r) {
-                        if let Err(e) = send_again(observations, last, i, "it said hello") {
+                        if let Err(e) = to_agents.send_again(last, i, "it said hello") {
                             failed = Some(e);
                             return Step::Interrupt;
                         }
