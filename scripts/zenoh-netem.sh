@@ -46,7 +46,9 @@
 # relays wrote the chunks beyond d (their own timing, `late_us_*` in their JSON).
 #
 # Environment: DELAYS, SEEDS, DELAY_BY, RELAY_CHRT, BIN (the binaries; default target/release,
-# built if missing), OUT (the worlds', relays' JSON and every log; default results/zenoh-netem).
+# built if missing), OUT (the worlds', relays' JSON and every log; default results/zenoh-netem),
+# ZENOH_CONFIG_FILE (a Zenoh json5 file every process reads with --zenoh-config, e.g. to try
+# Zenoh's options; default none).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -56,6 +58,11 @@ DELAY_BY=${DELAY_BY:-auto}
 BIN=${BIN:-target/release}
 OUT=${OUT:-results/zenoh-netem}
 RELAY_CHRT=${RELAY_CHRT-"-f 10"}
+ZENOH_CONFIG_FILE=${ZENOH_CONFIG_FILE:-}
+if [ -n "$ZENOH_CONFIG_FILE" ] && [ ! -r "$ZENOH_CONFIG_FILE" ]; then
+    echo "zenoh-netem.sh: ZENOH_CONFIG_FILE=$ZENOH_CONFIG_FILE: no such readable file" >&2
+    exit 2
+fi
 
 if [ "$(id -u)" != 0 ]; then
     echo "zenoh-netem.sh: needs root (ip netns, tc)" >&2
@@ -196,6 +203,9 @@ play() {
     local d=${c% *} mode=${c#* }
     local tag="$mode-d$d-s$seed" run="zb${TAG}${mode}d${d}s${seed}"
     local common=(--run-id "$run" --transport zenoh --policy pause --deadline-ms 5000)
+    if [ -n "$ZENOH_CONFIG_FILE" ]; then
+        common+=(--zenoh-config "$ZENOH_CONFIG_FILE")
+    fi
     local world_listen coord_net agent_net before after world game pid
     LOADS[$c]+=" $(cut -d' ' -f1 /proc/loadavg)"
     if [ "$mode" = netem ]; then

@@ -62,6 +62,8 @@ struct Hosts {
     names: [String; 3],
     /// The agent hosts' veth ends: b's, c's.
     agent_links: [String; 2],
+    /// a's veth ends, towards b and towards c.
+    world_links: [String; 2],
     procs: Vec<ChildGuard>,
     log_dir: std::path::PathBuf,
     /// b's and c's iceoryx2 domains (a's is the test's own).
@@ -85,6 +87,7 @@ impl Hosts {
         let mut hosts = Hosts {
             names: ["a", "b", "c"].map(|s| format!("ph{tag}{s}")),
             agent_links: [format!("vh{tag}ba"), format!("vh{tag}ca")],
+            world_links: [format!("vh{tag}ab"), format!("vh{tag}ac")],
             procs: Vec::new(),
             log_dir,
             domains: [
@@ -93,21 +96,24 @@ impl Hosts {
             ],
             made: Vec::new(),
         };
-        if let Err(e) = hosts.build(&tag) {
+        if let Err(e) = hosts.build() {
             panic!("cannot make the test's network namespaces: {e}");
         }
         hosts
     }
 
-    fn build(&mut self, tag: &str) -> Result<(), String> {
+    fn build(&mut self) -> Result<(), String> {
         for name in &self.names {
             ip(&["netns", "add", name])?;
             self.made.push(name.clone());
             ip(&["-n", name, "link", "set", "lo", "up"])?;
         }
         let a = self.names[0].clone();
-        for (i, side) in [(1, "b"), (2, "c")] {
-            let (near, far) = (format!("vh{tag}a{side}"), self.agent_links[i - 1].clone());
+        for i in [1, 2] {
+            let (near, far) = (
+                self.world_links[i - 1].clone(),
+                self.agent_links[i - 1].clone(),
+            );
             let other = &self.names[i];
             ip(&[
                 "link", "add", &near, "netns", &a, "type", "veth", "peer", "name", &far, "netns",
@@ -136,6 +142,11 @@ impl Hosts {
 
     /// [`Hosts::start`] with these roles on hosts a, b, c.
     fn start_with(&mut self, run_id: &str, roles: [&str; 3], game: &[&str]) {
+        self.start_each(run_id, roles, [&[], &[], &[]], game);
+    }
+
+    /// [`Hosts::start_with`], host i also given the flags `own[i]`.
+    fn start_each(&mut self, run_id: &str, roles: [&str; 3], own: [&[&str]; 3], game: &[&str]) {
         for (i, (roles, endpoint)) in roles.iter().zip(ENDPOINTS).enumerate() {
             let side = ["a", "b", "c"][i];
             let mut cmd = Command::new("ip");
@@ -147,7 +158,7 @@ impl Hosts {
             } else {
                 "--zenoh-connect"
             };
-            cmd.args([flag, endpoint]).args(game);
+            cmd.args([flag, endpoint]).args(own[i]).args(game);
             if i > 0 {
                 let (key, value) = self.domains[i - 1].env();
                 cmd.env(key, value);
@@ -213,6 +224,17 @@ impl Hosts {
             .into_iter()
             .find(|&pid| proc_cmdline(pid).is_some_and(|c| is(&c)))
             .unwrap_or_else(|| panic!("no {what} among host {i}'s children"))
+    }
+
+    /// Start a `pegsim-zenoh-peer eavesdrop` of run `run_id` on the evader's host (c), on
+    /// `keys` (and `over`); it connects to the world's host like c's own processes.
+    fn eavesdrop(&mut self, run_id: &str, keys: &str) -> ChildGuard {
+        let mut cmd = Command::new("ip");
+        cmd.args(["netns", "exec", &self.names[2]])
+            .arg(bin("pegsim-zenoh-peer"))
+            .args(["eavesdrop", "--run-id", run_id, "--keys", keys])
+            .args(["--zenoh-connect", ENDPOINTS[2], "--idle-ms", "120000"]);
+        ChildGuard::spawn(&format!("{run_id}-eavesdrop"), cmd, &self.log_dir)
     }
 
     /// The pid of the world (a child of host a).
@@ -397,6 +419,80 @@ fn a_world_killed_on_its_host_is_restarted_there_and_the_game_is_the_same() {
     );
     for r in [&pursuers, &evader] {
         assert_eq!(r["faults"].as_array().map(Vec::len), Some(0), "{r}");
+    }
+}
+
+/// (d) Enforced, not only scoped: a process on the evader's host that subscribes to ground
+/// truth gets it — unless the world's host runs with the access control of
+/// docs/examples/zenoh-acl-world.json5 (that file, its interface names replaced by a's veths),
+/// under which it gets no ground truth at all, still every one of the evader's observations
+/// (it was there and subscribed the whole game) and the game's end; the game is the one of
+/// `pegsim sim` both times.
+#[test]
+fn the_world_hosts_access_control_keeps_ground_truth_from_an_agent_host_that_asks_for_it() {
+    let mut hosts = Hosts::new("hosts-acl");
+    let example = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("docs")
+        .join("examples")
+        .join("zenoh-acl-world.json5");
+    let text =
+        std::fs::read_to_string(&example).unwrap_or_else(|e| panic!("{}: {e}", example.display()));
+    let placeholder = r#"["eth1", "eth2"]"#;
+    assert!(
+        text.contains(placeholder),
+        "{}: no {placeholder}",
+        example.display()
+    );
+    let acl = hosts.log_dir.join("acl.json5");
+    let ours = text.replace(placeholder, &format!("{:?}", hosts.world_links));
+    std::fs::write(&acl, ours).unwrap_or_else(|e| panic!("{}: {e}", acl.display()));
+    let acl_flag = ["--zenoh-config", acl.to_str().expect("utf-8 path")];
+    let seed = 1;
+    for (guarded, own) in [(false, &[][..]), (true, &acl_flag[..])] {
+        let run = unique_run_id(&format!("hosts-acl{}", u8::from(guarded)));
+        let mut spy = hosts.eavesdrop(&run, "truth,obs/evader");
+        hosts.start_each(&run, ROLES, [own, &[], &[]], &["--seed", &seed.to_string()]);
+        let [world, _, _] = hosts.finish();
+        let what = if guarded {
+            "with the ACL"
+        } else {
+            "without it"
+        };
+        assert_same_game(what, &world, &sim_json(seed));
+        spy.expect_success(GAME, "the eavesdropper");
+        let out = spy.stdout();
+        let counts: std::collections::HashMap<&str, u64> = out
+            .lines()
+            .last()
+            .unwrap_or("")
+            .split_whitespace()
+            .filter_map(|kv| kv.split_once('='))
+            .map(|(k, v)| {
+                (
+                    k,
+                    v.parse().unwrap_or_else(|e| panic!("{kv:?}: {e}", kv = v)),
+                )
+            })
+            .collect();
+        let ticks = world["ticks"].as_u64().expect("ticks");
+        println!("{what}: a process on the evader's host got {counts:?} in {ticks} ticks");
+        let n = |k: &str| {
+            counts
+                .get(k)
+                .copied()
+                .unwrap_or_else(|| panic!("no {k} in {out}"))
+        };
+        // Every observation of the evader (one a tick, and the game-over one): it was there.
+        assert!(n("obs/evader") >= ticks, "{what}: {out}");
+        assert_eq!(n("over"), 1, "{what}: {out}");
+        if guarded {
+            assert_eq!(n("truth"), 0, "{what}: ground truth reached c: {out}");
+        } else {
+            assert!(
+                n("truth") >= ticks,
+                "{what}: the control got no ground truth: {out}"
+            );
+        }
     }
 }
 

@@ -39,8 +39,7 @@ pub struct GameArgs {
     /// Game seeds; every case plays all of them.
     #[arg(long, value_delimiter = ',', default_value = "1,2,3")]
     pub seeds: Vec<u64>,
-    /// Transports: iceoryx2, uds, inproc, zenoh (loopback TCP; sensor frame 0 only: Zenoh
-    /// carries no frames).
+    /// Transports: iceoryx2, uds, inproc, zenoh (loopback TCP).
     #[arg(long, value_delimiter = ',', default_value = "iceoryx2,uds,inproc")]
     pub transport: Vec<GameTransport>,
     /// Sensor frame per agent per tick: bytes, or with K/KiB/M/MiB (multiples of 8).

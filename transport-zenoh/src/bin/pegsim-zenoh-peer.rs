@@ -14,6 +14,10 @@
 //!   namespace, where the test process itself cannot be).
 //! - `alive`: holds the liveliness token of `--role`, prints `alive`, and waits for stdin to
 //!   close (the test's handle) or a signal.
+//! - `eavesdrop`: subscribes to `--keys` of the run (under `pegsim/<run-id>/`, e.g. `truth`,
+//!   `obs/evader`) and to `over`, as a process on an agent's host that asks for more than its
+//!   own could; counts what comes until the world's `over` (or the idle time), and prints
+//!   `KEY=N` for each key (the test of the world host's access control).
 
 use std::io::Read;
 use std::process::ExitCode;
@@ -76,6 +80,14 @@ enum Role {
         /// The role to watch.
         #[arg(long)]
         role: ProcessRole,
+    },
+    /// Count what comes on some keys of a run, until its end.
+    Eavesdrop {
+        #[command(flatten)]
+        common: Common,
+        /// Keys under pegsim/<run-id>/, comma-separated (`truth,obs/evader`).
+        #[arg(long, value_delimiter = ',', required = true)]
+        keys: Vec<String>,
     },
     /// Hold a liveliness token.
     Alive {
@@ -292,6 +304,47 @@ fn watch(c: &Common, role: ProcessRole) -> Result<String, String> {
     Ok(format!("gone {role}"))
 }
 
+fn eavesdrop(c: &Common, names: &[String]) -> Result<String, String> {
+    use std::sync::atomic::{AtomicU64, Ordering};
+    use std::sync::Arc;
+    use zenoh::Wait;
+    let session = c.zenoh.open().map_err(s)?;
+    let over_key = keys::game_over(&c.run_id).map_err(s)?.key().to_string();
+    let (over_tx, over_rx) = std::sync::mpsc::channel::<()>();
+    let mut counts = Vec::new();
+    let mut subscribers = Vec::new();
+    for name in names.iter().chain(std::iter::once(&"over".to_string())) {
+        let key = format!("{}/{name}", pegsim_interfaces::names::run_prefix(&c.run_id));
+        let count = Arc::new(AtomicU64::new(0));
+        let (n, over, is_over) = (count.clone(), over_tx.clone(), key == over_key);
+        let subscriber = session
+            .declare_subscriber(key.clone())
+            .callback(move |_| {
+                n.fetch_add(1, Ordering::Relaxed);
+                if is_over {
+                    let _ = over.send(());
+                }
+            })
+            .wait()
+            .map_err(|e| format!("subscribe to {key}: {e}"))?;
+        subscribers.push(subscriber);
+        counts.push((name.clone(), count));
+    }
+    println!("subscribed");
+    if over_rx
+        .recv_timeout(Duration::from_millis(c.idle_ms))
+        .is_err()
+    {
+        return Err(format!("no {over_key} within {} ms", c.idle_ms));
+    }
+    drop(subscribers);
+    Ok(counts
+        .iter()
+        .map(|(name, n)| format!("{name}={}", n.load(Ordering::Relaxed)))
+        .collect::<Vec<_>>()
+        .join(" "))
+}
+
 fn alive(c: &Common, role: ProcessRole) -> Result<String, String> {
     let session = c.zenoh.open().map_err(s)?;
     let token = AliveToken::declare(&session, &c.run_id, role).map_err(s)?;
@@ -323,6 +376,7 @@ fn main() -> ExitCode {
         } => agent_id(*a).and_then(|a| agent(common, a, *corrupt)),
         Role::Watch { common, role } => watch(common, *role),
         Role::Alive { common, role } => alive(common, *role),
+        Role::Eavesdrop { common, keys } => eavesdrop(common, keys),
     };
     match result {
         Ok(line) => {
