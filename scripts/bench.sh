@@ -3,7 +3,7 @@
 #   1. the transport matrix (scripts/bench-transport.sh: iceoryx2 against Unix and TCP sockets,
 #      two processes, 64 B .. 1 MiB, block / spin / spin-then-block), and
 #   2. the game benchmark (pegsim bench game: whole games over iceoryx2, uds, in process and
-#      zenoh (loopback TCP, no frames),
+#      zenoh (loopback TCP),
 #      per hop, sensor frames of 0, 64 KiB and 1 MiB, block and spin-then-block),
 # with the machine's description and issue 6's goals judged from the figures.
 #
