@@ -104,9 +104,11 @@ pub fn render(transport: &Report, game: &GameFile, ctx: &PageContext) -> String 
     if load > m.cpus as f64 {
         let _ = writeln!(
             p,
-            "**The machine was busy during this run** (load average {load:.1} on {} cores, from \
-             other work): latencies include waiting for a core, tails most. Compare cases with \
-             each other, and rerun on a quiet machine for absolute figures.\n",
+            "**The machine was busy during this run** (load average {load:.1} on {} cores at \
+             the end of the game benchmark: its own processes, six a game and spinning in the \
+             spin-then-block cases, and any other work): latencies include waiting for a core, \
+             tails most. Compare cases with each other; for absolute figures, check that \
+             nothing else ran.\n",
             m.cpus
         );
     }

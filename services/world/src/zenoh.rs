@@ -8,7 +8,12 @@
 //! a lost process is detected within the deadline, not only at it.
 //!
 //! Fault tolerant like iceoryx2: hellos are messages, a restarted process says hello and is
-//! handed its observation again, `pause` holds the clock, `stall` runs on.
+//! handed its observation again, `pause` holds the clock, `stall` runs on. Unlike iceoryx2,
+//! Zenoh delivers a put only to the subscribers the session knows of when it is made, so an
+//! agent the tick waits for is also handed its observation again when its subscription
+//! reaches the world (matching status) or its token appears: a restarted world's first
+//! observations, put before the agents' sessions had reconnected, would otherwise reach nobody.
+//! With `--sensor-bytes` each agent's frame goes on `pegsim/<run>/sensor/<agent>` first.
 
 use std::time::{Duration, Instant};
 
