@@ -349,6 +349,17 @@ pub fn lockstep<P: AgentPorts>(
         }
         let team_in = state.team.input_for(obs.tick);
         let (mut cmd, msg) = decide(&obs, &team_in);
+        // The team message goes out before the command: the command lets the world move on
+        // to k+1, after which a pursuer killed and restarted is handed observation k+1 and can
+        // never make its team message of k again, so a coordinator still waiting for it would
+        // hold the team state of k (which every pursuer needs for k+1) for good under `pause`.
+        // Sent first, a kill before the command leaves the world at k: the restarted pursuer
+        // answers k again, identically (its duplicate team message is dropped).
+        if let Some(mut m) = msg.filter(|_| state.pursuer) {
+            m.sent_ns = now_ns();
+            ports.send_team(&m)?;
+            last_team = Some(m);
+        }
         stamp_command(
             &mut cmd,
             received_ns,
@@ -370,11 +381,87 @@ pub fn lockstep<P: AgentPorts>(
             slow_wakes_reported = slow_wakes;
         }
         ports.send_command(&cmd)?;
-        if let Some(mut m) = msg.filter(|_| state.pursuer) {
-            m.sent_ns = now_ns();
-            ports.send_team(&m)?;
-            last_team = Some(m);
-        }
         state.last_tick = Some(obs.tick);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Ports that hand a pursuer observation 0, then the game-over observation, and record
+    /// what it sends (hellos left out).
+    #[derive(Default)]
+    struct Scripted {
+        sent: Vec<&'static str>,
+        handed: u64,
+    }
+
+    impl AgentPorts for Scripted {
+        fn send_command(&mut self, cmd: &WheelCommand) -> Result<(), TransportError> {
+            if cmd.tick != HELLO_TICK {
+                self.sent.push("command");
+            }
+            Ok(())
+        }
+
+        fn send_team(&mut self, msg: &TeamMessage) -> Result<(), TransportError> {
+            if msg.tick != HELLO_TICK {
+                self.sent.push("team message");
+            }
+            Ok(())
+        }
+
+        fn wait(
+            &mut self,
+            _until: Instant,
+            inbox: &mut dyn AgentInbox,
+        ) -> Result<WaitOutcome, TransportError> {
+            let obs = Observation {
+                version: PROTOCOL_VERSION,
+                agent: 1,
+                tick: self.handed,
+                game_over: u8::from(self.handed > 0),
+                ..Observation::default()
+            };
+            self.handed += 1;
+            inbox.observation(obs, 0);
+            Ok(WaitOutcome::Ready)
+        }
+
+        fn has_team(&self) -> bool {
+            true
+        }
+
+        fn has_frames(&self) -> bool {
+            false
+        }
+    }
+
+    /// A pursuer's team message of tick k goes out before its command of k: the command lets
+    /// the world move on, after which a restarted pursuer could never send that team message
+    /// again (and a `pause` game would hold for good on it).
+    #[test]
+    fn a_pursuer_sends_its_team_message_before_its_command() {
+        let mut ports = Scripted::default();
+        let mut decide = |o: &Observation, _: &TeamState| {
+            let cmd = WheelCommand {
+                version: PROTOCOL_VERSION,
+                agent: 1,
+                tick: o.tick,
+                ..WheelCommand::default()
+            };
+            let msg = TeamMessage {
+                version: PROTOCOL_VERSION,
+                from: 1,
+                tick: o.tick,
+                ..TeamMessage::default()
+            };
+            (cmd, Some(msg))
+        };
+        let exit = lockstep(&mut ports, 1, Duration::from_secs(1), None, &mut decide)
+            .expect("the lockstep runs");
+        assert_eq!(exit, AgentExit::GameOver);
+        assert_eq!(ports.sent, ["team message", "command"]);
     }
 }

@@ -342,21 +342,24 @@ class Agent:
         if len(block) > ctypes.sizeof(cmd.memory):
             raise ValueError(f"memory is {len(block)} bytes, at most {ctypes.sizeof(cmd.memory)}")
         ctypes.memmove(cmd.memory, block, len(block))
-        cmd.obs_received_ns = received_ns
-        cmd.sensor_done_ns = received_ns
-        cmd.cpu_ns = time.clock_gettime_ns(time.CLOCK_PROCESS_CPUTIME_ID)
-        cmd.sent_ns = _now_ns()
-        self._cmd_out.send_copy(cmd)
-        self._wake_world.notify_with_custom_event_id(iox2.EventId.new(EVENT_DATA))
         if self.pursuer:
             msg = TeamMessage(version=PROTOCOL_VERSION, from_=self.index, tick=obs.tick, pose=obs.pose)
             payload = bytes(team_payload or b"")
             if len(payload) > ctypes.sizeof(msg.payload):
                 raise ValueError(f"team payload is {len(payload)} bytes, at most {ctypes.sizeof(msg.payload)}")
             ctypes.memmove(msg.payload, payload, len(payload))
+            # The team message goes before the command (docs/protocol.md, "One tick"): once the
+            # command is in, the world moves on, and a pursuer restarted after that could never
+            # send its team message of this tick again.
             msg.sent_ns = _now_ns()
             self._team_up.send_copy(msg)
             self._wake_coordinator.notify_with_custom_event_id(iox2.EventId.new(EVENT_DATA))
+        cmd.obs_received_ns = received_ns
+        cmd.sensor_done_ns = received_ns
+        cmd.cpu_ns = time.clock_gettime_ns(time.CLOCK_PROCESS_CPUTIME_ID)
+        cmd.sent_ns = _now_ns()
+        self._cmd_out.send_copy(cmd)
+        self._wake_world.notify_with_custom_event_id(iox2.EventId.new(EVENT_DATA))
         self._answered_tick = obs.tick
 
     def close(self):

@@ -89,8 +89,11 @@ impl CoordinatorPorts for IpcCoordinatorPorts<'_, '_, '_> {
         self.waiter.wait_until(until, &mut || {
             up.drain_from(pursuers, |m| inbox.arrived(m))?;
             // A restarted pursuer asks for the team state it missed.
-            if let Some(state) = inbox.take_reply() {
-                down.send(state)?;
+            let reply = inbox.take_reply();
+            for state in reply.iter().flatten() {
+                down.send(*state)?;
+            }
+            if reply.iter().any(Option::is_some) {
                 wake_pursuers(wakes)?;
             }
             Ok(inbox.ready())

@@ -35,8 +35,9 @@ pub enum CoordinatorExit {
 pub trait Inbox {
     /// Take one message.
     fn arrived(&mut self, msg: TeamMessage);
-    /// The team state to send the pursuers again, once (a restarted pursuer asked for it).
-    fn take_reply(&mut self) -> Option<TeamState>;
+    /// The team states to send the pursuers again, once, older first (a restarted pursuer
+    /// asked for them): the last two relayed.
+    fn take_reply(&mut self) -> [Option<TeamState>; 2];
     /// Whether what the wait is for has come.
     fn ready(&self) -> bool;
 }
@@ -98,6 +99,10 @@ struct Gather {
     /// The last tick relayed, and its state.
     last: Option<u64>,
     last_state: Option<TeamState>,
+    /// The state relayed before `last_state`: a pursuer restarted after its team message of
+    /// k but before its command is handed observation k again and needs the state of k−1,
+    /// while the coordinator may already have relayed k.
+    before_last_state: Option<TeamState>,
     /// A restarted pursuer asked for the last team state.
     asked: bool,
     pending: Vec<TeamMessage>,
@@ -131,10 +136,12 @@ impl Inbox for Gather {
         }
     }
 
-    fn take_reply(&mut self) -> Option<TeamState> {
-        std::mem::take(&mut self.asked)
-            .then_some(self.last_state)
-            .flatten()
+    fn take_reply(&mut self) -> [Option<TeamState>; 2] {
+        if std::mem::take(&mut self.asked) {
+            [self.before_last_state, self.last_state]
+        } else {
+            [None, None]
+        }
     }
 
     fn ready(&self) -> bool {
@@ -174,6 +181,7 @@ pub fn relay<P: CoordinatorPorts>(
         phase: Phase::First,
         last: None,
         last_state: None,
+        before_last_state: None,
         asked: false,
         pending: Vec::new(),
     };
@@ -314,7 +322,45 @@ pub fn relay<P: CoordinatorPorts>(
         }
         let state = stamp_state(relay.relay(tick, &slots), gathered_ns);
         ports.send_state(&state)?;
+        gather.before_last_state = gather.last_state.filter(|s| s.tick < state.tick);
         gather.last_state = Some(state);
         gather.last = Some(tick);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn state(tick: u64) -> TeamState {
+        TeamState {
+            tick,
+            valid: 1,
+            ..TeamState::default()
+        }
+    }
+
+    /// A restarted pursuer's hello is answered with the last two states relayed, older first
+    /// (it may be handed observation k again after k was relayed, and decides k on k−1), once.
+    #[test]
+    fn a_pursuers_hello_is_answered_with_the_last_two_states_once() {
+        let mut gather = Gather {
+            phase: Phase::First,
+            last: Some(8),
+            last_state: Some(state(8)),
+            before_last_state: Some(state(7)),
+            asked: false,
+            pending: Vec::new(),
+        };
+        assert_eq!(gather.take_reply().map(|s| s.map(|s| s.tick)), [None, None]);
+        gather.arrived(TeamMessage {
+            version: PROTOCOL_VERSION,
+            from: 2,
+            tick: HELLO_TICK,
+            ..TeamMessage::default()
+        });
+        let reply = gather.take_reply().map(|s| s.map(|s| s.tick));
+        assert_eq!(reply, [Some(7), Some(8)]);
+        assert_eq!(gather.take_reply().map(|s| s.map(|s| s.tick)), [None, None]);
     }
 }

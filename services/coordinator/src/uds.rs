@@ -131,9 +131,9 @@ impl CoordinatorPorts for UdsCoordinatorPorts {
                     Err(e) => return Err(e),
                 }
             }
-            if let Some(state) = inbox.take_reply() {
+            for state in inbox.take_reply().iter().flatten() {
                 for p in self.pursuers.iter_mut().flatten() {
-                    p.send(&state)?;
+                    p.send(state)?;
                 }
             }
         }

@@ -120,8 +120,8 @@ impl CoordinatorPorts for ZenohCoordinatorPorts<'_> {
                 }
             }
             // A restarted pursuer asks for the team state it missed.
-            if let Some(state) = inbox.take_reply() {
-                if let Err(e) = down.put(&state) {
+            for state in inbox.take_reply().iter().flatten() {
+                if let Err(e) = down.put(state) {
                     failed = Some(zenoh_error(e));
                     return Step::Interrupt;
                 }
