@@ -8,6 +8,11 @@
 //! value) travel as their bytes directly. `GroundTruth` has 6 bytes of padding after
 //! `reserved`, so it cannot derive `IntoBytes`; it is written and read field by field at the
 //! offsets `offset_of!` gives, which is the same layout with the padding zeroed.
+//!
+//! The one payload of variable size is the synthetic sensor frame (`--sensor-bytes`): a
+//! [`FRAME_HEADER`]-byte header (version, robot index, tick) and the frame's 8-byte words
+//! ([`encode_frame`], [`decode_frame`]); its receiver checks the header's version and that
+//! the words are whole.
 
 use std::mem::{offset_of, size_of};
 
