@@ -228,7 +228,12 @@ pub fn relay<P: CoordinatorPorts>(
         // (only that one answers). It is waited for one deadline at most, never held:
         // relayed again if it is whole by then, or once a later tick begins, else dropped
         // (the world already has its team state).
-        let resent = gather.last == Some(tick);
+        // A restarted coordinator (nothing relayed yet, the game past tick 0) treats its first
+        // tick like a resent one: pursuers answer its hello with their last messages, which
+        // need not be of one tick (its predecessor died while it put a state that reached
+        // some of them only), and a tick some pursuer has already moved on from never
+        // completes.
+        let resent = gather.last == Some(tick) || (gather.last.is_none() && tick > 0);
         let mut alive = core.alive();
         if policy == LossPolicy::Stall {
             // A pursuer known to be gone is not waited for: its tick would only time out.
@@ -331,6 +336,81 @@ pub fn relay<P: CoordinatorPorts>(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::collections::VecDeque;
+
+    fn message(from: u8, tick: u64) -> TeamMessage {
+        TeamMessage {
+            version: PROTOCOL_VERSION,
+            from,
+            tick,
+            ..TeamMessage::default()
+        }
+    }
+
+    /// Ports that hand the relay one batch of team messages per wait that is not ready at
+    /// once, record the ticks of the states it sends (hellos left out), and end the game when
+    /// the script is done.
+    struct Scripted {
+        script: VecDeque<Vec<TeamMessage>>,
+        relayed: Vec<u64>,
+        over: bool,
+    }
+
+    impl CoordinatorPorts for Scripted {
+        fn send_state(&mut self, state: &TeamState) -> Result<(), TransportError> {
+            if state.tick != HELLO_TICK {
+                self.relayed.push(state.tick);
+            }
+            Ok(())
+        }
+
+        fn wait(
+            &mut self,
+            _until: Instant,
+            inbox: &mut dyn Inbox,
+        ) -> Result<WaitOutcome, TransportError> {
+            // As the real ports do: what is already in is looked at before anything new.
+            if inbox.ready() {
+                return Ok(WaitOutcome::Ready);
+            }
+            let Some(batch) = self.script.pop_front() else {
+                self.over = true;
+                return Ok(WaitOutcome::GameOver);
+            };
+            for m in batch {
+                inbox.arrived(m);
+            }
+            Ok(if inbox.ready() {
+                WaitOutcome::Ready
+            } else {
+                WaitOutcome::TimedOut
+            })
+        }
+
+        fn game_over(&self) -> bool {
+            self.over
+        }
+    }
+
+    /// A restarted coordinator whose predecessor died while it put the state of tick 9,
+    /// which reached pursuers 1 and 3 only: its hello is answered with their messages of 10
+    /// and pursuer 2's of 9. It must not wait for the 9s of the others (they moved on): it
+    /// drops 9 and relays 10 once pursuer 2, handed the state of 9 by the world, sends its 10.
+    #[test]
+    fn a_restarted_coordinator_moves_past_a_tick_some_pursuers_left() {
+        let mut ports = Scripted {
+            script: VecDeque::from([
+                vec![message(1, 10), message(3, 10), message(2, 9)],
+                vec![message(2, 10)],
+            ]),
+            relayed: Vec::new(),
+            over: false,
+        };
+        let second = Duration::from_secs(1);
+        let exit = relay(&mut ports, LossPolicy::Pause, second, second).expect("relays");
+        assert_eq!(exit, CoordinatorExit::GameOver);
+        assert_eq!(ports.relayed, [10]);
+    }
 
     fn state(tick: u64) -> TeamState {
         TeamState {

@@ -18,7 +18,9 @@
 use std::time::{Duration, Instant};
 
 use pegsim_interfaces::names::{self, ProcessRole};
-use pegsim_interfaces::{AgentId, GroundTruth, Observation, TeamState, WheelCommand, N_ROBOTS};
+use pegsim_interfaces::{
+    AgentId, GroundTruth, Observation, TeamState, WheelCommand, HELLO_TICK, N_ROBOTS,
+};
 use pegsim_transport::{launcher_pid, publisher, sensor, IpcNode, Sender, WaitStats};
 use pegsim_zenoh::keys::SensorFrame;
 use pegsim_zenoh::{
@@ -249,6 +251,18 @@ impl WorldPorts for ZenohWorldPorts<'_> {
                 Event::Team(Ok(s)) => {
                     if s.valid == 1 && last_team.is_none_or(|l| l.tick < s.tick) {
                         *last_team = Some(s);
+                    }
+                    // A restarted coordinator's hello: its predecessor may have died while it
+                    // put its last state, which then reached some pursuers and not others; a
+                    // pursuer without it could not answer, and the new coordinator would wait
+                    // for that pursuer's next message. The world hands the state on again.
+                    if s.tick == HELLO_TICK {
+                        if let Some(state) = last_team.as_ref() {
+                            if let Err(e) = team_down.put(state) {
+                                failed = Some(zenoh_error(e));
+                                return Step::Interrupt;
+                            }
+                        }
                     }
                     Arrival::Team(s)
                 }
