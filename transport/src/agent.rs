@@ -161,6 +161,15 @@ pub trait AgentPorts {
     /// Send the pursuer's team message and wake the coordinator.
     fn send_team(&mut self, msg: &TeamMessage) -> Result<(), TransportError>;
 
+    /// Send the pursuer's team message of the tick, which goes out before its command (see
+    /// [`lockstep`]); a transport whose wake-up is apart from its data may wake the
+    /// coordinator only after the command ([`AgentPorts::send_command`] next), so that the
+    /// world is woken first — the message is in the coordinator's queue either way. By
+    /// default [`AgentPorts::send_team`].
+    fn send_team_before_command(&mut self, msg: &TeamMessage) -> Result<(), TransportError> {
+        self.send_team(msg)
+    }
+
     /// Block until `inbox.ready()` holds or `until` passes, handing over what arrived from the
     /// world and the coordinator (only from them).
     fn wait(
@@ -357,7 +366,7 @@ pub fn lockstep<P: AgentPorts>(
         // answers k again, identically (its duplicate team message is dropped).
         if let Some(mut m) = msg.filter(|_| state.pursuer) {
             m.sent_ns = now_ns();
-            ports.send_team(&m)?;
+            ports.send_team_before_command(&m)?;
             last_team = Some(m);
         }
         stamp_command(

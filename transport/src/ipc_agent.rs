@@ -31,6 +31,8 @@ struct IpcAgentPorts<'w, 'a> {
     cmd_out: Sender<WheelCommand>,
     world: Waker,
     team: Option<TeamPorts>,
+    /// A team message was published before the command and its coordinator is yet to be woken.
+    wake_coordinator: bool,
     waiter: &'w mut Waiter<'a>,
 }
 
@@ -76,6 +78,7 @@ pub fn run(
             cmd_out,
             world,
             team,
+            wake_coordinator: false,
             waiter,
         };
         lockstep(&mut ports, agent.index() as u8, idle, team_patience, decide)
@@ -85,7 +88,24 @@ pub fn run(
 impl AgentPorts for IpcAgentPorts<'_, '_> {
     fn send_command(&mut self, cmd: &WheelCommand) -> Result<(), TransportError> {
         self.cmd_out.send(*cmd)?;
-        self.world.wake(EVENT_DATA)
+        self.world.wake(EVENT_DATA)?;
+        match (std::mem::take(&mut self.wake_coordinator), &self.team) {
+            (true, Some(t)) => t.wake.wake(EVENT_DATA),
+            _ => Ok(()),
+        }
+    }
+
+    /// The message goes into the coordinator's queue now, before the command; the
+    /// coordinator is woken after the world (with the command), as before the message came
+    /// first: on two cores, waking it first let it take the core the world needed. A
+    /// pursuer killed between the two leaves the message there unannounced, which the
+    /// coordinator takes at its next look (its hello while a tick is incomplete, 50 ms).
+    fn send_team_before_command(&mut self, msg: &TeamMessage) -> Result<(), TransportError> {
+        if let Some(t) = &self.team {
+            t.up.send(*msg)?;
+            self.wake_coordinator = true;
+        }
+        Ok(())
     }
 
     fn send_team(&mut self, msg: &TeamMessage) -> Result<(), TransportError> {
