@@ -109,6 +109,16 @@ struct Gather {
 }
 
 impl Gather {
+    /// `state` was relayed: it is the last, and the one before it, if `state` is of a newer
+    /// tick, the one before the last (a tick relayed again keeps the older state it had).
+    fn relayed(&mut self, state: TeamState) {
+        if self.last_state.is_some_and(|s| s.tick < state.tick) {
+            self.before_last_state = self.last_state;
+        }
+        self.last_state = Some(state);
+        self.last = Some(state.tick);
+    }
+
     fn complete(&self, tick: u64, alive: &[bool; N_PURSUERS]) -> bool {
         (0..N_PURSUERS).all(|i| {
             !alive[i]
@@ -327,9 +337,7 @@ pub fn relay<P: CoordinatorPorts>(
         }
         let state = stamp_state(relay.relay(tick, &slots), gathered_ns);
         ports.send_state(&state)?;
-        gather.before_last_state = gather.last_state.filter(|s| s.tick < state.tick);
-        gather.last_state = Some(state);
-        gather.last = Some(tick);
+        gather.relayed(state);
     }
 }
 
@@ -442,5 +450,19 @@ mod tests {
         let reply = gather.take_reply().map(|s| s.map(|s| s.tick));
         assert_eq!(reply, [Some(7), Some(8)]);
         assert_eq!(gather.take_reply().map(|s| s.map(|s| s.tick)), [None, None]);
+        // Tick 8 relayed again (a restarted world's tick) keeps 7 as the one before; 9 moves
+        // both on.
+        gather.relayed(state(8));
+        gather.asked = true;
+        assert_eq!(
+            gather.take_reply().map(|s| s.map(|s| s.tick)),
+            [Some(7), Some(8)]
+        );
+        gather.relayed(state(9));
+        gather.asked = true;
+        assert_eq!(
+            gather.take_reply().map(|s| s.map(|s| s.tick)),
+            [Some(8), Some(9)]
+        );
     }
 }
