@@ -157,6 +157,17 @@ impl<'n> ZenohWorldPorts<'n> {
     }
 }
 
+/// Put the coordinator's last team state (if the world has heard one) on `team/down` again.
+fn hand_on(
+    team_down: &Publisher<TeamState>,
+    last_team: &Option<TeamState>,
+) -> Result<(), LinkError> {
+    match last_team {
+        Some(state) => team_down.put(state).map_err(zenoh_error),
+        None => Ok(()),
+    }
+}
+
 /// What the world sends each agent: its observations and (with `--sensor-bytes`) frames.
 struct ToAgents {
     observations: Vec<Publisher<Observation>>,
@@ -246,80 +257,60 @@ impl WorldPorts for ZenohWorldPorts<'_> {
                 }
                 return Step::Wait;
             };
-            let arrival = match event {
-                Event::Command(i, Ok(c)) => Arrival::Command(i, c),
-                Event::Team(Ok(s)) => {
-                    if s.valid == 1 && last_team.is_none_or(|l| l.tick < s.tick) {
-                        *last_team = Some(s);
-                    }
-                    // A restarted coordinator's hello: its predecessor may have died while it
-                    // put its last state, which then reached some pursuers and not others; a
-                    // pursuer without it could not answer, and the new coordinator would wait
-                    // for that pursuer's next message. The world hands the state on again.
-                    if s.tick == HELLO_TICK {
-                        if let Some(state) = last_team.as_ref() {
-                            if let Err(e) = team_down.put(state) {
-                                failed = Some(zenoh_error(e));
-                                return Step::Interrupt;
-                            }
+            // What the event asks for, `?` on a failed send (then the wait ends with it).
+            let take = || -> Result<Step, LinkError> {
+                let arrival = match event {
+                    Event::Command(i, Ok(c)) => Arrival::Command(i, c),
+                    Event::Team(Ok(s)) => {
+                        if s.valid == 1 && last_team.is_none_or(|l| l.tick < s.tick) {
+                            *last_team = Some(s);
                         }
-                    }
-                    Arrival::Team(s)
-                }
-                Event::Command(_, Err(refused)) | Event::Team(Err(refused)) => {
-                    tracing::warn!(%refused, "message refused");
-                    return Step::Wait;
-                }
-                Event::Presence(change) => {
-                    let Some(slot) = slot_of(change.role) else {
-                        return Step::Wait;
-                    };
-                    tracing::info!(role = %change.role, presence = ?change.presence, "liveliness");
-                    gone[slot] = change.presence == Presence::Disappeared;
-                    let appeared = change.presence == Presence::Appeared;
-                    if appeared && inbox.waiting_for(slot) {
-                        if let Err(e) = to_agents.send_again(last, slot, "its token appeared") {
-                            failed = Some(e);
-                            return Step::Interrupt;
+                        // A restarted coordinator's hello: its predecessor may have died while
+                        // it put its last state, which then reached some pursuers and not
+                        // others; a pursuer without it could not answer, and the new
+                        // coordinator would wait for that pursuer's next message.
+                        if s.tick == HELLO_TICK {
+                            hand_on(team_down, last_team)?;
                         }
+                        Arrival::Team(s)
                     }
-                    return Step::Wait;
-                }
-                Event::Matched(i) => {
-                    if inbox.waiting_for(i) {
-                        if let Err(e) = to_agents.send_again(last, i, "its subscriber appeared") {
-                            failed = Some(e);
-                            return Step::Interrupt;
+                    Event::Command(_, Err(refused)) | Event::Team(Err(refused)) => {
+                        tracing::warn!(%refused, "message refused");
+                        return Ok(Step::Wait);
+                    }
+                    Event::Presence(change) => {
+                        let Some(slot) = slot_of(change.role) else {
+                            return Ok(Step::Wait);
+                        };
+                        tracing::info!(role = %change.role, presence = ?change.presence, "liveliness");
+                        gone[slot] = change.presence == Presence::Disappeared;
+                        if change.presence == Presence::Appeared && inbox.waiting_for(slot) {
+                            to_agents.send_again(last, slot, "its token appeared")?;
                         }
+                        return Ok(Step::Wait);
                     }
-                    return Step::Wait;
+                    Event::Matched(i) => {
+                        if inbox.waiting_for(i) {
+                            to_agents.send_again(last, i, "its subscriber appeared")?;
+                        }
+                        return Ok(Step::Wait);
+                    }
+                };
+                let resend = inbox.arrived(arrival)?;
+                // Every pursuer restarted (each said hello): they get the last team state once
+                // more, then their observation.
+                if resend[1..].iter().all(|&r| r) {
+                    hand_on(team_down, last_team)?;
                 }
+                for (i, _) in resend.iter().enumerate().filter(|(_, &r)| r) {
+                    to_agents.send_again(last, i, "it said hello")?;
+                }
+                Ok(Step::Wait)
             };
-            match inbox.arrived(arrival) {
-                Ok(resend) => {
-                    // A restarted coordinator (every pursuer asked for again): the pursuers get
-                    // the last team state once more, then their observation.
-                    if resend[1..].iter().all(|&r| r) {
-                        if let Some(state) = last_team.as_ref() {
-                            if let Err(e) = team_down.put(state) {
-                                failed = Some(zenoh_error(e));
-                                return Step::Interrupt;
-                            }
-                        }
-                    }
-                    for (i, _) in resend.iter().enumerate().filter(|(_, &r)| r) {
-                        if let Err(e) = to_agents.send_again(last, i, "it said hello") {
-                            failed = Some(e);
-                            return Step::Interrupt;
-                        }
-                    }
-                    Step::Wait
-                }
-                Err(e) => {
-                    failed = Some(e);
-                    Step::Interrupt
-                }
-            }
+            take().unwrap_or_else(|e| {
+                failed = Some(e);
+                Step::Interrupt
+            })
         };
         let outcome = self
             .mailbox
