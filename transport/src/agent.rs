@@ -20,7 +20,7 @@ use pegsim_interfaces::{
 };
 
 use crate::clock::{now_ns, process_cpu_ns};
-use crate::{TransportError, WaitOutcome, WaitStats, POLL};
+use crate::{sensor, TransportError, WaitOutcome, WaitStats, POLL};
 
 /// The bit of [`WheelCommand::reserved`] an agent sets when its wait for the tick's
 /// observation (and team state) moved on because it polled, not because it was woken: the
@@ -66,6 +66,18 @@ pub struct FrameRead {
     pub sum: u64,
     /// When it had been read (`CLOCK_MONOTONIC` ns).
     pub done_ns: u64,
+}
+
+impl FrameRead {
+    /// Read the frame of `tick` in `bytes` whole (its checksum), stamped when done.
+    pub fn read(tick: u64, bytes: &[u8]) -> FrameRead {
+        let sum = sensor::checksum(bytes);
+        FrameRead {
+            tick,
+            sum,
+            done_ns: now_ns(),
+        }
+    }
 }
 
 /// Fill in a command's benchmark stamps and sensor checksum right before it is sent:

@@ -11,7 +11,7 @@ use pegsim_interfaces::{AgentId, Observation, TeamMessage, TeamState, WheelComma
 use crate::agent::{lockstep, AgentExit, AgentInbox, AgentPorts, Decide, FrameRead};
 use crate::clock::now_ns;
 use crate::{
-    frame_subscriber, listener, notifier, open_node, publisher, sensor, subscriber, with_waiter,
+    frame_subscriber, listener, notifier, open_node, publisher, subscriber, with_waiter,
     FrameReceiver, Receiver, Sender, TransportError, WaitOutcome, WaitStats, WaitStrategy, Waiter,
     Waker, Writers, EVENT_DATA,
 };
@@ -96,8 +96,10 @@ impl AgentPorts for IpcAgentPorts<'_, '_> {
     }
 
     /// The message goes into the coordinator's queue now, before the command; the
-    /// coordinator is woken after the world (with the command), as before the message came
-    /// first: on two cores, waking it first let it take the core the world needed. A
+    /// coordinator is woken after the world (with the command), so the wake-ups keep the
+    /// order they had when the message went after the command (world first: the tick's
+    /// critical path). What waking the coordinator first would cost was not measured apart;
+    /// this order against the old one showed no cost (docs/protocol.md, "One tick"). A
     /// pursuer killed between the two leaves the message there unannounced, which the
     /// coordinator takes at its next look (its hello while a tick is incomplete, 50 ms).
     fn send_team_before_command(&mut self, msg: &TeamMessage) -> Result<(), TransportError> {
@@ -130,14 +132,7 @@ impl AgentPorts for IpcAgentPorts<'_, '_> {
             // The frame is read once its observation is in, so that the frame's read time is
             // never counted in the observation's hop.
             if let (Some(rx), true) = (frames_in, inbox.has_observation()) {
-                rx.drain(|tick, bytes| {
-                    let sum = sensor::checksum(bytes);
-                    inbox.frame(FrameRead {
-                        tick,
-                        sum,
-                        done_ns: now_ns(),
-                    });
-                })?;
+                rx.drain(|tick, bytes| inbox.frame(FrameRead::read(tick, bytes)))?;
             }
             if let Some(t) = team.as_mut() {
                 t.down

@@ -397,11 +397,7 @@ fn read_observation(
                 "closed before the sensor frame",
             ));
         }
-        frame = Some(FrameRead {
-            tick: obs.tick,
-            sum: sensor::checksum(frame_buf),
-            done_ns: now_ns(),
-        });
+        frame = Some(FrameRead::read(obs.tick, frame_buf));
     }
     Ok(Some((obs, received, frame)))
 }

@@ -15,7 +15,7 @@ use pegsim_interfaces::names::ProcessRole;
 use pegsim_interfaces::{AgentId, Observation, TeamMessage, TeamState, WheelCommand};
 use pegsim_transport::agent::{lockstep, AgentExit, AgentInbox, AgentPorts, Decide, FrameRead};
 use pegsim_transport::clock::now_ns;
-use pegsim_transport::{launcher_pid, open_node, sensor, IpcNode, TransportError, WaitOutcome};
+use pegsim_transport::{launcher_pid, open_node, IpcNode, TransportError, WaitOutcome};
 use pegsim_zenoh::{
     decode_frame, keys, subscribe_into, subscribe_raw_into, AliveToken, CallbackSubscriber,
     MailWait, Mailbox, Publisher, RefusedMessage, Sample, Step, ZenohArgs, ZenohError,
@@ -169,11 +169,7 @@ impl AgentPorts for ZenohAgentPorts<'_> {
 fn read_frame(sample: &Sample, inbox: &mut dyn AgentInbox) {
     let bytes = sample.payload().to_bytes();
     match decode_frame(sample.key_expr().as_str(), &bytes) {
-        Ok(frame) => inbox.frame(FrameRead {
-            tick: frame.tick,
-            sum: sensor::checksum(frame.words),
-            done_ns: now_ns(),
-        }),
+        Ok(frame) => inbox.frame(FrameRead::read(frame.tick, frame.words)),
         Err(refused) => tracing::warn!(%refused, "sensor frame refused"),
     }
 }
