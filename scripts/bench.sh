@@ -32,7 +32,7 @@ mkdir -p "$OUT" docs/bench
 if [ "${1:-}" != "--page-only" ]; then
     scripts/bench-transport.sh --quiet
     target/release/pegsim bench game --seeds "$SEEDS" \
-        --transport iceoryx2,uds,inproc,zenoh --sensor-bytes 0,64K,1M --wait block,spin-then-block \
+        --transport iceoryx2,iceoryx2-event,uds,inproc,zenoh --sensor-bytes 0,64K,1M --wait block,spin-then-block \
         --out "$OUT" --quiet | tee "$OUT/game.txt"
 fi
 
@@ -42,7 +42,7 @@ target/release/pegsim bench page \
     --rustc "$(rustc --version)" --commit "$COMMIT" \
     --date "$(date -u '+%Y-%m-%d %H:%M UTC')" \
     --command "SAMPLES=$SAMPLES WARMUP=$WARMUP scripts/bench-transport.sh" \
-    --command "pegsim bench game --seeds $SEEDS --transport iceoryx2,uds,inproc,zenoh --sensor-bytes 0,64K,1M --wait block,spin-then-block" \
+    --command "pegsim bench game --seeds $SEEDS --transport iceoryx2,iceoryx2-event,uds,inproc,zenoh --sensor-bytes 0,64K,1M --wait block,spin-then-block" \
     --image "One-way latency against payload size, two processes=bench/transport-latency.svg" \
     --image "Game tick against sensor frame size=bench/game-tick.svg" \
     --image "CDF of the tick, no sensor frame=bench/game-tick-cdf-0B.svg" \

@@ -12,6 +12,7 @@
 # without a wake-up, which it counts as lost).
 #
 # Environment: RUNS (default 1000), SEEDS (default 10: seeds 1..SEEDS), WAIT (default block),
+# WAKE (default bell: pegsim's doorbell; event: iceoryx2's events),
 # PEGSIM (default target/release/pegsim; built if it is the default and missing).
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -19,6 +20,7 @@ cd "$(dirname "$0")/.."
 RUNS=${RUNS:-1000}
 SEEDS=${SEEDS:-10}
 WAIT=${WAIT:-block}
+WAKE=${WAKE:-bell}
 PEGSIM=${PEGSIM:-target/release/pegsim}
 if [ "$PEGSIM" = target/release/pegsim ]; then
     cargo build --release --quiet --workspace --bins
@@ -27,7 +29,7 @@ fi
 games=0 polled_games=0 polled_ticks=0 lost_waits=0 ticks=0 slow=0 slow_notifies_total=0
 for i in $(seq 0 $((RUNS - 1))); do
     seed=$((i % SEEDS + 1))
-    summary=$("$PEGSIM" run --json --seed "$seed" --wait "$WAIT" --run-id "wakeups$$-$i")
+    summary=$("$PEGSIM" run --json --seed "$seed" --wait "$WAIT" --wake "$WAKE" --run-id "wakeups$$-$i")
     # The summary is large (latency histograms): it goes to python on stdin, not in argv.
     read -r adv n median lost slow_notifies by < <(printf '%s' "$summary" | python3 -c '
 import json, sys
@@ -56,5 +58,5 @@ print(w.get("advanced_by_poll", -1), w.get("tick_wall_us", {}).get("n", 0),
         echo "game $i (seed $seed): $adv of $n ticks advanced by the poll $by; median tick ${median} us; notifications slower than the poll: $slow_notifies"
     fi
 done
-echo "games=$games ticks=$ticks games_with_polled_ticks=$polled_games ticks_advanced_by_poll=$polled_ticks waits_that_found_a_lost_wakeup=$lost_waits games_with_median_tick_over_1ms=$slow notifies_slower_than_the_poll=$slow_notifies_total wait=$WAIT load=\"$(cut -d' ' -f1-3 /proc/loadavg)\""
+echo "games=$games ticks=$ticks games_with_polled_ticks=$polled_games ticks_advanced_by_poll=$polled_ticks waits_that_found_a_lost_wakeup=$lost_waits games_with_median_tick_over_1ms=$slow notifies_slower_than_the_poll=$slow_notifies_total wait=$WAIT wake=$WAKE load=\"$(cut -d' ' -f1-3 /proc/loadavg)\""
 [ "$polled_ticks" -eq 0 ]

@@ -154,6 +154,24 @@ fn sensor_frames_do_not_change_the_game() {
     }
 }
 
+/// Over iceoryx2 the processes wake each other through pegsim's doorbell by default or
+/// through iceoryx2's events (`--wake event`, what a user's program uses): the same game of
+/// `pegsim sim` either way, no tick moved on by a poll, and nothing left behind — the
+/// doorbell page included.
+#[test]
+fn doorbells_and_events_play_the_same_game() {
+    for (seed, wake) in [(1, "bell"), (1, "event"), (3, "event")] {
+        let run_id = unique_run_id(&format!("wake-{wake}{seed}"));
+        let run = run_json(seed, &run_id, &["--wake", wake]);
+        let what = format!("seed {seed}: pegsim run --wake {wake}");
+        assert_same_game(&format!("{what} vs pegsim sim"), &run, &sim_json(seed));
+        assert_eq!(run["wake"], wake, "{what}: the summary's wake kind");
+        assert_eq!(run["advanced_by_poll"].as_u64(), Some(0), "{what}");
+        assert_latency_complete(&what, &run, false);
+        assert_run_gone(&run_id, &what);
+    }
+}
+
 /// What the uds transport does not do is refused before any process starts.
 #[test]
 fn uds_refuses_restarts_and_bad_frame_sizes() {

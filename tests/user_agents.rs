@@ -73,6 +73,9 @@ fn a_user_command_plays_the_evader_and_the_game_is_the_same() {
         args.contains(&format!("--run-id {run_id}")),
         "the role's flags follow the command: {args}"
     );
+    // A user's program is woken through iceoryx2's events, and so is the whole run.
+    assert!(args.contains("--wake event"), "{args}");
+    assert_eq!(run["wake"], "event", "the run's wake kind");
     assert_run_gone(&run_id, "after a run with a user agent");
 }
 
@@ -116,4 +119,14 @@ fn agent_flags_that_cannot_work_are_usage_errors() {
         .expect("pegsim");
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("given twice"));
+    let out = pegsim_e2e::command(pegsim_e2e::bin("pegsim"))
+        .args(["run", "--agent", "evader=a", "--wake", "bell"])
+        .output()
+        .expect("pegsim");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("--wake bell cannot be used with --agent"),
+        "{err}"
+    );
 }

@@ -17,6 +17,8 @@ use std::path::Path;
 use std::sync::atomic::{AtomicU32, Ordering};
 use std::time::Duration;
 
+use pegsim_transport::doorbell::{futex_wait, SharedMap};
+
 use crate::payload::{fill, touch, Header, HEADER_BYTES};
 use crate::peer::Peer;
 use crate::sys::{now_ns, process_cpu_ns};
@@ -33,8 +35,7 @@ const SLICE: Duration = Duration::from_millis(100);
 
 /// The shared mapping of one case.
 struct Shared {
-    base: std::ptr::NonNull<std::ffi::c_void>,
-    len: usize,
+    map: SharedMap,
     payload: usize,
 }
 
@@ -57,94 +58,33 @@ impl Shared {
             file.set_len(len as u64)
                 .map_err(|e| BenchError::io(format!("size {}", path.display()), e))?;
         }
-        use nix::sys::mman::{mmap, MapFlags, ProtFlags};
-        let size = std::num::NonZeroUsize::new(len).expect("at least a page");
-        // SAFETY: a new mapping of a file this process opened; nothing else in this process
-        // maps it, and the pointer is only used through the accessors below while `self` lives.
-        let base = unsafe {
-            mmap(
-                None,
-                size,
-                ProtFlags::PROT_READ | ProtFlags::PROT_WRITE,
-                MapFlags::MAP_SHARED,
-                &file,
-                0,
-            )
-        }
-        .map_err(|e| BenchError::io("mmap", e.into()))?;
         Ok(Shared {
-            base,
-            len,
+            map: SharedMap::map(&file, len).map_err(|e| BenchError::io("mmap", e))?,
             payload: case.payload,
         })
     }
 
-    fn word(&self, offset: usize) -> &AtomicU32 {
-        // SAFETY: offsets 0 and 64 are inside the first page, aligned; the file is zeroed when
-        // sized, and both processes only touch it atomically.
-        unsafe {
-            &*(self
-                .base
-                .as_ptr()
-                .cast::<u8>()
-                .add(offset)
-                .cast::<AtomicU32>())
-        }
-    }
-
     fn ping_word(&self) -> &AtomicU32 {
-        self.word(0)
+        self.map.word(0)
     }
 
     fn answer_word(&self) -> &AtomicU32 {
-        self.word(64)
+        self.map.word(64)
     }
 
     /// The message area `which` (0 the ping, 1 the answer), `bytes` long.
     #[allow(clippy::mut_from_ref)] // the sequence words order the two processes' accesses
     fn message(&self, which: usize, bytes: usize) -> &mut [u8] {
         let offset = PAGE + which * self.payload.next_multiple_of(PAGE);
-        assert!(offset + bytes <= self.len);
+        assert!(offset + bytes <= self.map.len());
         // SAFETY: inside the mapping; one side writes an area only before bumping the word
         // that hands it over, the other reads it only after seeing that word.
-        unsafe {
-            std::slice::from_raw_parts_mut(self.base.as_ptr().cast::<u8>().add(offset), bytes)
-        }
+        unsafe { std::slice::from_raw_parts_mut(self.map.as_ptr().add(offset), bytes) }
     }
 }
 
-impl Drop for Shared {
-    fn drop(&mut self) {
-        // SAFETY: the mapping made in `map`, unmapped once.
-        let _ = unsafe { nix::sys::mman::munmap(self.base, self.len) };
-    }
-}
-
-/// `FUTEX_WAIT` on `word` while it holds `seen`, at most `timeout`.
-fn futex_wait(word: &AtomicU32, seen: u32, timeout: Duration) {
-    let ts = libc::timespec {
-        tv_sec: timeout.as_secs() as libc::time_t,
-        tv_nsec: timeout.subsec_nanos() as libc::c_long,
-    };
-    // SAFETY: `word` is a valid, aligned u32 in a shared mapping; the kernel reads it and the
-    // timespec only. Errors (EAGAIN: it changed; EINTR; ETIMEDOUT) all mean "look again".
-    unsafe {
-        libc::syscall(
-            libc::SYS_futex,
-            word.as_ptr(),
-            libc::FUTEX_WAIT,
-            seen,
-            &ts as *const libc::timespec,
-        );
-    }
-}
-
-/// `FUTEX_WAKE` one waiter of `word`.
 fn futex_wake(word: &AtomicU32) {
-    // SAFETY: as in `futex_wait`; waking no one is not an error.
-    unsafe {
-        libc::syscall(libc::SYS_futex, word.as_ptr(), libc::FUTEX_WAKE, 1);
-    }
+    pegsim_transport::doorbell::futex_wake(word, 1);
 }
 
 /// Wait until `word` holds `want`, as `wait` says; `alive` is asked every [`SLICE`] of waiting.

@@ -20,8 +20,11 @@ use crate::report::{bytes_label, Palette};
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum GameTransport {
-    /// One process per robot over iceoryx2.
+    /// One process per robot over iceoryx2, woken by pegsim's doorbell (the default).
     Iceoryx2,
+    /// The same, woken by iceoryx2's own events (`--wake event`, what a run with a user's
+    /// program uses).
+    Iceoryx2Event,
     /// One process per robot over Unix domain sockets.
     Uds,
     /// Everything in one process, the in-memory transport.
@@ -35,6 +38,7 @@ impl GameTransport {
     pub fn name(self) -> &'static str {
         match self {
             GameTransport::Iceoryx2 => "iceoryx2",
+            GameTransport::Iceoryx2Event => "iceoryx2-event",
             GameTransport::Uds => "uds",
             GameTransport::Inproc => "inproc",
             GameTransport::Zenoh => "zenoh",
@@ -44,6 +48,7 @@ impl GameTransport {
     pub(crate) fn palette(self) -> Palette {
         match self {
             GameTransport::Iceoryx2 => Palette::Blue,
+            GameTransport::Iceoryx2Event => Palette::Grey,
             GameTransport::Uds => Palette::Orange,
             GameTransport::Inproc => Palette::Green,
             GameTransport::Zenoh => Palette::Purple,
@@ -62,11 +67,12 @@ impl std::str::FromStr for GameTransport {
     fn from_str(s: &str) -> Result<GameTransport, String> {
         match s {
             "iceoryx2" => Ok(GameTransport::Iceoryx2),
+            "iceoryx2-event" => Ok(GameTransport::Iceoryx2Event),
             "uds" => Ok(GameTransport::Uds),
             "inproc" | "in-process" => Ok(GameTransport::Inproc),
             "zenoh" => Ok(GameTransport::Zenoh),
             other => Err(format!(
-                "transport must be iceoryx2, uds, inproc or zenoh, got {other:?}"
+                "transport must be iceoryx2, iceoryx2-event, uds, inproc or zenoh, got {other:?}"
             )),
         }
     }

@@ -17,7 +17,7 @@ use iceoryx2::port::listener::Listener;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
-use pegsim_transport::{Svc, TransportError, WaitOutcome, WaitStrategy, Waker, EVENT_DATA};
+use pegsim_transport::{EventWaker, Svc, TransportError, WaitOutcome, WaitStrategy, EVENT_DATA};
 
 use crate::payload::{touch, with_payload, Ack, Header, Message, HEADER_BYTES};
 use crate::peer::Peer;
@@ -153,7 +153,7 @@ fn run_typed<P: Message, R: Message>(
 struct IceLink<P: Message, R: Message> {
     ping: Publisher<Svc, P, ()>,
     pong: Subscriber<Svc, R, ()>,
-    wake: Waker,
+    wake: EventWaker,
     woken: Listener<Svc>,
     wait: Wait,
 }

@@ -204,21 +204,33 @@ pub fn run_leftovers(run_id: &str) -> String {
     let mut s = String::new();
     let _ = write!(
         s,
-        "nodes {:?}; services {:?}",
+        "nodes {:?}; services {:?}; doorbell file {}",
         run_nodes(run_id),
-        run_services_detailed(run_id)
+        run_services_detailed(run_id),
+        run_bells(run_id)
     );
     s
 }
 
-/// Panic unless nothing of run `run_id` is left: no node (alive or dead) and no service.
+/// Whether run `run_id`'s doorbell file is in `/dev/shm` ("present" or "none").
+pub fn run_bells(run_id: &str) -> &'static str {
+    if domain().bells_path(run_id).exists() {
+        "present"
+    } else {
+        "none"
+    }
+}
+
+/// Panic unless nothing of run `run_id` is left: no node (alive or dead), no service, no
+/// doorbell file.
 #[track_caller]
 pub fn assert_run_gone(run_id: &str, when: &str) {
     let nodes = run_nodes(run_id);
     let services = run_services_detailed(run_id);
+    let bells = run_bells(run_id);
     assert!(
-        nodes.is_empty() && services.is_empty(),
-        "{when}: run {run_id} left nodes {nodes:?} and services {services:?}"
+        nodes.is_empty() && services.is_empty() && bells == "none",
+        "{when}: run {run_id} left nodes {nodes:?}, services {services:?}, doorbell file {bells}"
     );
 }
 

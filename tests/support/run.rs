@@ -175,6 +175,8 @@ impl Drop for Run {
             // Remove what the killed processes left. Another process of the domain may be
             // cleaning the same dead nodes at the same moment, so check, and retry.
             let run_id = self.run_id.clone();
+            // The doorbell file is the launcher's to remove, and there is none here.
+            domain().remove_run_bells(&run_id);
             let _ = try_poll_until(EXIT, || {
                 domain().cleanup_run_dead_nodes(&run_id);
                 if run_nodes(&run_id).is_empty() && run_services(&run_id).is_empty() {

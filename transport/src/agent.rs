@@ -281,17 +281,28 @@ impl AgentInbox for Tick {
     }
 }
 
-/// Play agent `index`'s side of the lockstep over `ports` until the game ends. `idle` bounds
-/// the wait for the next observation (a world that never comes); `team_patience`, if set (the
-/// `stall` policy), bounds the wait of a pursuer for the team state once its observation has
-/// come: after it, the pursuer decides on its own observations alone.
+/// How long an agent waits, whatever its transport.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Patience {
+    /// Bounds the wait for the next observation (a world that never comes).
+    pub idle: Duration,
+    /// If set (the `stall` policy), bounds the wait of a pursuer for the team state once its
+    /// observation has come: after it, the pursuer decides on its own observations alone.
+    pub team: Option<Duration>,
+}
+
+/// Play agent `index`'s side of the lockstep over `ports` until the game ends, waiting as
+/// `patience` says.
 pub fn lockstep<P: AgentPorts>(
     ports: &mut P,
     index: u8,
-    idle: Duration,
-    team_patience: Option<Duration>,
+    patience: Patience,
     decide: &mut Decide,
 ) -> Result<AgentExit, TransportError> {
+    let Patience {
+        idle,
+        team: team_patience,
+    } = patience;
     let hello = WheelCommand {
         version: PROTOCOL_VERSION,
         agent: index,
@@ -480,8 +491,11 @@ mod tests {
             };
             (cmd, Some(msg))
         };
-        let exit = lockstep(&mut ports, 1, Duration::from_secs(1), None, &mut decide)
-            .expect("the lockstep runs");
+        let patience = Patience {
+            idle: Duration::from_secs(1),
+            team: None,
+        };
+        let exit = lockstep(&mut ports, 1, patience, &mut decide).expect("the lockstep runs");
         assert_eq!(exit, AgentExit::GameOver);
         assert_eq!(ports.sent, ["team message", "command"]);
     }

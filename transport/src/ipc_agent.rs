@@ -1,18 +1,18 @@
 //! An agent's ports over iceoryx2 ([`AgentPorts`] for [`crate::agent::lockstep`]): its own
 //! observation service (only from the world's node), its own sensor-frame service, its
 //! command service, and for a pursuer `team/up` and `team/down` (only from the coordinator's
-//! node); the wait is on the agent's one wake-up listener ([`Waiter`]).
+//! node); the wait is on the agent's one wake-up, its doorbell or listener ([`Waiter`]).
 
-use std::time::{Duration, Instant};
+use std::time::Instant;
 
 use pegsim_interfaces::names;
 use pegsim_interfaces::{AgentId, Observation, TeamMessage, TeamState, WheelCommand};
 
-use crate::agent::{lockstep, AgentExit, AgentInbox, AgentPorts, Decide, FrameRead};
+use crate::agent::{lockstep, AgentExit, AgentInbox, AgentPorts, Decide, FrameRead, Patience};
 use crate::clock::now_ns;
 use crate::{
-    frame_subscriber, listener, notifier, open_node, publisher, subscriber, with_waiter,
-    FrameReceiver, Receiver, Sender, TransportError, WaitOutcome, WaitStats, WaitStrategy, Waiter,
+    ear, frame_subscriber, open_node, publisher, subscriber, waker, with_ear, FrameReceiver,
+    Receiver, Sender, TransportError, WaitOutcome, WaitStats, WaitStrategy, Waiter, WakeKind,
     Waker, Writers, EVENT_DATA,
 };
 
@@ -45,9 +45,9 @@ pub fn run(
     run_id: &str,
     agent: AgentId,
     strategy: WaitStrategy,
-    idle: Duration,
+    wake: WakeKind,
+    patience: Patience,
     sensor_bytes: u64,
-    team_patience: Option<Duration>,
     decide: &mut Decide,
 ) -> Result<AgentExit, TransportError> {
     let node = open_node(run_id, &agent.name())?;
@@ -59,18 +59,18 @@ pub fn run(
         _ => Some(frame_subscriber(&node, &names::sensor(run_id, agent))?),
     };
     let cmd_out: Sender<WheelCommand> = publisher(&node, &names::command(run_id, agent))?;
-    let world = notifier(&node, &names::wake(run_id, "world"))?;
+    let world = waker(&node, run_id, "world", wake)?;
     let team = match agent {
         AgentId::Pursuer(_) => Some(TeamPorts {
             up: publisher(&node, &names::team_up(run_id))?,
             down: subscriber(&node, &names::team_down(run_id))?,
-            wake: notifier(&node, &names::wake(run_id, "coordinator"))?,
+            wake: waker(&node, run_id, "coordinator", wake)?,
             from_coordinator: Writers::role(&names::team_down(run_id), run_id, "coordinator"),
         }),
         AgentId::Evader => None,
     };
-    let wake = listener(&node, &names::wake(run_id, &agent.name()))?;
-    with_waiter(&wake, strategy, |waiter| {
+    let ear = ear(&node, run_id, &agent.name(), wake)?;
+    with_ear(&ear, strategy, |waiter| {
         let mut ports = IpcAgentPorts {
             obs_in,
             from_world,
@@ -81,7 +81,7 @@ pub fn run(
             wake_coordinator: false,
             waiter,
         };
-        lockstep(&mut ports, agent.index() as u8, idle, team_patience, decide)
+        lockstep(&mut ports, agent.index() as u8, patience, decide)
     })?
 }
 

@@ -259,6 +259,10 @@ impl Domain {
     /// crashed as a whole, e.g. everything SIGKILLed). A run with a live node is left to its own
     /// processes. Returns how many dead nodes were cleaned.
     pub fn cleanup_abandoned_runs(&self) -> usize {
+        // The doorbell files are listed before the nodes: a process opens its run's doorbells
+        // only after creating its node, so a run whose file is listed here and that is alive
+        // has a node in the listing below.
+        let bell_runs = self.bell_runs();
         let mut live_runs = std::collections::HashSet::new();
         let listed = Node::<Svc>::list(self.config(), |state| {
             if let NodeState::Alive(alive) = state {
@@ -276,9 +280,45 @@ impl Domain {
             tracing::warn!(error = ?e, "could not list nodes; no abandoned run cleaned");
             return 0;
         }
+        for run in bell_runs {
+            if !live_runs.contains(&run) {
+                self.remove_run_bells(&run);
+            }
+        }
         self.cleanup_dead_nodes_where(|name| {
             run_of_node(name).is_some_and(|run| !live_runs.contains(run))
         })
+    }
+
+    /// The path of run `run_id`'s doorbell file in this domain ([`crate::doorbell`]).
+    pub fn bells_path(&self, run_id: &str) -> std::path::PathBuf {
+        std::path::Path::new("/dev/shm").join(crate::doorbell::file_name(&self.prefix, run_id))
+    }
+
+    /// Remove run `run_id`'s doorbell file (once no process of the run is left to ring or
+    /// wait: a process that opens it later makes a new one). Returns whether there was one.
+    pub fn remove_run_bells(&self, run_id: &str) -> bool {
+        let removed = std::fs::remove_file(self.bells_path(run_id)).is_ok();
+        if removed {
+            tracing::debug!(run = run_id, "removed the run's doorbell file");
+        }
+        removed
+    }
+
+    /// The runs that have a doorbell file in this domain.
+    pub fn bell_runs(&self) -> Vec<String> {
+        let Ok(entries) = std::fs::read_dir("/dev/shm") else {
+            return Vec::new();
+        };
+        let mut runs: Vec<String> = entries
+            .flatten()
+            .filter_map(|e| {
+                let name = e.file_name().to_string_lossy().into_owned();
+                crate::doorbell::run_of_file(&self.prefix, &name).map(str::to_string)
+            })
+            .collect();
+        runs.sort();
+        runs
     }
 
     /// Remove the stale resources of the dead nodes whose name `keep` accepts.
@@ -432,6 +472,11 @@ pub fn open_node(run_id: &str, role: &str) -> Result<Node<Svc>, TransportError> 
 /// [`Domain::cleanup_run_dead_nodes`] in this process's domain.
 pub fn cleanup_run_dead_nodes(run_id: &str) -> usize {
     in_process_domain(0, |d| d.cleanup_run_dead_nodes(run_id))
+}
+
+/// [`Domain::remove_run_bells`] in this process's domain.
+pub fn remove_run_bells(run_id: &str) -> bool {
+    in_process_domain(false, |d| d.remove_run_bells(run_id))
 }
 
 /// [`Domain::cleanup_abandoned_runs`] in this process's domain.

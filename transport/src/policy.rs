@@ -77,6 +77,40 @@ impl std::fmt::Display for WaitStrategy {
     }
 }
 
+/// How the processes of an iceoryx2 run wake each other (the data is in publish-subscribe
+/// samples either way; a wake-up only says "look").
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum WakeKind {
+    /// pegsim's doorbell: a futex on a word in shared memory per role ([`crate::doorbell`]).
+    /// Rust processes only.
+    #[default]
+    Bell,
+    /// iceoryx2's event services (`pegsim/<run>/wake/<role>`): what a client in another
+    /// language (the Python `pegsim-agent`) uses; `pegsim run` chooses it for a run with a
+    /// user's own `--agent`.
+    Event,
+}
+
+impl std::str::FromStr for WakeKind {
+    type Err = String;
+    fn from_str(s: &str) -> Result<WakeKind, String> {
+        match s {
+            "bell" => Ok(WakeKind::Bell),
+            "event" => Ok(WakeKind::Event),
+            other => Err(format!("wake must be bell or event, got {other:?}")),
+        }
+    }
+}
+
+impl std::fmt::Display for WakeKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            WakeKind::Bell => "bell",
+            WakeKind::Event => "event",
+        })
+    }
+}
+
 /// What a run does when a process misses its deadline (ARCHITECTURE.md, crash-only agents).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum LossPolicy {

@@ -10,9 +10,13 @@ use iceoryx2::service::port_factory::event::PortFactory as EventFactory;
 
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFactory;
 
+use pegsim_interfaces::names;
+
+use crate::doorbell::Bell;
 use crate::services::{event, frame_pubsub, pubsub};
+use crate::wait::Ear;
 use crate::writers::{Visit, Writers};
-use crate::{sensor, Svc, TransportError};
+use crate::{sensor, Svc, TransportError, WakeKind};
 
 /// A publisher of `T` on `name`.
 pub fn publisher<T: ZeroCopySend + std::fmt::Debug + 'static>(
@@ -47,17 +51,49 @@ pub fn subscriber<T: ZeroCopySend + std::fmt::Debug + 'static>(
 }
 
 /// A notifier on the event service `name`.
-pub fn notifier(node: &Node<Svc>, name: &str) -> Result<Waker, TransportError> {
+pub fn notifier(node: &Node<Svc>, name: &str) -> Result<EventWaker, TransportError> {
     let factory = event(node, name)?;
     let port = factory
         .notifier_builder()
         .create()
         .map_err(|e| TransportError::service(name, e))?;
-    Ok(Waker {
+    Ok(EventWaker {
         factory,
         port: std::cell::RefCell::new(port),
         service: name.to_string(),
     })
+}
+
+/// What wakes role `role` of run `run_id`, of the run's kind: a notifier on its event service
+/// `pegsim/<run>/wake/<role>`, or its doorbell in `node`'s domain.
+pub fn waker(
+    node: &Node<Svc>,
+    run_id: &str,
+    role: &str,
+    kind: WakeKind,
+) -> Result<Waker, TransportError> {
+    Ok(match kind {
+        WakeKind::Event => Waker::Event(Box::new(notifier(node, &names::wake(run_id, role))?)),
+        WakeKind::Bell => Waker::Bell(bell(node, run_id, role)?),
+    })
+}
+
+/// What role `role` of run `run_id` wakes on, of the run's kind (see [`waker`]).
+pub fn ear(
+    node: &Node<Svc>,
+    run_id: &str,
+    role: &str,
+    kind: WakeKind,
+) -> Result<Ear, TransportError> {
+    Ok(match kind {
+        WakeKind::Event => Ear::Event(Box::new(listener(node, &names::wake(run_id, role))?)),
+        WakeKind::Bell => Ear::Bell(bell(node, run_id, role)?),
+    })
+}
+
+/// Role `role`'s doorbell of run `run_id`, in `node`'s domain.
+fn bell(node: &Node<Svc>, run_id: &str, role: &str) -> Result<Bell, TransportError> {
+    Bell::open(&node.config().global.prefix.to_string(), run_id, role)
 }
 
 /// A listener on the event service `name`.
@@ -252,14 +288,39 @@ pub fn slow_wakes() -> u64 {
     SLOW_WAKES.load(std::sync::atomic::Ordering::Relaxed)
 }
 
+/// What wakes one role: an iceoryx2 notifier or the role's doorbell ([`waker`]).
+pub enum Waker {
+    /// A notifier on the role's event service (boxed: it is large, the doorbell small).
+    Event(Box<EventWaker>),
+    /// The role's doorbell.
+    Bell(Bell),
+}
+
+impl Waker {
+    /// Wake the role with `id` ([`crate::EVENT_DATA`] or [`crate::EVENT_GAME_OVER`]).
+    pub fn wake(&self, id: EventId) -> Result<(), TransportError> {
+        match self {
+            Waker::Event(w) => w.wake(id),
+            Waker::Bell(b) if id == crate::EVENT_GAME_OVER => {
+                b.ring_game_over();
+                Ok(())
+            }
+            Waker::Bell(b) => {
+                b.ring();
+                Ok(())
+            }
+        }
+    }
+}
+
 /// A notifier that knows its service's name, for errors.
-pub struct Waker {
+pub struct EventWaker {
     factory: EventFactory<Svc>,
     port: std::cell::RefCell<Notifier<Svc>>,
     service: String,
 }
 
-impl Waker {
+impl EventWaker {
     /// How many listeners the service has now (whether or not this notifier has connected to
     /// them yet).
     pub fn listeners(&self) -> usize {

@@ -433,7 +433,12 @@ pub fn run_agent(
         strategy,
         frame_buf: Vec::new(),
     };
-    lockstep(&mut ports, index, idle, None, decide)
+    lockstep(
+        &mut ports,
+        index,
+        crate::agent::Patience { idle, team: None },
+        decide,
+    )
 }
 
 /// An agent's connections: the world's stream (observations in, each followed by its sensor

@@ -1,12 +1,15 @@
-//! Waiting: a process blocks on its one wake-up listener through a WaitSet, with a deadline,
-//! a wait strategy, and a check that its parent (the launcher) is still alive; SIGINT/SIGTERM
-//! end the wait.
+//! Waiting: a process blocks on its one wake-up — its iceoryx2 listener through a WaitSet, or
+//! its doorbell ([`crate::doorbell`]) — with a deadline, a wait strategy, and a check that its
+//! parent (the launcher) is still alive; SIGINT/SIGTERM end the wait.
 
 use std::time::{Duration, Instant};
 
 use iceoryx2::port::listener::Listener;
 use iceoryx2::prelude::*;
 
+use iceoryx2_bb_posix::signal::SignalHandler;
+
+use crate::doorbell::Bell;
 use crate::{Svc, TransportError, WaitStrategy, EVENT_GAME_OVER};
 
 /// How often a wait wakes up at the latest, to check the parent process (SIGINT/SIGTERM
@@ -166,16 +169,57 @@ impl WaitStats {
     }
 }
 
-/// Waits on one listener through a WaitSet; see [`with_waiter`].
+/// Waits on a process's one wake-up: an iceoryx2 listener through a WaitSet ([`with_waiter`])
+/// or the process's doorbell ([`with_bell_waiter`]).
 pub struct Waiter<'a> {
-    waitset: &'a WaitSet<Svc>,
-    guard: WaitSetGuard<'a, 'a, Svc>,
-    listener: &'a Listener<Svc>,
+    source: Source<'a>,
+    core: Core,
+}
+
+/// A [`Waiter`]'s state apart from what it blocks on.
+struct Core {
     strategy: WaitStrategy,
     parent: u32,
     game_over: bool,
     end_on_game_over: bool,
+    /// SIGINT/SIGTERM came before the first wait (doorbell waits read iceoryx2's signal
+    /// flag themselves, which takes it).
+    terminated: bool,
     stats: WaitStats,
+}
+
+/// What a [`Waiter`] blocks on.
+enum Source<'a> {
+    /// iceoryx2's event (`--wake event`).
+    Event {
+        waitset: &'a WaitSet<Svc>,
+        guard: WaitSetGuard<'a, 'a, Svc>,
+        listener: &'a Listener<Svc>,
+    },
+    /// The process's doorbell (`--wake bell`, [`crate::doorbell`]).
+    Bell(&'a Bell),
+}
+
+/// What a process wakes on: its iceoryx2 listener or its doorbell, as the run's
+/// [`WakeKind`](crate::WakeKind) says ([`crate::ear`]).
+pub enum Ear {
+    /// iceoryx2's event service `pegsim/<run>/wake/<role>` (boxed: it is large, the doorbell
+    /// small).
+    Event(Box<Listener<Svc>>),
+    /// The role's doorbell.
+    Bell(Bell),
+}
+
+/// Run `f` with a [`Waiter`] on `ear`, whichever kind it is.
+pub fn with_ear<R>(
+    ear: &Ear,
+    strategy: WaitStrategy,
+    f: impl FnOnce(&mut Waiter<'_>) -> R,
+) -> Result<R, TransportError> {
+    match ear {
+        Ear::Event(listener) => with_waiter(listener, strategy, f),
+        Ear::Bell(bell) => Ok(with_bell_waiter(bell, strategy, f)),
+    }
 }
 
 /// Run `f` with a [`Waiter`] on `listener`. The WaitSet lives for the whole call, so a
@@ -192,43 +236,60 @@ pub fn with_waiter<R>(
     let guard = waitset
         .attach_notification(listener)
         .map_err(|e| TransportError::service("waitset", e))?;
-    let mut waiter = Waiter {
-        waitset: &waitset,
-        guard,
-        listener,
+    let mut waiter = Waiter::new(
+        Source::Event {
+            waitset: &waitset,
+            guard,
+            listener,
+        },
         strategy,
-        parent: launcher_pid(),
-        game_over: false,
-        end_on_game_over: false,
-        stats: WaitStats::default(),
-    };
+    );
     Ok(f(&mut waiter))
 }
 
-impl Waiter<'_> {
+/// Run `f` with a [`Waiter`] on the process's doorbell `bell`.
+pub fn with_bell_waiter<R>(
+    bell: &Bell,
+    strategy: WaitStrategy,
+    f: impl FnOnce(&mut Waiter<'_>) -> R,
+) -> R {
+    let mut waiter = Waiter::new(Source::Bell(bell), strategy);
+    // Installs iceoryx2's SIGINT/SIGTERM handler if no node did yet; a request that came
+    // already is kept for the first wait.
+    waiter.core.terminated = SignalHandler::termination_requested();
+    f(&mut waiter)
+}
+
+impl<'a> Waiter<'a> {
+    fn new(source: Source<'a>, strategy: WaitStrategy) -> Waiter<'a> {
+        Waiter {
+            source,
+            core: Core {
+                strategy,
+                parent: launcher_pid(),
+                game_over: false,
+                end_on_game_over: false,
+                terminated: false,
+                stats: WaitStats::default(),
+            },
+        }
+    }
+
     /// End every wait with [`WaitOutcome::GameOver`] once a game-over event has come (the
     /// coordinator, whom the world tells so; agents learn it from their observation, and the
     /// world ignores such events).
     pub fn end_on_game_over(&mut self) {
-        self.end_on_game_over = true;
+        self.core.end_on_game_over = true;
     }
 
-    /// Whether a game-over event has arrived.
+    /// Whether a game-over event has arrived (or, on a doorbell, the game-over flag is set).
     pub fn game_over(&self) -> bool {
-        self.game_over
+        self.core.game_over || matches!(self.source, Source::Bell(bell) if bell.game_over())
     }
 
     /// What the waits did so far.
     pub fn stats(&self) -> WaitStats {
-        self.stats
-    }
-
-    /// Take every notification waiting in the listener; returns how many there were.
-    fn drain_events(&mut self) -> usize {
-        let mut over = false;
-        let n = drain_listener(self.listener, &mut over);
-        self.game_over |= over;
-        n
+        self.core.stats
     }
 
     /// Wait until `ready()` returns true, the deadline passes, a signal arrives or the parent
@@ -247,74 +308,61 @@ impl Waiter<'_> {
         deadline: Instant,
         ready: &mut dyn FnMut() -> Result<bool, TransportError>,
     ) -> Result<WaitOutcome, TransportError> {
-        self.stats.waits += 1;
+        self.core.stats.waits += 1;
+        match &self.source {
+            Source::Bell(bell) => {
+                let bell: &'a Bell = bell;
+                self.wait_bell(bell, deadline, ready)
+            }
+            Source::Event { .. } => self.wait_event(deadline, ready),
+        }
+    }
+
+    /// [`Waiter::wait_until`] on an iceoryx2 listener.
+    fn wait_event(
+        &mut self,
+        deadline: Instant,
+        ready: &mut dyn FnMut() -> Result<bool, TransportError>,
+    ) -> Result<WaitOutcome, TransportError> {
+        let Source::Event {
+            waitset,
+            guard,
+            listener,
+        } = &self.source
+        else {
+            unreachable!("wait_event on a doorbell");
+        };
+        let listener: &'a Listener<Svc> = listener;
         let mut last = LastLook::Start;
         // When the wait last heard from its listener (or took a rescue look): the clock of
         // [`RESCUE`].
         let mut heard_at = Instant::now();
         loop {
-            if !matches!(last, LastLook::NothingCame | LastLook::Suspect) {
-                if ready()? {
-                    match last {
-                        LastLook::Start => self.stats.ready_at_once += 1,
-                        LastLook::FoundAfterPoll => self.stats.advanced_by_poll += 1,
-                        LastLook::Rescue => {
-                            self.stats.advanced_by_poll += 1;
-                            self.stats.rescued += 1;
-                        }
-                        LastLook::Woken | LastLook::NothingCame | LastLook::Suspect => {}
-                    }
+            match self.core.look(last, &mut heard_at, deadline, ready)? {
+                Look::Done(outcome) => return Ok(outcome),
+                Look::SpunReady => {
+                    // Take the notifications of what the spin found, or they wake the next
+                    // wait's block in vain.
+                    drain_listener(listener, &mut self.core.game_over);
                     return Ok(WaitOutcome::Ready);
                 }
-                if matches!(last, LastLook::Woken | LastLook::FoundAfterPoll) {
-                    self.stats.woken_in_vain += 1;
-                }
-                if last == LastLook::Rescue {
-                    heard_at = Instant::now();
-                }
-                if self.game_over && self.end_on_game_over {
-                    return Ok(WaitOutcome::GameOver);
-                }
-            }
-            if std::os::unix::process::parent_id() != self.parent {
-                return Ok(WaitOutcome::Orphaned);
-            }
-            let now = Instant::now();
-            if now >= deadline {
-                return Ok(WaitOutcome::TimedOut);
-            }
-            if let WaitStrategy::SpinThenBlock(spin) = self.strategy {
-                let until = (now + spin).min(deadline);
-                let mut hit = false;
-                while Instant::now() < until {
-                    if ready()? {
-                        hit = true;
-                        break;
-                    }
-                    std::hint::spin_loop();
-                }
-                if hit {
-                    self.drain_events();
-                    return Ok(WaitOutcome::Ready);
-                }
+                Look::Block => {}
             }
             // Take what the listener already holds before blocking: notifications of samples
             // the last `ready()` already took (a wait that found its data at once leaves them),
             // which would wake this block in vain, and any flag state they left behind (see
             // [`drain_listener`]). Something new among them is looked at first.
-            if self.drain_events() > 0 {
-                self.stats.pending_before_block += 1;
+            if drain_listener(listener, &mut self.core.game_over) > 0 {
+                self.core.stats.pending_before_block += 1;
                 heard_at = Instant::now();
                 last = LastLook::Woken;
                 continue;
             }
             let timeout = (deadline - Instant::now().min(deadline)).min(POLL);
-            let listener = self.listener;
-            let guard = &self.guard;
             let mut over = false;
             let mut notified = false;
-            self.stats.blocked += 1;
-            let result = self.waitset.wait_and_process_once_with_timeout(
+            self.core.stats.blocked += 1;
+            let result = waitset.wait_and_process_once_with_timeout(
                 |id| {
                     if id.has_event_from(guard) {
                         notified = true;
@@ -327,37 +375,37 @@ impl Waiter<'_> {
                 },
                 timeout,
             );
-            self.game_over |= over;
+            self.core.game_over |= over;
             last = if notified {
                 heard_at = Instant::now();
-                self.stats.woken += 1;
+                self.core.stats.woken += 1;
                 if last == LastLook::Suspect {
-                    self.stats.late_after_poll += 1;
+                    self.core.stats.late_after_poll += 1;
                 }
                 LastLook::Woken
             } else {
-                self.stats.polled += 1;
+                self.core.stats.polled += 1;
                 // A notification that came without waking the WaitSet is taken here, so that
                 // it cannot hold the listener's state for the next one. With its socket
                 // readable it came after the timeout (late, not lost); with the socket empty
                 // it is a lost wake-up or a sender caught between setting its event bit and
                 // writing to the socket: the wait blocks once more to tell which — the
                 // sender's write wakes it (late), a lost one never comes.
-                let late = socket_readable(self.listener);
-                let found = self.drain_events();
+                let late = socket_readable(listener);
+                let found = drain_listener(listener, &mut self.core.game_over);
                 if found > 0 {
                     heard_at = Instant::now();
                 }
                 match found {
                     0 if last == LastLook::Suspect => {
-                        self.stats.pending_after_poll += 1;
+                        self.core.stats.pending_after_poll += 1;
                         LastLook::FoundAfterPoll
                     }
                     0 if heard_at.elapsed() >= RESCUE => LastLook::Rescue,
                     0 => LastLook::NothingCame,
                     _ if late => {
                         // It would have woken the next block at once: a wake-up like any.
-                        self.stats.late_after_poll += 1;
+                        self.core.stats.late_after_poll += 1;
                         LastLook::Woken
                     }
                     _ => LastLook::Suspect,
@@ -374,5 +422,124 @@ impl Waiter<'_> {
                 Err(e) => return Err(TransportError::io("wait", "waitset", e)),
             }
         }
+    }
+
+    /// [`Waiter::wait_until`] on a doorbell. The sequence word is read before every look at
+    /// the data and the wait sleeps only while it still holds that value, so a ring that
+    /// comes during a look (or before the first) ends the next sleep at once: no wake-up can
+    /// be lost, and no poll ever moves the wait on ([`WaitStats::advanced_by_poll`] counts
+    /// only [`RESCUE`] looks here: a sender killed between publishing and ringing).
+    fn wait_bell(
+        &mut self,
+        bell: &Bell,
+        deadline: Instant,
+        ready: &mut dyn FnMut() -> Result<bool, TransportError>,
+    ) -> Result<WaitOutcome, TransportError> {
+        let mut last = LastLook::Start;
+        let mut heard_at = Instant::now();
+        let mut seen = bell.seq();
+        loop {
+            self.core.game_over |= bell.game_over();
+            self.core.terminated |= SignalHandler::termination_requested();
+            match self.core.look(last, &mut heard_at, deadline, ready)? {
+                Look::Done(outcome) => return Ok(outcome),
+                Look::SpunReady => return Ok(WaitOutcome::Ready),
+                Look::Block => {}
+            }
+            // A ring during the look: look again (its data may be what the look took).
+            let now_seq = bell.seq();
+            if now_seq != seen {
+                seen = now_seq;
+                self.core.stats.pending_before_block += 1;
+                heard_at = Instant::now();
+                last = LastLook::Woken;
+                continue;
+            }
+            let timeout = (deadline - Instant::now().min(deadline)).min(POLL);
+            self.core.stats.blocked += 1;
+            bell.wait(seen, timeout);
+            let after = bell.seq();
+            last = if after != seen {
+                seen = after;
+                heard_at = Instant::now();
+                self.core.stats.woken += 1;
+                LastLook::Woken
+            } else {
+                // The poll ran out (or a signal came): nothing rang.
+                self.core.stats.polled += 1;
+                if heard_at.elapsed() >= RESCUE {
+                    LastLook::Rescue
+                } else {
+                    LastLook::NothingCame
+                }
+            };
+        }
+    }
+}
+
+/// What [`Core::look`] found.
+enum Look {
+    /// The wait is over.
+    Done(WaitOutcome),
+    /// The spin of [`WaitStrategy::SpinThenBlock`] found the condition true.
+    SpunReady,
+    /// Block until a wake-up, the poll or the deadline.
+    Block,
+}
+
+impl Core {
+    /// The part of a wait that does not depend on what it blocks on: call `ready` unless the
+    /// last look found nothing to look at (counting what it was), then the signals, the
+    /// parent, the deadline, and the spin of a spinning strategy.
+    fn look(
+        &mut self,
+        last: LastLook,
+        heard_at: &mut Instant,
+        deadline: Instant,
+        ready: &mut dyn FnMut() -> Result<bool, TransportError>,
+    ) -> Result<Look, TransportError> {
+        if !matches!(last, LastLook::NothingCame | LastLook::Suspect) {
+            if ready()? {
+                match last {
+                    LastLook::Start => self.stats.ready_at_once += 1,
+                    LastLook::FoundAfterPoll => self.stats.advanced_by_poll += 1,
+                    LastLook::Rescue => {
+                        self.stats.advanced_by_poll += 1;
+                        self.stats.rescued += 1;
+                    }
+                    LastLook::Woken | LastLook::NothingCame | LastLook::Suspect => {}
+                }
+                return Ok(Look::Done(WaitOutcome::Ready));
+            }
+            if matches!(last, LastLook::Woken | LastLook::FoundAfterPoll) {
+                self.stats.woken_in_vain += 1;
+            }
+            if last == LastLook::Rescue {
+                *heard_at = Instant::now();
+            }
+            if self.game_over && self.end_on_game_over {
+                return Ok(Look::Done(WaitOutcome::GameOver));
+            }
+        }
+        if self.terminated {
+            return Ok(Look::Done(WaitOutcome::Terminated));
+        }
+        if std::os::unix::process::parent_id() != self.parent {
+            return Ok(Look::Done(WaitOutcome::Orphaned));
+        }
+        let now = Instant::now();
+        if now >= deadline {
+            return Ok(Look::Done(WaitOutcome::TimedOut));
+        }
+        if let WaitStrategy::SpinThenBlock(spin) = self.strategy {
+            let until = (now + spin).min(deadline);
+            while Instant::now() < until {
+                if ready()? {
+                    return Ok(Look::SpunReady);
+                }
+                std::hint::spin_loop();
+            }
+        }
+        Ok(Look::Block)
     }
 }

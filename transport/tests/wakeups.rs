@@ -1,8 +1,11 @@
-//! A notification sent at the very start of a run must wake its listener: two real processes
-//! over iceoryx2, the notifier created before the listener exists (as when an agent starts
-//! before the world), and the first notification sent the moment the listener is there. The
-//! listener's wait must end on that notification, never on the poll: if it is lost, the wait
-//! still ends (the poll finds the sample) but `advanced_by_poll` says so and the test fails.
+//! A wake-up sent at the very start of a run must wake its receiver, for both kinds a run can
+//! use ([`WakeKind`]): two real processes over iceoryx2 shared memory. With iceoryx2's events
+//! the notifier is created before the listener exists (as when an agent starts before the
+//! world) and the first notification sent the moment the listener is there; with the doorbell
+//! the sender publishes and rings the moment it starts, while the receiver is about to wait.
+//! The wait must end on that wake-up, never on the poll: if it is lost, the wait still ends
+//! (the poll or the rescue look finds the sample) but `advanced_by_poll` says so and the test
+//! fails. The poll and rescue rules are tested for both kinds too.
 //!
 //! The child is this test binary itself, run again with `PEGSIM_WAKE_CHILD` set.
 
@@ -12,28 +15,39 @@ use std::time::{Duration, Instant};
 
 use std::cell::Cell;
 
-use iceoryx2::port::listener::Listener;
 use pegsim_transport::{
-    listener, notifier, open_node, publisher, subscriber, with_waiter, Domain, IpcNode, Receiver,
-    Sender, Svc, TransportError, WaitOutcome, WaitStrategy, Waker, DOMAIN_ENV, EVENT_DATA,
+    ear, listener, notifier, open_node, publisher, subscriber, waker, with_ear, Domain, Ear,
+    IpcNode, Receiver, Sender, TransportError, WaitOutcome, WaitStrategy, WakeKind, Waker,
+    DOMAIN_ENV, EVENT_DATA,
 };
 
 const CHILD: &str = "PEGSIM_WAKE_CHILD";
+/// The receiver's role (a doorbell is one role's of a run).
+const ROLE: &str = "world";
 const ROUNDS: usize = 20;
 
 fn names(run: &str) -> (String, String) {
     (
         format!("pegsim/{run}/data"),
-        format!("pegsim/{run}/wake/test"),
+        pegsim_interfaces::names::wake(run, ROLE),
     )
 }
 
-/// The child (in the domain the parent gave it, as its process domain): create the notifier and the publisher, say so, wait (with a deadline) until
-/// the listener exists, then publish one sample and notify once.
+/// The child (in the domain the parent gave it, as its process domain). Over events: create
+/// the notifier and the publisher, say so, wait (with a deadline) until the listener exists,
+/// then publish one sample and notify once. With a doorbell: publish and ring at once. Then
+/// stay until the parent closes stdin (a sample lives in its publisher's memory).
 fn child(run: &str) {
     let (data, wake) = names(run);
     let node = open_node(run, "notifier").expect("node");
     let tx = publisher::<u64>(&node, &data).expect("publisher");
+    if run.starts_with("bell") {
+        // The receiver's subscriber and doorbell are there already: publish and ring at once.
+        let bell = waker(&node, run, ROLE, WakeKind::Bell).expect("doorbell");
+        tx.send(42).expect("send");
+        bell.wake(EVENT_DATA).expect("ring");
+        return until_stdin_closes();
+    }
     let waker = notifier(&node, &wake).expect("notifier");
     // Straight to the pipe: `println!` would be held by the test harness's output capture.
     let mut out = std::io::stdout().lock();
@@ -48,10 +62,33 @@ fn child(run: &str) {
     }
     tx.send(42).expect("send");
     waker.wake(EVENT_DATA).expect("wake");
+    until_stdin_closes();
+}
+
+/// Block until the parent closes this process's stdin (or dies).
+fn until_stdin_closes() {
+    let _ = std::io::copy(&mut std::io::stdin().lock(), &mut std::io::sink());
 }
 
 #[test]
 fn a_notification_sent_at_the_start_of_a_run_wakes_its_listener() {
+    start_of_run_rounds(
+        "a_notification_sent_at_the_start_of_a_run_wakes_its_listener",
+        WakeKind::Event,
+    );
+}
+
+#[test]
+fn a_ring_sent_at_the_start_of_a_run_wakes_its_waiter() {
+    start_of_run_rounds(
+        "a_ring_sent_at_the_start_of_a_run_wakes_its_waiter",
+        WakeKind::Bell,
+    );
+}
+
+/// [`ROUNDS`] runs of one child each: the first wake-up of a run, of `kind`, must end the
+/// receiver's wait (the test named `test`, which is also the child's entry).
+fn start_of_run_rounds(test: &str, kind: WakeKind) {
     if let Ok(run) = std::env::var(CHILD) {
         child(&run);
         return;
@@ -59,34 +96,49 @@ fn a_notification_sent_at_the_start_of_a_run_wakes_its_listener() {
     // The test's own domain, the child's through the environment.
     let domain = Domain::scratch("wakeups");
     for round in 0..ROUNDS {
-        let run = format!("wake{}x{round}", std::process::id());
+        let run = format!("{kind}{}x{round}", std::process::id());
         let (data, wake) = names(&run);
-        let mut kid = Command::new(std::env::current_exe().expect("test binary"))
-            .args([
-                "--exact",
-                "a_notification_sent_at_the_start_of_a_run_wakes_its_listener",
-                "--test-threads=1",
-            ])
-            .env(CHILD, &run)
-            .env(DOMAIN_ENV, domain.prefix())
-            .stdout(Stdio::piped())
-            .spawn()
-            .expect("child");
-        // The notifier exists once the child says so; only then does the listener appear.
-        let mut line = String::new();
-        let mut out = BufReader::new(kid.stdout.take().expect("stdout"));
-        // The harness prints "test NAME ... " without a newline before the child's own line.
-        while !line.trim_end().ends_with("ready") {
-            line.clear();
-            assert!(
-                out.read_line(&mut line).expect("read") > 0,
-                "child ended early"
-            );
-        }
+        let spawn = || {
+            Command::new(std::env::current_exe().expect("test binary"))
+                .args(["--exact", test, "--test-threads=1"])
+                .env(CHILD, &run)
+                .env(DOMAIN_ENV, domain.prefix())
+                .stdin(Stdio::piped())
+                .stdout(Stdio::piped())
+                .spawn()
+                .expect("child")
+        };
         let node = domain.open_node(&run, "listener").expect("node");
-        let rx = subscriber::<u64>(&node, &data).expect("subscriber");
-        let ear = listener(&node, &wake).expect("listener");
-        let (outcome, stats, got) = with_waiter(&ear, WaitStrategy::Block, |waiter| {
+        let rx;
+        let ear = match kind {
+            WakeKind::Event => {
+                // The notifier exists once the child says so; only then does the listener
+                // appear.
+                let mut kid = spawn();
+                let mut line = String::new();
+                let mut out = BufReader::new(kid.stdout.take().expect("stdout"));
+                // The harness prints "test NAME ... " without a newline before the child's line.
+                while !line.trim_end().ends_with("ready") {
+                    line.clear();
+                    assert!(
+                        out.read_line(&mut line).expect("read") > 0,
+                        "child ended early"
+                    );
+                }
+                rx = subscriber::<u64>(&node, &data).expect("subscriber");
+                let ear = Ear::Event(Box::new(listener(&node, &wake).expect("listener")));
+                (ear, kid, Some(out))
+            }
+            WakeKind::Bell => {
+                // The subscriber and the doorbell first; the child rings as soon as it runs.
+                rx = subscriber::<u64>(&node, &data).expect("subscriber");
+                let ear = ear(&node, &run, ROLE, kind).expect("doorbell");
+                (ear, spawn(), None)
+            }
+        };
+        // The child's stdout stays open until it has ended (its harness writes to it).
+        let (ear, mut kid, _out) = ear;
+        let (outcome, stats, got) = with_ear(&ear, WaitStrategy::Block, |waiter| {
             let mut got = None;
             let outcome = waiter
                 .wait_until(Instant::now() + Duration::from_secs(10), &mut || {
@@ -97,13 +149,15 @@ fn a_notification_sent_at_the_start_of_a_run_wakes_its_listener() {
             (outcome, waiter.stats(), got)
         })
         .expect("waitset");
+        drop(kid.stdin.take());
         assert!(kid.wait().expect("child exit").success(), "round {round}");
         assert_eq!(outcome, WaitOutcome::Ready, "round {round}");
         assert_eq!(got, Some(42), "round {round}");
         assert_eq!(
             stats.advanced_by_poll, 0,
-            "round {round}: the first notification was lost; the wait moved on by polling: {stats:?}"
+            "round {round}: the first wake-up was lost; the wait moved on by polling: {stats:?}"
         );
+        domain.remove_run_bells(&run);
     }
 }
 
@@ -111,22 +165,24 @@ fn a_notification_sent_at_the_start_of_a_run_wakes_its_listener() {
 /// subscriber and listener, the sender's publisher and notifier.
 struct Pair {
     rx: Receiver<u64>,
-    ear: Listener<Svc>,
+    ear: Ear,
     tx: Sender<u64>,
     waker: Waker,
+    run: String,
     _nodes: (IpcNode, IpcNode),
 }
 
 impl Pair {
-    fn new(run: &str) -> Pair {
-        let (data, wake) = names(run);
+    fn new(run: &str, kind: WakeKind) -> Pair {
+        let (data, _) = names(run);
         let node = open_node(run, "listener").expect("node");
         let sender = open_node(run, "sender").expect("node");
         Pair {
             rx: subscriber::<u64>(&node, &data).expect("subscriber"),
-            ear: listener(&node, &wake).expect("listener"),
+            ear: ear(&node, run, ROLE, kind).expect("ear"),
             tx: publisher::<u64>(&sender, &data).expect("publisher"),
-            waker: notifier(&sender, &wake).expect("notifier"),
+            waker: waker(&sender, run, ROLE, kind).expect("waker"),
+            run: run.to_string(),
             _nodes: (node, sender),
         }
     }
@@ -152,6 +208,12 @@ impl Pair {
     }
 }
 
+impl Drop for Pair {
+    fn drop(&mut self) {
+        pegsim_transport::remove_run_bells(&self.run);
+    }
+}
+
 /// The poll never moves a wait on by itself: a sample published without its notification
 /// (a sender killed between the two) is not taken on a poll timeout, so the wait runs into
 /// its deadline — where a missing process belongs — instead of hiding the missing wake-up
@@ -159,8 +221,14 @@ impl Pair {
 /// deadline is well inside `RESCUE`, after which a wait looks anyway: the next test.)
 #[test]
 fn a_sample_without_its_notification_does_not_end_a_wait_on_the_poll() {
-    let pair = Pair::new(&format!("nopoll{}", std::process::id()));
-    with_waiter(&pair.ear, WaitStrategy::Block, |waiter| {
+    for kind in [WakeKind::Event, WakeKind::Bell] {
+        without_its_notification(kind);
+    }
+}
+
+fn without_its_notification(kind: WakeKind) {
+    let pair = Pair::new(&format!("nopoll{kind}{}", std::process::id()), kind);
+    with_ear(&pair.ear, WaitStrategy::Block, |waiter| {
         let looks = Cell::new(0u32);
         let mut late = None;
         let deadline = Instant::now() + Duration::from_millis(40);
@@ -174,12 +242,12 @@ fn a_sample_without_its_notification_does_not_end_a_wait_on_the_poll() {
         assert_eq!(
             outcome,
             WaitOutcome::TimedOut,
-            "the wait moved on without a notification: {stats:?}"
+            "{kind}: the wait moved on without a notification: {stats:?}"
         );
         assert_eq!(
             looks.get(),
             1,
-            "the data was looked at on a poll: {stats:?}"
+            "{kind}: the data was looked at on a poll: {stats:?}"
         );
         assert!(stats.polled >= 2, "the wait did not poll: {stats:?}");
         // With its notification the sample ends the next wait at once.
@@ -202,8 +270,14 @@ fn a_sample_without_its_notification_does_not_end_a_wait_on_the_poll() {
 /// says so in its counters.
 #[test]
 fn a_sample_whose_notification_never_comes_is_taken_by_the_rescue_look() {
-    let pair = Pair::new(&format!("rescue{}", std::process::id()));
-    with_waiter(&pair.ear, WaitStrategy::Block, |waiter| {
+    for kind in [WakeKind::Event, WakeKind::Bell] {
+        never_notified(kind);
+    }
+}
+
+fn never_notified(kind: WakeKind) {
+    let pair = Pair::new(&format!("rescue{kind}{}", std::process::id()), kind);
+    with_ear(&pair.ear, WaitStrategy::Block, |waiter| {
         let looks = Cell::new(0u32);
         let mut got = None;
         let started = Instant::now();
@@ -218,7 +292,7 @@ fn a_sample_whose_notification_never_comes_is_taken_by_the_rescue_look() {
         assert_eq!(got, Some(9));
         assert!(
             started.elapsed() >= pegsim_transport::RESCUE,
-            "taken before the rescue time: {stats:?}"
+            "{kind}: taken before the rescue time: {stats:?}"
         );
         assert_eq!(stats.rescued, 1, "{stats:?}");
         assert_eq!(stats.advanced_by_poll, 1, "{stats:?}");

@@ -1,16 +1,16 @@
 //! The coordinator's ports over iceoryx2 ([`CoordinatorPorts`] for [`crate::relay::relay`]):
 //! team messages in on `team/up` (only from the run's pursuers' nodes), team states out on
 //! `team/down`, the pursuers woken after each (they wait for it; the world does not), and the
-//! wait on the coordinator's one wake-up listener, which also carries the world's game-over
-//! event.
+//! wait on the coordinator's one wake-up (doorbell or listener), which also carries the
+//! world's game-over.
 
 use std::time::{Duration, Instant};
 
 use pegsim_interfaces::names;
 use pegsim_interfaces::{TeamMessage, TeamState, N_PURSUERS};
 use pegsim_transport::{
-    listener, node_name, notifier, open_node, publisher, subscriber, with_waiter, LossPolicy,
-    Receiver, Sender, TransportError, WaitOutcome, WaitStrategy, Waiter, Waker, Writers,
+    ear, node_name, open_node, publisher, subscriber, waker, with_ear, LossPolicy, Receiver,
+    Sender, TransportError, WaitOutcome, WaitStrategy, Waiter, WakeKind, Waker, Writers,
     EVENT_DATA,
 };
 
@@ -24,6 +24,7 @@ pub use crate::relay::CoordinatorExit;
 pub fn run(
     run_id: &str,
     strategy: WaitStrategy,
+    wake: WakeKind,
     policy: LossPolicy,
     deadline: Duration,
     idle: Duration,
@@ -39,10 +40,10 @@ pub fn run(
     );
     let down = publisher::<TeamState>(&node, &names::team_down(run_id))?;
     let wakes = (1..=N_PURSUERS)
-        .map(|n| notifier(&node, &names::wake(run_id, &format!("p{n}"))))
+        .map(|n| waker(&node, run_id, &format!("p{n}"), wake))
         .collect::<Result<Vec<_>, _>>()?;
-    let wake = listener(&node, &names::wake(run_id, "coordinator"))?;
-    let played = with_waiter(&wake, strategy, |waiter| {
+    let ear = ear(&node, run_id, "coordinator", wake)?;
+    let played = with_ear(&ear, strategy, |waiter| {
         // The world tells the coordinator that the game is over with an event.
         waiter.end_on_game_over();
         let mut ports = IpcCoordinatorPorts {

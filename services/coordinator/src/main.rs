@@ -37,6 +37,7 @@ fn main() -> ExitCode {
         TransportKind::Iceoryx2 => pegsim_coordinator::ipc::run(
             &run.run_id,
             run.wait,
+            run.wake,
             run.policy,
             deadline,
             idle,

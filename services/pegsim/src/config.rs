@@ -8,7 +8,7 @@ use std::time::Duration;
 
 use pegsim_interfaces::names::ProcessRole;
 use pegsim_interfaces::scenario::SweepKind;
-use pegsim_transport::{LossPolicy, TransportKind, WaitStrategy};
+use pegsim_transport::{LossPolicy, TransportKind, WaitStrategy, WakeKind};
 use pegsim_world::limits;
 
 /// Longest `--backoff-ms` (an hour).
@@ -119,6 +119,10 @@ pub struct RunFlags {
     /// in its environment (docs/protocol.md), supervised and restarted like pegsim's own.
     #[arg(long = "agent", value_name = "ROLE=COMMAND")]
     pub agents: Vec<String>,
+    /// How the iceoryx2 processes wake each other: bell (pegsim's futex doorbell, the
+    /// default) or event (iceoryx2's events; always with --agent, whose programs use them).
+    #[arg(long)]
+    pub wake: Option<WakeKind>,
 }
 
 /// A role played by the user's own program (`--agent ROLE=COMMAND`).
@@ -226,6 +230,9 @@ pub struct RunConfig {
     pub sensor_bytes: u64,
     /// Roles played by the user's own programs.
     pub user_agents: Vec<UserAgent>,
+    /// (iceoryx2) How the processes wake each other; [`WakeKind::Event`] whenever a user's
+    /// program plays a role.
+    pub wake: WakeKind,
     /// (`--transport zenoh`) The loopback TCP port the world listens on and the others
     /// connect to; chosen free on first use, then the same for restarted processes.
     pub zenoh_port: std::sync::Arc<std::sync::OnceLock<u16>>,
@@ -303,6 +310,7 @@ impl RunConfig {
             transport: TransportKind::Iceoryx2,
             sensor_bytes: 0,
             user_agents: Vec::new(),
+            wake: WakeKind::default(),
             zenoh_port: Default::default(),
             zenoh_host: None,
         }
@@ -357,6 +365,18 @@ impl RunConfig {
                 flags.transport
             )));
         }
+        // A user's program wakes and is woken through iceoryx2's events (docs/protocol.md).
+        let wake = match (flags.wake, user_agents.is_empty()) {
+            (Some(WakeKind::Bell), false) => {
+                return Err(usage(
+                    "--wake bell cannot be used with --agent: your program wakes and is woken \
+                     through iceoryx2's events (docs/protocol.md); leave --wake out"
+                        .into(),
+                ))
+            }
+            (_, false) => WakeKind::Event,
+            (chosen, true) => chosen.unwrap_or_default(),
+        };
         // The iceoryx2 domain the run's processes inherit (PEGSIM_IOX2_DOMAIN).
         pegsim_transport::Domain::of_process().map_err(|e| usage(e.to_string()))?;
         let run_id = flags.run_id.unwrap_or_else(crate::launcher::fresh_run_id);
@@ -376,6 +396,7 @@ impl RunConfig {
             transport: flags.transport,
             sensor_bytes,
             user_agents,
+            wake,
             ..RunConfig::new(run_id, &flags.game.scenario, flags.game.seed)
         })
     }
@@ -397,6 +418,9 @@ impl RunConfig {
             "--deadline-ms".into(),
             self.deadline.as_millis().to_string(),
         ];
+        if self.transport == TransportKind::Iceoryx2 {
+            args.extend(["--wake".into(), self.wake.to_string()]);
+        }
         if let (TransportKind::Zenoh, Some(host)) = (self.transport, &self.zenoh_host) {
             args.extend(host.child_args(role));
         } else if self.transport == TransportKind::Zenoh {

@@ -24,7 +24,7 @@ use pegsim_interfaces::scenario::Scenario;
 use pegsim_interfaces::{GroundTruth, Observation, WheelCommand, N_ROBOTS};
 use pegsim_transport::agent::{stamp_command, FrameRead};
 use pegsim_transport::clock::now_ns;
-use pegsim_transport::{sensor, WaitStrategy};
+use pegsim_transport::{sensor, TransportKind, WaitStrategy, WakeKind};
 use pegsim_world::latency::{HopRecorder, LatencyReport};
 use pegsim_world::service::{self, WorldLink};
 use pegsim_world::{GameSummary, World};
@@ -207,14 +207,23 @@ fn process_game(
     wait: WaitStrategy,
     index: usize,
 ) -> anyhow::Result<GameRun> {
+    let (transport, wake) = match case.transport {
+        GameTransport::Iceoryx2Event => (TransportKind::Iceoryx2, WakeKind::Event),
+        other => (
+            other.to_string().parse().map_err(anyhow::Error::msg)?,
+            WakeKind::Bell,
+        ),
+    };
     let cfg = RunConfig {
         wait,
         limit: std::time::Duration::from_secs(600),
-        transport: case
-            .transport
-            .to_string()
-            .parse()
-            .map_err(anyhow::Error::msg)?,
+        transport,
+        // A user's program is woken by iceoryx2's events whatever the case says.
+        wake: if case.user_agents.is_empty() {
+            wake
+        } else {
+            WakeKind::Event
+        },
         sensor_bytes: case.sensor_bytes,
         user_agents: case.user_agents.clone(),
         ..RunConfig::new(
@@ -285,7 +294,9 @@ fn wake_floor(args: &GameArgs) -> anyhow::Result<Vec<WakeFloor>> {
         .transport
         .iter()
         .filter_map(|t| match t {
-            GameTransport::Iceoryx2 => Some((*t, pegsim_bench::Transport::Iceoryx2)),
+            // The doorbell is a futex in shared memory: its floor is the plain futex's.
+            GameTransport::Iceoryx2 => Some((*t, pegsim_bench::Transport::Futex)),
+            GameTransport::Iceoryx2Event => Some((*t, pegsim_bench::Transport::Iceoryx2)),
             GameTransport::Uds => Some((*t, pegsim_bench::Transport::Uds)),
             // Zenoh's link here is one loopback TCP connection: its floor is a TCP write.
             GameTransport::Zenoh => Some((*t, pegsim_bench::Transport::Tcp)),
@@ -340,8 +351,13 @@ pub fn run(args: &GameArgs) -> anyhow::Result<Vec<GameResult>> {
     anyhow::ensure!(!args.seeds.is_empty(), "--seeds needs at least one seed");
     let user_agents = UserAgent::parse_all(&args.agents).map_err(anyhow::Error::msg)?;
     anyhow::ensure!(
-        user_agents.is_empty() || args.transport.contains(&GameTransport::Iceoryx2),
-        "--agent plays your program over iceoryx2 (docs/protocol.md): add iceoryx2 to --transport"
+        user_agents.is_empty()
+            || args
+                .transport
+                .iter()
+                .any(|t| matches!(t, GameTransport::Iceoryx2 | GameTransport::Iceoryx2Event)),
+        "--agent plays your program over iceoryx2 (docs/protocol.md): add iceoryx2-event (or \
+         iceoryx2) to --transport"
     );
     let mut cases = Vec::new();
     for &transport in &args.transport {
@@ -358,8 +374,16 @@ pub fn run(args: &GameArgs) -> anyhow::Result<Vec<GameResult>> {
             }
             for &w in &args.wait {
                 cases.push(case(Some(w), Vec::new()));
-                if transport == GameTransport::Iceoryx2 && !user_agents.is_empty() {
-                    cases.push(case(Some(w), user_agents.clone()));
+                // A user's program wakes through iceoryx2's events: its case is beside the
+                // event case, or beside iceoryx2's when that is the only one asked for.
+                let users_beside = transport == GameTransport::Iceoryx2Event
+                    || (transport == GameTransport::Iceoryx2
+                        && !args.transport.contains(&GameTransport::Iceoryx2Event));
+                if users_beside && !user_agents.is_empty() {
+                    cases.push(Case {
+                        transport: GameTransport::Iceoryx2Event,
+                        ..case(Some(w), user_agents.clone())
+                    });
                 }
             }
         }

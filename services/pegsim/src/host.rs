@@ -132,6 +132,7 @@ impl HostConfig {
             realtime: false,
             speed: 1.0,
             agents: Vec::new(),
+            wake: None,
         };
         let mut run = RunConfig::from_flags(flags)?;
         let listener = if world_here {

@@ -10,6 +10,7 @@
 use std::path::{Path, PathBuf};
 
 use pegsim_interfaces::names::ProcessRole;
+use pegsim_transport::TransportKind;
 
 pub use crate::config::{Kill, Restart, RunConfig};
 use crate::report::parse_world_report;
@@ -170,6 +171,10 @@ pub fn supervise_roles(
     };
     let supervised = crate::supervisor::supervise(&plan, &policy, watch);
     remove_temp();
+    // Every process of the run is gone: nobody rings or waits on its doorbells any more.
+    if cfg.transport == TransportKind::Iceoryx2 && roles.contains(&ProcessRole::World) {
+        pegsim_transport::remove_run_bells(&cfg.run_id);
+    }
     supervised
 }
 

@@ -5,7 +5,7 @@ use std::time::Duration;
 
 use pegsim_interfaces::AgentId;
 
-use pegsim_transport::agent::{AgentExit, Decide};
+use pegsim_transport::agent::{AgentExit, Decide, Patience};
 
 pub mod zenoh_agent;
 use pegsim_transport::WaitStrategy;
@@ -32,6 +32,11 @@ pub struct RunArgs {
     /// Wait strategy: block, spin-then-block or spin-then-block:<µs>.
     #[arg(long, default_value = "block")]
     pub wait: WaitStrategy,
+    /// How iceoryx2 processes wake each other: bell (pegsim's futex doorbell, Rust processes
+    /// only) or event (iceoryx2's events, what clients in other languages use). One kind per
+    /// run.
+    #[arg(long, default_value = "bell")]
+    pub wake: pegsim_transport::WakeKind,
     /// Exit when nothing comes for this long, ms.
     #[arg(long, default_value_t = 60_000)]
     pub idle_ms: u64,
@@ -133,16 +138,19 @@ pub fn agent_main(
         };
     let run = &args.run;
     let idle = Duration::from_millis(run.idle_ms);
-    let team_patience = (run.policy == pegsim_transport::LossPolicy::Stall)
-        .then(|| Duration::from_millis(args.deadline_ms) / 2);
+    let patience = Patience {
+        idle,
+        team: (run.policy == pegsim_transport::LossPolicy::Stall)
+            .then(|| Duration::from_millis(args.deadline_ms) / 2),
+    };
     let played = match run.transport {
         pegsim_transport::TransportKind::Iceoryx2 => pegsim_transport::ipc_agent::run(
             &run.run_id,
             agent,
             run.wait,
-            idle,
+            run.wake,
+            patience,
             run.sensor_bytes,
-            team_patience,
             &mut decide_and_corrupt,
         ),
         pegsim_transport::TransportKind::Uds => pegsim_transport::uds::run_agent(
@@ -156,9 +164,8 @@ pub fn agent_main(
             &run.run_id,
             agent,
             &run.zenoh,
-            idle,
+            patience,
             run.sensor_bytes,
-            team_patience,
             &mut decide_and_corrupt,
         ),
     };

@@ -13,7 +13,9 @@ use std::time::{Duration, Instant};
 
 use pegsim_interfaces::names::ProcessRole;
 use pegsim_interfaces::{AgentId, Observation, TeamMessage, TeamState, WheelCommand};
-use pegsim_transport::agent::{lockstep, AgentExit, AgentInbox, AgentPorts, Decide, FrameRead};
+use pegsim_transport::agent::{
+    lockstep, AgentExit, AgentInbox, AgentPorts, Decide, FrameRead, Patience,
+};
 use pegsim_transport::clock::now_ns;
 use pegsim_transport::{launcher_pid, open_node, IpcNode, TransportError, WaitOutcome};
 use pegsim_zenoh::{
@@ -41,9 +43,8 @@ pub fn run(
     run_id: &str,
     agent: AgentId,
     zenoh: &ZenohArgs,
-    idle: Duration,
+    patience: Patience,
     sensor_bytes: u64,
-    team_patience: Option<Duration>,
     decide: &mut Decide,
 ) -> Result<AgentExit, TransportError> {
     // The role's iceoryx2 node first: a second process for the role on this host is refused
@@ -87,7 +88,7 @@ pub fn run(
         unread_frame: None,
         _subscribers: subscribers,
     };
-    lockstep(&mut ports, agent.index() as u8, idle, team_patience, decide)
+    lockstep(&mut ports, agent.index() as u8, patience, decide)
 }
 
 /// An agent's Zenoh ports.

@@ -1,8 +1,8 @@
 //! The world's ports over iceoryx2 ([`WorldPorts`] for [`crate::lockstep::Lockstep`]): each
 //! agent's observation on its own service, each agent's sensor frame of the tick written in
 //! place in shared memory on the agent's own service (`--sensor-bytes N`, before the
-//! observation), ground truth for monitors, and the wait on the world's one wake-up listener
-//! ([`Waiter`]) that drains every command service and the team state, each only from its own
+//! observation), ground truth for monitors, and the wait on the world's one wake-up (its
+//! doorbell or iceoryx2 listener, [`Waiter`]) that drains every command service and the team state, each only from its own
 //! writer ([`Writers`]).
 
 use std::time::Instant;
@@ -10,8 +10,9 @@ use std::time::Instant;
 use pegsim_interfaces::names;
 use pegsim_interfaces::{AgentId, GroundTruth, Observation, TeamState, WheelCommand, N_ROBOTS};
 use pegsim_transport::{
-    frame_publisher, notifier, publisher, sensor, subscriber, FrameSender, Receiver, Sender,
-    TransportError, WaitOutcome, WaitStats, Waiter, Waker, Writers, EVENT_DATA, EVENT_GAME_OVER,
+    frame_publisher, publisher, sensor, subscriber, waker, FrameSender, Receiver, Sender,
+    TransportError, WaitOutcome, WaitStats, Waiter, WakeKind, Waker, Writers, EVENT_DATA,
+    EVENT_GAME_OVER,
 };
 
 use crate::lockstep::{who, Arrival, Inbox, LinkError, Waited, WorldPorts};
@@ -44,6 +45,7 @@ impl<'w, 'a> IpcWorldPorts<'w, 'a> {
         run_id: &str,
         waiter: &'w mut Waiter<'a>,
         sensor_bytes: u64,
+        wake: WakeKind,
     ) -> Result<Self, TransportError> {
         let mut observations = Vec::new();
         let mut wakes = Vec::new();
@@ -59,7 +61,7 @@ impl<'w, 'a> IpcWorldPorts<'w, 'a> {
                 )?);
             }
             observations.push(publisher(node, &names::observation(run_id, agent))?);
-            wakes.push(notifier(node, &names::wake(run_id, &agent.name()))?);
+            wakes.push(waker(node, run_id, &agent.name(), wake)?);
             let command = names::command(run_id, agent);
             command_writers.push(Writers::role(&command, run_id, &agent.name()));
             commands.push(subscriber(node, &command)?);
@@ -72,7 +74,7 @@ impl<'w, 'a> IpcWorldPorts<'w, 'a> {
             command_writers,
             team_writers: Writers::role(&team_down, run_id, "coordinator"),
             team: subscriber(node, &team_down)?,
-            coordinator: notifier(node, &names::wake(run_id, "coordinator"))?,
+            coordinator: waker(node, run_id, "coordinator", wake)?,
             truth: publisher(node, &names::truth(run_id))?,
             waiter,
             last_sent: [None; N_ROBOTS],

@@ -11,7 +11,7 @@ use std::time::Duration;
 use clap::Parser;
 use pegsim_interfaces::scenario::{Scenario, SweepKind};
 use pegsim_process::{init_tracing, RunArgs};
-use pegsim_transport::{listener, open_node, with_waiter, TransportKind};
+use pegsim_transport::{ear, open_node, with_ear, TransportKind};
 use pegsim_world::ipc::IpcWorldPorts;
 use pegsim_world::latency::LatencyReport;
 use pegsim_world::lockstep::{LinkError, Lockstep, MissedDeadline, Pacing, Settings, WorldPorts};
@@ -182,21 +182,31 @@ fn run(args: Args) -> Result<(), (ExitCode, String)> {
             play(Lockstep::new(ports, settings), &mut world, sink, hellos)
         })(),
         TransportKind::Iceoryx2 => {
-            let wake = listener(
-                &node,
-                &pegsim_interfaces::names::wake(&args.run.run_id, "world"),
-            )
-            .map_err(|e| fail(e.to_string()))?;
-            with_waiter(&wake, args.run.wait, |waiter| {
-                let ports =
-                    IpcWorldPorts::open(&node, &args.run.run_id, waiter, args.run.sensor_bytes)
-                        .map_err(|e| LoopError::Link(e.into()))?;
+            let wake = ear(&node, &args.run.run_id, "world", args.run.wake)
+                .map_err(|e| fail(e.to_string()))?;
+            let played = with_ear(&wake, args.run.wait, |waiter| {
+                let ports = IpcWorldPorts::open(
+                    &node,
+                    &args.run.run_id,
+                    waiter,
+                    args.run.sensor_bytes,
+                    args.run.wake,
+                )
+                .map_err(|e| LoopError::Link(e.into()))?;
                 // A resumed world's agents are (mostly) still there and waiting; one that is
                 // not says hello and is handed its observation again (see Lockstep::collect).
                 let hellos = (!resuming).then_some(startup);
                 play(Lockstep::new(ports, settings), &mut world, sink, hellos)
             })
-            .map_err(|e| fail(e.to_string()))?
+            .map_err(|e| fail(e.to_string()))?;
+            // The game is over and every process of the run told so: the run's doorbells are
+            // the world's to remove (a run started by hand has no launcher to do it; one
+            // opened later, by a process restarted after the end, is its launcher's or the
+            // next run's cleanup).
+            if played.is_ok() && args.run.wake == pegsim_transport::WakeKind::Bell {
+                pegsim_transport::remove_run_bells(&args.run.run_id);
+            }
+            played
         }
     };
     let played = outcome.map_err(|e| match e {
@@ -229,6 +239,10 @@ fn run(args: Args) -> Result<(), (ExitCode, String)> {
         missed_deadlines: played.missed,
         played_without: played.played_without,
         wait: args.run.wait.to_string(),
+        wake: match args.run.transport {
+            TransportKind::Iceoryx2 => args.run.wake.to_string(),
+            _ => String::new(),
+        },
         advanced_by_poll: played.latency.advanced_by_poll,
         latency: played.latency,
         foreign_samples: played.foreign_samples,

@@ -200,6 +200,10 @@ pub struct WorldReport {
     pub played_without: PlayedWithout,
     /// The processes' wait strategy.
     pub wait: String,
+    /// (iceoryx2) How the processes woke each other: `bell` or `event`; empty for the other
+    /// transports (and in reports written before it was recorded).
+    #[serde(default)]
+    pub wake: String,
     /// Ticks whose lockstep moved on because a wait polled, not because a notification woke
     /// it (a lost wake-up; 0 in a healthy run). By process under `latency`.
     pub advanced_by_poll: u64,

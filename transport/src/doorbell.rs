@@ -1,0 +1,438 @@
+//! The doorbell: pegsim's own wake-up between the processes of one run over iceoryx2, a futex
+//! on a word in shared memory instead of iceoryx2's event (`--wake bell`, the default).
+//!
+//! Why: iceoryx2 0.10's inter-process event wakes its listener with a Unix datagram (so that a
+//! WaitSet can poll it), so every wake-up costs a socket's kernel path on top of the shared
+//! memory the data travels in — the game benchmark measured it about 2.7× a plain futex
+//! wake-up one way (17.5 against 6.5 µs) and three times its CPU, and a tick has several in a
+//! row. And its shared "notified" flag beside the socket can leave a listener unwoken
+//! (docs/bench-notes.md, "Lost wake-ups"). A futex cannot lose a wake-up: the receiver sleeps
+//! only while the word still holds the value it read before it last looked at its data, and
+//! the kernel checks that atomically.
+//!
+//! One file per run in `/dev/shm`, `<domain prefix>pegsim-<run>.bells`, one page: a header
+//! line (magic, layout version) and then one 64-byte line per role of the run
+//! ([`ProcessRole::ALL`] order), holding the role's sequence word (bumped by every ring) and
+//! its flags (game over). Any process of the run creates or opens it, in any order, like the
+//! run's iceoryx2 services; it outlives the processes (a restarted one finds the same words)
+//! and is removed with the run ([`crate::Domain::remove_run_bells`]).
+//!
+//! The data still travels in iceoryx2 publish-subscribe samples: a ring only says "look at
+//! your subscribers" (the sender publishes first, then rings). Clients in other languages use
+//! iceoryx2's events instead (`--wake event`, chosen by `pegsim run` for a run with a user's
+//! own `--agent`): a run uses one kind throughout.
+
+use std::path::{Path, PathBuf};
+use std::ptr::NonNull;
+use std::sync::atomic::{AtomicU32, Ordering};
+use std::sync::Arc;
+use std::time::Duration;
+
+use pegsim_interfaces::names::ProcessRole;
+
+use crate::TransportError;
+
+/// The size of a run's doorbell file: one page.
+const FILE_BYTES: usize = 4096;
+
+/// One cache line per role (the header is the first), so that a ring of one role never
+/// contends with another role's.
+const LINE: usize = 64;
+
+/// The header's first word: "PGBL".
+const MAGIC: u32 = u32::from_le_bytes(*b"PGBL");
+
+/// The layout's version, the header's second word.
+const LAYOUT: u32 = 1;
+
+/// A role's flag: the game is over (the world tells the coordinator).
+const GAME_OVER: u32 = 1;
+
+/// The name of run `run_id`'s doorbell file in a domain of iceoryx2 prefix `prefix`.
+pub fn file_name(prefix: &str, run_id: &str) -> String {
+    format!("{prefix}pegsim-{run_id}.bells")
+}
+
+/// The run whose doorbell file this is, if it is one of domain prefix `prefix`.
+pub fn run_of_file<'n>(prefix: &str, name: &'n str) -> Option<&'n str> {
+    name.strip_prefix(prefix)?
+        .strip_prefix("pegsim-")?
+        .strip_suffix(".bells")
+}
+
+/// A file mapped read-write and shared, unmapped on drop: the doorbell page here, and the
+/// futex floor's message area in the benchmark (`pegsim-bench`).
+pub struct SharedMap {
+    base: NonNull<std::ffi::c_void>,
+    len: usize,
+}
+
+// SAFETY: the mapping is plain shared memory; what is stored in it is reached through atomics
+// ([`SharedMap::word`]) or through raw pointers whose users order their accesses.
+unsafe impl Send for SharedMap {}
+// SAFETY: as above.
+unsafe impl Sync for SharedMap {}
+
+impl SharedMap {
+    /// Map the first `len` bytes of `file` (which must be at least that long), shared.
+    pub fn map(file: &std::fs::File, len: usize) -> std::io::Result<SharedMap> {
+        use nix::sys::mman::{mmap, MapFlags, ProtFlags};
+        let size = std::num::NonZeroUsize::new(len)
+            .ok_or_else(|| std::io::Error::other("cannot map 0 bytes"))?;
+        // SAFETY: a new shared mapping of a file the caller opened; it is only reached through
+        // `word` (atomically) and `as_ptr` (whose users order their accesses) while it lives.
+        let base = unsafe {
+            mmap(
+                None,
+                size,
+                ProtFlags::PROT_READ | ProtFlags::PROT_WRITE,
+                MapFlags::MAP_SHARED,
+                file,
+                0,
+            )
+        }
+        .map_err(std::io::Error::from)?;
+        Ok(SharedMap { base, len })
+    }
+
+    /// The 32-bit word at byte `offset` (a multiple of 4, inside the mapping).
+    pub fn word(&self, offset: usize) -> &AtomicU32 {
+        assert!(
+            offset.is_multiple_of(4) && offset + 4 <= self.len,
+            "word {offset} of {}",
+            self.len
+        );
+        // SAFETY: inside the mapping and aligned (page-aligned base, checked offset); every
+        // process touches the word atomically.
+        unsafe {
+            &*self
+                .base
+                .as_ptr()
+                .cast::<u8>()
+                .add(offset)
+                .cast::<AtomicU32>()
+        }
+    }
+
+    /// The first byte of the mapping.
+    pub fn as_ptr(&self) -> *mut u8 {
+        self.base.as_ptr().cast()
+    }
+
+    /// How many bytes are mapped.
+    pub fn len(&self) -> usize {
+        self.len
+    }
+
+    /// Whether nothing is mapped (never: a mapping has at least one byte).
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+}
+
+impl Drop for SharedMap {
+    fn drop(&mut self) {
+        // SAFETY: the mapping made in `SharedMap::map`, unmapped once.
+        let _ = unsafe { nix::sys::mman::munmap(self.base, self.len) };
+    }
+}
+
+/// `FUTEX_WAIT` on `word` while it holds `seen`, at most `timeout`. Returns at once if it
+/// holds another value; may return early (a signal). Not `FUTEX_PRIVATE`: the word is shared
+/// between processes.
+pub fn futex_wait(word: &AtomicU32, seen: u32, timeout: Duration) {
+    let ts = libc::timespec {
+        tv_sec: timeout.as_secs() as libc::time_t,
+        tv_nsec: timeout.subsec_nanos() as libc::c_long,
+    };
+    // SAFETY: `word` is a valid, aligned u32 (in a shared mapping); the kernel reads it and the
+    // timespec only. Its errors (EAGAIN: the word moved on; EINTR; ETIMEDOUT) all mean "look
+    // at the word again".
+    unsafe {
+        libc::syscall(
+            libc::SYS_futex,
+            word.as_ptr(),
+            libc::FUTEX_WAIT,
+            seen,
+            &ts as *const libc::timespec,
+        );
+    }
+}
+
+/// `FUTEX_WAKE` up to `waiters` sleepers of `word`; waking nobody is not an error.
+pub fn futex_wake(word: &AtomicU32, waiters: i32) {
+    // SAFETY: as in `futex_wait`; the kernel only uses the address.
+    unsafe {
+        libc::syscall(libc::SYS_futex, word.as_ptr(), libc::FUTEX_WAKE, waiters);
+    }
+}
+
+/// A run's doorbell file, mapped.
+struct Mapping {
+    map: SharedMap,
+    path: PathBuf,
+}
+
+impl Mapping {
+    /// Create or open the file at `path` and map it; refuses a file that is not a doorbell
+    /// file of this layout (nothing in it is changed then).
+    fn open(path: &Path) -> Result<Mapping, TransportError> {
+        let what = path.display().to_string();
+        let io = |e: std::io::Error| TransportError::io("open the doorbell file", &what, e);
+        let file = std::fs::OpenOptions::new()
+            .read(true)
+            .write(true)
+            .create(true)
+            .truncate(false)
+            .open(path)
+            .map_err(io)?;
+        let len = file.metadata().map_err(io)?.len();
+        match len {
+            0 => file.set_len(FILE_BYTES as u64).map_err(io)?,
+            l if l == FILE_BYTES as u64 => {}
+            l => {
+                return Err(TransportError::Refused {
+                    service: what,
+                    reason: format!(
+                        "not a pegsim doorbell file: {l} bytes, a doorbell file has {FILE_BYTES}; \
+                         remove it if no run of this name is alive"
+                    ),
+                })
+            }
+        }
+        let mapping = Mapping {
+            map: SharedMap::map(&file, FILE_BYTES)
+                .map_err(|e| TransportError::io("map the doorbell file", &what, e))?,
+            path: path.to_path_buf(),
+        };
+        // A fresh file is zero: the first process to look writes the header; a process that
+        // finds another header refuses the file.
+        let magic = mapping.word(0, 0);
+        let layout = mapping.word(0, 4);
+        match magic.compare_exchange(0, MAGIC, Ordering::AcqRel, Ordering::Acquire) {
+            Ok(_) => layout.store(LAYOUT, Ordering::Release),
+            Err(MAGIC) => {}
+            Err(other) => {
+                return Err(TransportError::Refused {
+                    service: what,
+                    reason: format!("not a pegsim doorbell file (its first word is {other:#x})"),
+                })
+            }
+        }
+        match layout.load(Ordering::Acquire) {
+            // 0: its creator has not written the version yet.
+            0 | LAYOUT => Ok(mapping),
+            v => Err(TransportError::Refused {
+                service: what,
+                reason: format!(
+                    "a doorbell file of layout {v}; this pegsim reads layout {LAYOUT} \
+                     (a run of another pegsim version?)"
+                ),
+            }),
+        }
+    }
+
+    /// The word at `offset` of line `line`.
+    fn word(&self, line: usize, offset: usize) -> &AtomicU32 {
+        debug_assert!(offset + 4 <= LINE);
+        self.map.word(line * LINE + offset)
+    }
+}
+
+/// The line of node role `role` in a doorbell file (at `path`, for the error).
+fn line_of(role: &str, path: &Path) -> Result<usize, TransportError> {
+    ProcessRole::ALL
+        .iter()
+        .position(|r| r.node_role() == role)
+        .map(|index| 1 + index)
+        .ok_or_else(|| TransportError::Refused {
+            service: path.display().to_string(),
+            reason: format!("{role:?} is not a role of a run, so it has no doorbell"),
+        })
+}
+
+/// One role's doorbell of one run: ring it (a sender) or wait on it (the role's own process).
+/// Cheap to clone; every clone shares the one mapping.
+#[derive(Clone)]
+pub struct Bell {
+    mapping: Arc<Mapping>,
+    line: usize,
+    role: String,
+}
+
+impl std::fmt::Debug for Bell {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Bell")
+            .field("file", &self.mapping.path)
+            .field("role", &self.role)
+            .finish()
+    }
+}
+
+impl Bell {
+    /// The doorbell of node role `role` (`world`, `coordinator`, `p1`..`p3`, `evader`) of run
+    /// `run_id` in the domain of iceoryx2 prefix `prefix`, the file created if it is not there.
+    pub fn open(prefix: &str, run_id: &str, role: &str) -> Result<Bell, TransportError> {
+        let path = Path::new("/dev/shm").join(file_name(prefix, run_id));
+        Bell::open_at(&path, role)
+    }
+
+    /// As [`Bell::open`], the file at `path`.
+    pub fn open_at(path: &Path, role: &str) -> Result<Bell, TransportError> {
+        let line = line_of(role, path)?;
+        Ok(Bell {
+            mapping: Arc::new(Mapping::open(path)?),
+            line,
+            role: role.to_string(),
+        })
+    }
+
+    /// The same file's doorbell of another role (one mapping per process).
+    pub fn of(&self, role: &str) -> Result<Bell, TransportError> {
+        Ok(Bell {
+            line: line_of(role, &self.mapping.path)?,
+            mapping: Arc::clone(&self.mapping),
+            role: role.to_string(),
+        })
+    }
+
+    /// The role this doorbell wakes.
+    pub fn role(&self) -> &str {
+        &self.role
+    }
+
+    fn seq_word(&self) -> &AtomicU32 {
+        self.mapping.word(self.line, 0)
+    }
+
+    fn flags_word(&self) -> &AtomicU32 {
+        self.mapping.word(self.line, 4)
+    }
+
+    /// The sequence word now: a waiter reads it before it looks at its data, then sleeps
+    /// only while it still holds this value ([`Bell::wait`]).
+    pub fn seq(&self) -> u32 {
+        self.seq_word().load(Ordering::SeqCst)
+    }
+
+    /// Ring: bump the sequence word and wake whoever sleeps on it. Call it after publishing
+    /// what the role should look at.
+    ///
+    /// It always makes the `FUTEX_WAKE` call (about a microsecond when nobody sleeps) rather
+    /// than keep a count of sleepers: the call is also the barrier that orders the bump
+    /// before any later sleep, and a protocol without a sleeper count is one other languages
+    /// can follow with a plain increment.
+    pub fn ring(&self) {
+        let word = self.seq_word();
+        word.fetch_add(1, Ordering::SeqCst);
+        futex_wake(word, i32::MAX);
+    }
+
+    /// Mark the game over for this role, then ring.
+    pub fn ring_game_over(&self) {
+        self.flags_word().fetch_or(GAME_OVER, Ordering::SeqCst);
+        self.ring();
+    }
+
+    /// Whether the game is over for this role ([`Bell::ring_game_over`]).
+    pub fn game_over(&self) -> bool {
+        self.flags_word().load(Ordering::SeqCst) & GAME_OVER != 0
+    }
+
+    /// Sleep while the sequence word holds `seen`, at most `timeout`. Returns at once if it
+    /// has moved on already (a ring after `seen` was read is never slept through); may
+    /// return early (a signal). Read [`Bell::seq`] after to tell a ring from a timeout.
+    pub fn wait(&self, seen: u32, timeout: Duration) {
+        futex_wait(self.seq_word(), seen, timeout);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::time::Instant;
+
+    fn scratch(name: &str) -> PathBuf {
+        let path = std::env::temp_dir().join(format!("{name}-{}.bells", std::process::id()));
+        let _ = std::fs::remove_file(&path);
+        path
+    }
+
+    #[test]
+    fn a_ring_before_the_wait_is_never_slept_through() {
+        let path = scratch("ring-before");
+        let world = Bell::open_at(&path, "world").expect("open");
+        let agent_side = Bell::open_at(&path, "world").expect("open again");
+        let seen = world.seq();
+        agent_side.ring();
+        let started = Instant::now();
+        world.wait(seen, Duration::from_secs(5));
+        assert!(
+            started.elapsed() < Duration::from_secs(1),
+            "slept through a ring"
+        );
+        assert_ne!(world.seq(), seen);
+        let _ = std::fs::remove_file(&path);
+    }
+
+    #[test]
+    fn a_ring_from_another_thread_wakes_a_sleeper_and_roles_are_apart() {
+        let path = scratch("ring-wakes");
+        let world = Bell::open_at(&path, "world").expect("open");
+        let coordinator = world.of("coordinator").expect("coordinator");
+        let seen = world.seq();
+        let ringer = Bell::open_at(&path, "world").expect("open");
+        let (tx, rx) = std::sync::mpsc::channel();
+        let t = std::thread::spawn(move || {
+            // Ring once the sleeper is asleep (or about to be: either way it must wake).
+            rx.recv().expect("go");
+            ringer.ring();
+        });
+        tx.send(()).expect("go");
+        let deadline = Instant::now() + Duration::from_secs(10);
+        while world.seq() == seen && Instant::now() < deadline {
+            world.wait(seen, Duration::from_secs(1));
+        }
+        t.join().expect("ringer");
+        assert_ne!(world.seq(), seen, "never woken");
+        assert_eq!(coordinator.seq(), 0, "another role's word moved");
+        assert!(!coordinator.game_over());
+        coordinator.ring_game_over();
+        assert!(coordinator.game_over() && !world.game_over());
+        let _ = std::fs::remove_file(&path);
+    }
+
+    #[test]
+    fn a_file_that_is_not_a_doorbell_file_is_refused_and_left_as_it_was() {
+        let path = scratch("foreign");
+        std::fs::write(&path, b"someone else's data").expect("write");
+        match Bell::open_at(&path, "world") {
+            Err(TransportError::Refused { reason, .. }) => {
+                assert!(reason.contains("not a pegsim doorbell file"), "{reason}")
+            }
+            other => panic!("accepted: {other:?}"),
+        }
+        assert_eq!(std::fs::read(&path).expect("read"), b"someone else's data");
+        let mut page = vec![0u8; FILE_BYTES];
+        page[..4].copy_from_slice(b"ABCD");
+        std::fs::write(&path, &page).expect("write");
+        assert!(Bell::open_at(&path, "world").is_err());
+        page[..4].copy_from_slice(&MAGIC.to_le_bytes());
+        page[4..8].copy_from_slice(&7u32.to_le_bytes());
+        std::fs::write(&path, &page).expect("write");
+        match Bell::open_at(&path, "world") {
+            Err(TransportError::Refused { reason, .. }) => assert!(reason.contains("layout 7")),
+            other => panic!("accepted: {other:?}"),
+        }
+        assert!(Bell::open_at(&scratch("role"), "pilot").is_err());
+        let _ = std::fs::remove_file(&path);
+    }
+
+    #[test]
+    fn file_names_name_their_run() {
+        let name = file_name("iox2_", "r-1");
+        assert_eq!(run_of_file("iox2_", &name), Some("r-1"));
+        assert_eq!(run_of_file("lab_", &name), None);
+        assert_eq!(run_of_file("iox2_", "iox2_pegsim-r-1.service"), None);
+    }
+}
