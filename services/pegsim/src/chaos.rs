@@ -99,8 +99,11 @@ pub struct ChaosGame {
     pub fault_free_hash: String,
     /// Whether they are equal.
     pub equal_to_fault_free: bool,
-    /// Services or nodes of the run still there afterwards.
+    /// Services, nodes or the doorbell file of the run still there afterwards.
     pub leftovers: Vec<String>,
+    /// Ticks that moved on because a process polled instead of being woken (the world's
+    /// `advanced_by_poll`; 0 in a healthy game, faults or not).
+    pub advanced_by_poll: u64,
     /// The recording's check, with `--record-dir`.
     pub recording: Option<RecordingVerdict>,
 }
@@ -170,6 +173,8 @@ pub struct ChaosReport {
     pub equal_hashes: u32,
     /// Games that left something behind.
     pub with_leftovers: u32,
+    /// Ticks advanced by a poll, over all games.
+    pub ticks_advanced_by_poll: u64,
     /// Games whose recording (with `--record-dir`) read back whole, with no robot moving
     /// without a command.
     pub recordings_ok: u32,
@@ -293,6 +298,10 @@ pub fn run(args: ChaosArgs) -> anyhow::Result<()> {
                 .into_iter()
                 .filter(|n| n.starts_with(&node_prefix)),
         );
+        let bells = pegsim_transport::Domain::of_process()?.bells_path(&run_id);
+        if bells.exists() {
+            leftovers.push(bells.display().to_string());
+        }
         let recording = record
             .as_deref()
             .map(|p| RecordingVerdict::check(p, &reference_frames));
@@ -312,6 +321,7 @@ pub fn run(args: ChaosArgs) -> anyhow::Result<()> {
                     trajectory_hash: hash,
                     fault_free_hash: reference.trajectory_hash.clone(),
                     leftovers,
+                    advanced_by_poll: r.world.advanced_by_poll,
                     recording,
                 }
             }
@@ -326,6 +336,7 @@ pub fn run(args: ChaosArgs) -> anyhow::Result<()> {
                 fault_free_hash: reference.trajectory_hash.clone(),
                 equal_to_fault_free: false,
                 leftovers,
+                advanced_by_poll: 0,
                 recording,
             },
         };
@@ -363,6 +374,7 @@ pub fn run(args: ChaosArgs) -> anyhow::Result<()> {
             .count() as u32,
         equal_hashes: games.iter().filter(|g| g.equal_to_fault_free).count() as u32,
         with_leftovers: games.iter().filter(|g| !g.leftovers.is_empty()).count() as u32,
+        ticks_advanced_by_poll: games.iter().map(|g| g.advanced_by_poll).sum(),
         recordings_ok: games
             .iter()
             .filter(|g| {
@@ -381,13 +393,14 @@ pub fn run(args: ChaosArgs) -> anyhow::Result<()> {
         println!("{}", serde_json::to_string(&report)?);
     } else {
         println!(
-            "{} of {} games finished, {} equal to the fault-free game, {} left something behind; \
-             detection median {:?} ms (p99 {:?}); world's detection median {:?} ms (p99 {:?}) \
+            "{} of {} games finished, {} equal to the fault-free game, {} left something behind, \
+             {} ticks advanced by a poll; detection median {:?} ms (p99 {:?}); world's detection median {:?} ms (p99 {:?}) \
              at a {} ms deadline; recovery median {:?} ms",
             report.finished,
             report.runs,
             report.equal_hashes,
             report.with_leftovers,
+            report.ticks_advanced_by_poll,
             report.detection_ms[0],
             report.detection_ms[1],
             report.world_detection_ms[0],

@@ -39,7 +39,8 @@ pub struct GameArgs {
     /// Game seeds; every case plays all of them.
     #[arg(long, value_delimiter = ',', default_value = "1,2,3")]
     pub seeds: Vec<u64>,
-    /// Transports: iceoryx2, uds, inproc, zenoh (loopback TCP).
+    /// Transports: iceoryx2 (woken by pegsim's doorbell), iceoryx2-event (woken by iceoryx2's
+    /// events), uds, inproc, zenoh (loopback TCP).
     #[arg(long, value_delimiter = ',', default_value = "iceoryx2,uds,inproc")]
     pub transport: Vec<GameTransport>,
     /// Sensor frame per agent per tick: bytes, or with K/KiB/M/MiB (multiples of 8).
@@ -61,12 +62,14 @@ pub struct GameArgs {
     #[arg(long)]
     pub quiet: bool,
     /// Exchanges of the same-run floor measurement (a 64-byte one-way wake-up between two
-    /// processes, iceoryx2 and uds, wait block) that the tick is stated against; 0 skips it.
+    /// processes, wait block: a futex for iceoryx2's doorbell, iceoryx2's event, a Unix socket,
+    /// TCP for zenoh) that the tick is stated against; 0 skips it.
     #[arg(long, default_value_t = 5000)]
     pub floor_samples: usize,
     /// Put your own program in the loop: ROLE=COMMAND as for `pegsim run --agent` (repeatable).
-    /// Every iceoryx2 case is then played twice, side by side: with pegsim's own processes and
-    /// with yours, so the table shows what your robot costs per tick.
+    /// Every iceoryx2-event case (or, without one, every iceoryx2 case) is then played twice,
+    /// side by side: with pegsim's own processes and with yours (woken by iceoryx2's events, as
+    /// your program is), so the table shows what your robot costs per tick.
     #[arg(long = "agent", value_name = "ROLE=COMMAND")]
     pub agents: Vec<String>,
 }
