@@ -14,8 +14,18 @@
 //! line (magic, layout version) and then one 64-byte line per role of the run
 //! ([`ProcessRole::ALL`] order), holding the role's sequence word (bumped by every ring) and
 //! its flags (game over). Any process of the run creates or opens it, in any order, like the
-//! run's iceoryx2 services; it outlives the processes (a restarted one finds the same words)
-//! and is removed with the run ([`crate::Domain::remove_run_bells`]).
+//! run's iceoryx2 services: created whole (written under a temporary name, then linked into
+//! place), so that a file at that name which is not a whole doorbell page of this layout is
+//! refused and never written to.
+//!
+//! Its life is its holders': every process that maps it holds a shared `flock` on it for as
+//! long as it does (one mapping per file per process), and whoever finds no other holder —
+//! the last process of the run to let go, or a cleaner after a crash
+//! ([`crate::Domain::remove_run_bells`], [`crate::Domain::cleanup_abandoned_runs`]) — removes
+//! it under an exclusive lock. A process killed with SIGKILL lets go with its descriptors, and
+//! a process restarted while others hold the file finds the same words. A process that opens
+//! the file while a cleaner removes it sees that the name no longer points at what it locked,
+//! and opens again.
 //!
 //! The data still travels in iceoryx2 publish-subscribe samples: a ring only says "look at
 //! your subscribers" (the sender publishes first, then rings). Clients in other languages use
@@ -74,9 +84,16 @@ unsafe impl Send for SharedMap {}
 unsafe impl Sync for SharedMap {}
 
 impl SharedMap {
-    /// Map the first `len` bytes of `file` (which must be at least that long), shared.
+    /// Map the first `len` bytes of `file`, shared; refused if the file is shorter (touching
+    /// a page past its end would be SIGBUS).
     pub fn map(file: &std::fs::File, len: usize) -> std::io::Result<SharedMap> {
         use nix::sys::mman::{mmap, MapFlags, ProtFlags};
+        let have = file.metadata()?.len();
+        if have < len as u64 {
+            return Err(std::io::Error::other(format!(
+                "the file has {have} bytes, {len} are to be mapped"
+            )));
+        }
         let size = std::num::NonZeroUsize::new(len)
             .ok_or_else(|| std::io::Error::other("cannot map 0 bytes"))?;
         // SAFETY: a new shared mapping of a file the caller opened; it is only reached through
@@ -98,7 +115,7 @@ impl SharedMap {
     /// The 32-bit word at byte `offset` (a multiple of 4, inside the mapping).
     pub fn word(&self, offset: usize) -> &AtomicU32 {
         assert!(
-            offset.is_multiple_of(4) && offset + 4 <= self.len,
+            offset.is_multiple_of(4) && offset.checked_add(4).is_some_and(|end| end <= self.len),
             "word {offset} of {}",
             self.len
         );
@@ -167,68 +184,155 @@ pub fn futex_wake(word: &AtomicU32, waiters: i32) {
     }
 }
 
-/// A run's doorbell file, mapped.
+/// A run's doorbell file, mapped, with this process's shared lock on it.
 struct Mapping {
     map: SharedMap,
+    /// Holds the shared lock while the mapping lives.
+    file: std::fs::File,
     path: PathBuf,
 }
 
+/// Every doorbell file this process has mapped: one mapping, and so one lock, per file.
+static MAPPINGS: std::sync::Mutex<Vec<(PathBuf, std::sync::Weak<Mapping>)>> =
+    std::sync::Mutex::new(Vec::new());
+
+/// How long an open waits for a file another process is creating or removing.
+const OPEN_PATIENCE: Duration = Duration::from_secs(5);
+
+/// This process's mapping of the doorbell file at `path`, made (and the file created) if it
+/// has none.
+fn mapping(path: &Path) -> Result<Arc<Mapping>, TransportError> {
+    let mut open = MAPPINGS.lock().unwrap_or_else(|e| e.into_inner());
+    open.retain(|(_, m)| m.strong_count() > 0);
+    if let Some(m) = open
+        .iter()
+        .find(|(p, _)| p == path)
+        .and_then(|(_, m)| m.upgrade())
+    {
+        return Ok(m);
+    }
+    let m = Arc::new(Mapping::open(path)?);
+    open.push((path.to_path_buf(), Arc::downgrade(&m)));
+    Ok(m)
+}
+
+/// `flock(file, how)`; `Err` if it would block (with `LOCK_NB`) or failed.
+fn flock(file: &std::fs::File, how: libc::c_int) -> std::io::Result<()> {
+    use std::os::fd::AsRawFd;
+    // SAFETY: a valid descriptor owned by `file` for the call.
+    match unsafe { libc::flock(file.as_raw_fd(), how) } {
+        0 => Ok(()),
+        _ => Err(std::io::Error::last_os_error()),
+    }
+}
+
+/// Whether `path` still names the file `file` has open (not removed, not replaced).
+fn still_named(file: &std::fs::File, path: &Path) -> bool {
+    use std::os::unix::fs::MetadataExt;
+    match (file.metadata(), std::fs::symlink_metadata(path)) {
+        (Ok(a), Ok(b)) => a.dev() == b.dev() && a.ino() == b.ino(),
+        _ => false,
+    }
+}
+
+/// Open the existing file at `path` read-write, not following a symbolic link.
+fn open_existing(path: &Path) -> std::io::Result<std::fs::File> {
+    use std::os::unix::fs::OpenOptionsExt;
+    std::fs::OpenOptions::new()
+        .read(true)
+        .write(true)
+        .custom_flags(libc::O_NOFOLLOW)
+        .open(path)
+}
+
+/// Put a whole, fresh doorbell page at `path` unless a file is there already: written under
+/// a temporary name, then linked into place, so that no process ever opens a half-made one.
+fn create_whole(path: &Path) -> std::io::Result<()> {
+    use std::io::Write;
+    use std::os::unix::fs::OpenOptionsExt;
+    let mut temp = path.as_os_str().to_owned();
+    temp.push(format!(".{}.new", std::process::id()));
+    let temp = PathBuf::from(temp);
+    let mut page = vec![0u8; FILE_BYTES];
+    page[..4].copy_from_slice(&MAGIC.to_le_bytes());
+    page[4..8].copy_from_slice(&LAYOUT.to_le_bytes());
+    let written = std::fs::OpenOptions::new()
+        .write(true)
+        .create_new(true)
+        .mode(0o600)
+        .open(&temp)
+        .and_then(|mut f| f.write_all(&page));
+    let linked = written.and_then(|()| match std::fs::hard_link(&temp, path) {
+        // Another process made it first: theirs is the one.
+        Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => Ok(()),
+        other => other,
+    });
+    let _ = std::fs::remove_file(&temp);
+    linked
+}
+
 impl Mapping {
-    /// Create or open the file at `path` and map it; refuses a file that is not a doorbell
-    /// file of this layout (nothing in it is changed then).
+    /// Open the file at `path` (creating it whole if it is not there), lock it shared and map
+    /// it; refuses a file that is not a doorbell page of this layout (and changes nothing in
+    /// it).
     fn open(path: &Path) -> Result<Mapping, TransportError> {
         let what = path.display().to_string();
         let io = |e: std::io::Error| TransportError::io("open the doorbell file", &what, e);
-        let file = std::fs::OpenOptions::new()
-            .read(true)
-            .write(true)
-            .create(true)
-            .truncate(false)
-            .open(path)
-            .map_err(io)?;
-        let len = file.metadata().map_err(io)?.len();
-        match len {
-            0 => file.set_len(FILE_BYTES as u64).map_err(io)?,
-            l if l == FILE_BYTES as u64 => {}
-            l => {
-                return Err(TransportError::Refused {
-                    service: what,
-                    reason: format!(
-                        "not a pegsim doorbell file: {l} bytes, a doorbell file has {FILE_BYTES}; \
-                         remove it if no run of this name is alive"
-                    ),
-                })
-            }
-        }
-        let mapping = Mapping {
-            map: SharedMap::map(&file, FILE_BYTES)
-                .map_err(|e| TransportError::io("map the doorbell file", &what, e))?,
-            path: path.to_path_buf(),
+        let refused = |reason: String| TransportError::Refused {
+            service: what.clone(),
+            reason,
         };
-        // A fresh file is zero: the first process to look writes the header; a process that
-        // finds another header refuses the file.
-        let magic = mapping.word(0, 0);
-        let layout = mapping.word(0, 4);
-        match magic.compare_exchange(0, MAGIC, Ordering::AcqRel, Ordering::Acquire) {
-            Ok(_) => layout.store(LAYOUT, Ordering::Release),
-            Err(MAGIC) => {}
-            Err(other) => {
-                return Err(TransportError::Refused {
-                    service: what,
-                    reason: format!("not a pegsim doorbell file (its first word is {other:#x})"),
-                })
+        let until = std::time::Instant::now() + OPEN_PATIENCE;
+        let file = loop {
+            let file = match open_existing(path) {
+                Ok(f) => f,
+                Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+                    create_whole(path).map_err(io)?;
+                    continue;
+                }
+                Err(e) => return Err(io(e)),
+            };
+            // A cleaner holds the lock exclusively only to remove the file.
+            flock(&file, libc::LOCK_SH).map_err(io)?;
+            if still_named(&file, path) {
+                break file;
+            }
+            // Removed (or replaced) between the open and the lock: open what is there now.
+            if std::time::Instant::now() >= until {
+                return Err(io(std::io::Error::other(
+                    "the file kept being removed while it was opened",
+                )));
+            }
+        };
+        let len = file.metadata().map_err(io)?.len();
+        if len != FILE_BYTES as u64 {
+            return Err(refused(format!(
+                "not a pegsim doorbell file: {len} bytes, a doorbell file has {FILE_BYTES}; \
+                 remove it if no run of this name is alive"
+            )));
+        }
+        let map = SharedMap::map(&file, FILE_BYTES)
+            .map_err(|e| TransportError::io("map the doorbell file", &what, e))?;
+        // Checked before it becomes a `Mapping`: a refused file is not this process's to
+        // remove when it lets go.
+        match map.word(0).load(Ordering::Acquire) {
+            MAGIC => {}
+            other => {
+                return Err(refused(format!(
+                    "not a pegsim doorbell file (its first word is {other:#x})"
+                )))
             }
         }
-        match layout.load(Ordering::Acquire) {
-            // 0: its creator has not written the version yet.
-            0 | LAYOUT => Ok(mapping),
-            v => Err(TransportError::Refused {
-                service: what,
-                reason: format!(
-                    "a doorbell file of layout {v}; this pegsim reads layout {LAYOUT} \
-                     (a run of another pegsim version?)"
-                ),
+        match map.word(4).load(Ordering::Acquire) {
+            LAYOUT => Ok(Mapping {
+                map,
+                file,
+                path: path.to_path_buf(),
             }),
+            v => Err(refused(format!(
+                "a doorbell file of layout {v}; this pegsim reads layout {LAYOUT} \
+                 (a run of another pegsim version?)"
+            ))),
         }
     }
 
@@ -237,6 +341,29 @@ impl Mapping {
         debug_assert!(offset + 4 <= LINE);
         self.map.word(line * LINE + offset)
     }
+}
+
+impl Drop for Mapping {
+    /// The last holder of the file removes it (an exclusive lock is had only when no other
+    /// process holds the shared one).
+    fn drop(&mut self) {
+        if flock(&self.file, libc::LOCK_EX | libc::LOCK_NB).is_ok()
+            && still_named(&self.file, &self.path)
+        {
+            let _ = std::fs::remove_file(&self.path);
+        }
+    }
+}
+
+/// Remove the doorbell file at `path` if no process holds it (a run that is over, or whose
+/// processes all died). Returns whether it was removed.
+pub fn remove_if_unheld(path: &Path) -> bool {
+    let Ok(file) = open_existing(path) else {
+        return false;
+    };
+    flock(&file, libc::LOCK_EX | libc::LOCK_NB).is_ok()
+        && still_named(&file, path)
+        && std::fs::remove_file(path).is_ok()
 }
 
 /// The line of node role `role` in a doorbell file (at `path`, for the error).
@@ -281,7 +408,7 @@ impl Bell {
     pub fn open_at(path: &Path, role: &str) -> Result<Bell, TransportError> {
         let line = line_of(role, path)?;
         Ok(Bell {
-            mapping: Arc::new(Mapping::open(path)?),
+            mapping: mapping(path)?,
             line,
             role: role.to_string(),
         })
@@ -334,9 +461,17 @@ impl Bell {
         self.ring();
     }
 
-    /// Whether the game is over for this role ([`Bell::ring_game_over`]).
-    pub fn game_over(&self) -> bool {
-        self.flags_word().load(Ordering::SeqCst) & GAME_OVER != 0
+    /// Whether the game is over for this role ([`Bell::ring_game_over`]), taking the mark:
+    /// like iceoryx2's event it is said once, to the process that waits then. (A mark left
+    /// for a process that is gone — the world ended on a fault, its coordinator restarted —
+    /// is cleared by the next waiter of the role when it starts: [`Bell::clear_game_over`].)
+    pub fn take_game_over(&self) -> bool {
+        self.flags_word().fetch_and(!GAME_OVER, Ordering::SeqCst) & GAME_OVER != 0
+    }
+
+    /// Clear this role's game-over mark (its waiter, when it starts).
+    pub fn clear_game_over(&self) {
+        self.flags_word().fetch_and(!GAME_OVER, Ordering::SeqCst);
     }
 
     /// Sleep while the sequence word holds `seen`, at most `timeout`. Returns at once if it
@@ -396,9 +531,14 @@ mod tests {
         t.join().expect("ringer");
         assert_ne!(world.seq(), seen, "never woken");
         assert_eq!(coordinator.seq(), 0, "another role's word moved");
-        assert!(!coordinator.game_over());
+        assert!(!coordinator.take_game_over());
         coordinator.ring_game_over();
-        assert!(coordinator.game_over() && !world.game_over());
+        assert!(!world.take_game_over(), "another role's mark");
+        assert!(coordinator.take_game_over());
+        assert!(!coordinator.take_game_over(), "a mark is taken once");
+        coordinator.ring_game_over();
+        coordinator.clear_game_over();
+        assert!(!coordinator.take_game_over(), "cleared");
         let _ = std::fs::remove_file(&path);
     }
 
@@ -424,8 +564,42 @@ mod tests {
             Err(TransportError::Refused { reason, .. }) => assert!(reason.contains("layout 7")),
             other => panic!("accepted: {other:?}"),
         }
-        assert!(Bell::open_at(&scratch("role"), "pilot").is_err());
+        // Empty, or a page of zeros (a file being made by hand, or torn): refused, untouched.
+        for bytes in [0, FILE_BYTES] {
+            std::fs::write(&path, vec![0u8; bytes]).expect("write");
+            assert!(Bell::open_at(&path, "world").is_err(), "{bytes} zero bytes");
+            assert_eq!(std::fs::read(&path).expect("read"), vec![0u8; bytes]);
+        }
+        let role = scratch("role");
+        assert!(Bell::open_at(&role, "pilot").is_err());
+        assert!(!role.exists(), "a refused role made a file");
         let _ = std::fs::remove_file(&path);
+    }
+
+    #[test]
+    fn the_last_holder_removes_the_file_and_a_cleaner_only_an_unheld_one() {
+        let path = scratch("holders");
+        let world = Bell::open_at(&path, "world").expect("open");
+        let evader = Bell::open_at(&path, "evader").expect("open");
+        assert!(path.exists());
+        // Another open file (as another process's would be) cannot take it from a holder.
+        assert!(!remove_if_unheld(&path), "removed while held");
+        drop(world);
+        assert!(
+            path.exists(),
+            "removed while the evader's bell still held it"
+        );
+        drop(evader);
+        assert!(!path.exists(), "the last holder left it");
+        // Left by a crash (nobody holds it): the cleaner removes it.
+        create_whole(&path).expect("create");
+        assert!(remove_if_unheld(&path));
+        assert!(!path.exists());
+        // Opened again after a removal: a fresh, whole page.
+        let again = Bell::open_at(&path, "world").expect("reopen");
+        assert_eq!(again.seq(), 0);
+        drop(again);
+        assert!(!path.exists());
     }
 
     #[test]

@@ -259,10 +259,10 @@ impl Domain {
     /// crashed as a whole, e.g. everything SIGKILLed). A run with a live node is left to its own
     /// processes. Returns how many dead nodes were cleaned.
     pub fn cleanup_abandoned_runs(&self) -> usize {
-        // The doorbell files are listed before the nodes: a process opens its run's doorbells
-        // only after creating its node, so a run whose file is listed here and that is alive
-        // has a node in the listing below.
-        let bell_runs = self.bell_runs();
+        // A doorbell file nobody holds is a dead run's, whatever its nodes say.
+        for run in self.bell_runs() {
+            self.remove_run_bells(&run);
+        }
         let mut live_runs = std::collections::HashSet::new();
         let listed = Node::<Svc>::list(self.config(), |state| {
             if let NodeState::Alive(alive) = state {
@@ -280,11 +280,6 @@ impl Domain {
             tracing::warn!(error = ?e, "could not list nodes; no abandoned run cleaned");
             return 0;
         }
-        for run in bell_runs {
-            if !live_runs.contains(&run) {
-                self.remove_run_bells(&run);
-            }
-        }
         self.cleanup_dead_nodes_where(|name| {
             run_of_node(name).is_some_and(|run| !live_runs.contains(run))
         })
@@ -295,10 +290,10 @@ impl Domain {
         std::path::Path::new("/dev/shm").join(crate::doorbell::file_name(&self.prefix, run_id))
     }
 
-    /// Remove run `run_id`'s doorbell file (once no process of the run is left to ring or
-    /// wait: a process that opens it later makes a new one). Returns whether there was one.
+    /// Remove run `run_id`'s doorbell file if no process holds it (a run that is over, or
+    /// whose processes all died; [`crate::doorbell`]). Returns whether it was removed.
     pub fn remove_run_bells(&self, run_id: &str) -> bool {
-        let removed = std::fs::remove_file(self.bells_path(run_id)).is_ok();
+        let removed = crate::doorbell::remove_if_unheld(&self.bells_path(run_id));
         if removed {
             tracing::debug!(run = run_id, "removed the run's doorbell file");
         }

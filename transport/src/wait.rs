@@ -253,6 +253,10 @@ pub fn with_bell_waiter<R>(
     strategy: WaitStrategy,
     f: impl FnOnce(&mut Waiter<'_>) -> R,
 ) -> R {
+    // A game-over mark left for this role's last process (a coordinator restarted after the
+    // world ended on a fault) is not this process's: iceoryx2's event, too, tells only the
+    // listener that exists when it is sent.
+    bell.clear_game_over();
     let mut waiter = Waiter::new(Source::Bell(bell), strategy);
     // Installs iceoryx2's SIGINT/SIGTERM handler if no node did yet; a request that came
     // already is kept for the first wait.
@@ -282,9 +286,9 @@ impl<'a> Waiter<'a> {
         self.core.end_on_game_over = true;
     }
 
-    /// Whether a game-over event has arrived (or, on a doorbell, the game-over flag is set).
+    /// Whether a game-over event (or doorbell mark) has arrived.
     pub fn game_over(&self) -> bool {
-        self.core.game_over || matches!(self.source, Source::Bell(bell) if bell.game_over())
+        self.core.game_over
     }
 
     /// What the waits did so far.
@@ -439,7 +443,7 @@ impl<'a> Waiter<'a> {
         let mut heard_at = Instant::now();
         let mut seen = bell.seq();
         loop {
-            self.core.game_over |= bell.game_over();
+            self.core.game_over |= bell.take_game_over();
             self.core.terminated |= SignalHandler::termination_requested();
             match self.core.look(last, &mut heard_at, deadline, ready)? {
                 Look::Done(outcome) => return Ok(outcome),

@@ -18,7 +18,7 @@ use std::cell::Cell;
 use pegsim_transport::{
     ear, listener, notifier, open_node, publisher, subscriber, waker, with_ear, Domain, Ear,
     IpcNode, Receiver, Sender, TransportError, WaitOutcome, WaitStrategy, WakeKind, Waker,
-    DOMAIN_ENV, EVENT_DATA,
+    DOMAIN_ENV, EVENT_DATA, EVENT_GAME_OVER,
 };
 
 const CHILD: &str = "PEGSIM_WAKE_CHILD";
@@ -298,4 +298,41 @@ fn never_notified(kind: WakeKind) {
         assert_eq!(stats.advanced_by_poll, 1, "{stats:?}");
     })
     .expect("waitset");
+}
+
+/// A game-over mark left on a doorbell for a process that is gone (the world ended on a fault
+/// and the coordinator is restarted) does not end its successor's waits, as iceoryx2's event
+/// would not (it tells only the listener that exists when it is sent); one rung while the
+/// successor waits does, at once.
+#[test]
+fn a_game_over_left_for_a_dead_process_does_not_end_its_successor() {
+    let run = format!("over{}", std::process::id());
+    let node = open_node(&run, "listener").expect("node");
+    let world = waker(&node, &run, "coordinator", WakeKind::Bell).expect("waker");
+    world.wake(EVENT_GAME_OVER).expect("ring");
+    let ear = ear(&node, &run, "coordinator", WakeKind::Bell).expect("ear");
+    with_ear(&ear, WaitStrategy::Block, |waiter| {
+        waiter.end_on_game_over();
+        let outcome = waiter
+            .wait_until(Instant::now() + Duration::from_millis(30), &mut || {
+                Ok(false)
+            })
+            .expect("wait");
+        assert_eq!(outcome, WaitOutcome::TimedOut, "{:?}", waiter.stats());
+        assert!(!waiter.game_over());
+        world.wake(EVENT_GAME_OVER).expect("ring");
+        let outcome = waiter
+            .wait_until(Instant::now() + Duration::from_secs(5), &mut || Ok(false))
+            .expect("wait");
+        assert_eq!(outcome, WaitOutcome::GameOver, "{:?}", waiter.stats());
+    })
+    .expect("waiter");
+    drop((ear, world));
+    assert!(
+        !pegsim_transport::Domain::of_process()
+            .expect("domain")
+            .bells_path(&run)
+            .exists(),
+        "the last holder left the doorbell file"
+    );
 }

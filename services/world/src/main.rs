@@ -184,7 +184,7 @@ fn run(args: Args) -> Result<(), (ExitCode, String)> {
         TransportKind::Iceoryx2 => {
             let wake = ear(&node, &args.run.run_id, "world", args.run.wake)
                 .map_err(|e| fail(e.to_string()))?;
-            let played = with_ear(&wake, args.run.wait, |waiter| {
+            with_ear(&wake, args.run.wait, |waiter| {
                 let ports = IpcWorldPorts::open(
                     &node,
                     &args.run.run_id,
@@ -198,15 +198,7 @@ fn run(args: Args) -> Result<(), (ExitCode, String)> {
                 let hellos = (!resuming).then_some(startup);
                 play(Lockstep::new(ports, settings), &mut world, sink, hellos)
             })
-            .map_err(|e| fail(e.to_string()))?;
-            // The game is over and every process of the run told so: the run's doorbells are
-            // the world's to remove (a run started by hand has no launcher to do it; one
-            // opened later, by a process restarted after the end, is its launcher's or the
-            // next run's cleanup).
-            if played.is_ok() && args.run.wake == pegsim_transport::WakeKind::Bell {
-                pegsim_transport::remove_run_bells(&args.run.run_id);
-            }
-            played
+            .map_err(|e| fail(e.to_string()))?
         }
     };
     let played = outcome.map_err(|e| match e {

@@ -200,9 +200,9 @@ pub struct WorldReport {
     pub played_without: PlayedWithout,
     /// The processes' wait strategy.
     pub wait: String,
-    /// (iceoryx2) How the processes woke each other: `bell` or `event`; empty for the other
-    /// transports (and in reports written before it was recorded).
-    #[serde(default)]
+    /// (iceoryx2) How the processes woke each other: `bell` or `event`; empty (and left out)
+    /// for the other transports and in reports written before it was recorded.
+    #[serde(default, skip_serializing_if = "String::is_empty")]
     pub wake: String,
     /// Ticks whose lockstep moved on because a wait polled, not because a notification woke
     /// it (a lost wake-up; 0 in a healthy run). By process under `latency`.
