@@ -10,7 +10,8 @@
 # Raw results go to $OUT (default results/bench/, ignored by git); the page and copies of its
 # plots go to docs/bench.md and docs/bench/. Environment: SAMPLES and WARMUP (transport
 # benchmark, default 5000 / 500), SEEDS (game benchmark, default 1,2,3), OUT, COMMIT (what the
-# page names as benchmarked; default git describe). `--page-only` rebuilds the page from $OUT.
+# page names as benchmarked; default git describe), DATE (when the results were taken; default
+# now: give the original run's with --page-only). `--page-only` rebuilds the page from $OUT.
 #
 # The machine has 2 cores shared with whatever else runs: the page records the load average,
 # and spinning cases suffer most from other work.
@@ -24,6 +25,7 @@ WARMUP=${WARMUP:-500}
 export SAMPLES WARMUP OUT
 
 COMMIT=${COMMIT:-$(git describe --always --dirty)}
+DATE=${DATE:-$(date -u '+%Y-%m-%d %H:%M UTC')}
 
 cargo build --release --quiet --workspace --bins --examples
 mkdir -p "$OUT" docs/bench
@@ -40,7 +42,7 @@ cp "$OUT/transport-latency.svg" "$OUT/game-tick.svg" "$OUT"/game-tick-cdf-*.svg 
 target/release/pegsim bench page \
     --transport-json "$OUT/transport.json" --game-json "$OUT/game.json" \
     --rustc "$(rustc --version)" --commit "$COMMIT" \
-    --date "$(date -u '+%Y-%m-%d %H:%M UTC')" \
+    --date "$DATE" \
     --command "SAMPLES=$SAMPLES WARMUP=$WARMUP scripts/bench-transport.sh" \
     --command "pegsim bench game --seeds $SEEDS --transport iceoryx2,iceoryx2-event,uds,inproc,zenoh --sensor-bytes 0,64K,1M --wait block,spin-then-block" \
     --image "One-way latency against payload size, two processes=bench/transport-latency.svg" \

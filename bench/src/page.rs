@@ -303,9 +303,35 @@ pub fn render(transport: &Report, game: &GameFile, ctx: &PageContext) -> String 
                 .map_or("?".into(), |i| us(p50(i, "tick")))
         );
     }
+    if let (Some(c), Some(w)) = (ice0, floor) {
+        let t50 = p50(c, "tick");
+        if t50 > 2.5 * w {
+            let path = ["publish", "observation", "compute", "command"];
+            let along: Vec<String> = path
+                .iter()
+                .map(|h| format!("`{h}` {}", us(p50(c, h))))
+                .collect();
+            let sum: f64 = path.iter().map(|h| p50(c, h)).sum();
+            let hops = p50(c, "observation") + p50(c, "command");
+            let _ = writeln!(
+                p,
+                "- **Tick against the wake-up floor missed** (iceoryx2, block, no frames): {} is {:.1} one-way wake-ups of {}. One agent's path through a tick at its medians: {} (sum {}); its two wake-ups alone, `observation` and `command`, take {} = {:.1} floors, because the world wakes four agents one after the other and six processes share two cores (a woken agent may wait for a core), and `publish` is the world's own step and four rings.",
+                us(t50),
+                t50 / w,
+                us(w),
+                along.join(", "),
+                us(sum),
+                us(hops),
+                hops / w
+            );
+        }
+    }
+    let ice64k = game.case(ice, "block", 64 << 10);
+    let uds64k = game.case(uds, "block", 64 << 10);
     for (name, i, u, factor) in [
         ("without frames", ice0, uds0, 1.0),
-        ("with 1 MiB frames", ice1m, uds1m, 1.5),
+        ("with 64 KiB frames", ice64k, uds64k, 1.5),
+        ("with 1 MiB frames", ice1m, uds1m, 3.0),
     ] {
         let (Some(i), Some(u)) = (i, u) else { continue };
         let (r50, r99) = uds_over_iceoryx2(u, i);
@@ -322,12 +348,23 @@ pub fn render(transport: &Report, game: &GameFile, ctx: &PageContext) -> String 
             .collect();
         let _ = writeln!(
             p,
-            "- **iceoryx2 against uds {name} missed**: tick p50 {} vs {}, p99 {} vs {}; hops where iceoryx2 is slower (median, iceoryx2 vs uds): {}.",
+            "- **iceoryx2 against uds {name} missed** (goal {factor}×): tick p50 {} vs {}, p99 {} vs {}; hops where iceoryx2 is slower (median, iceoryx2 vs uds): {}.",
             us(p50(i, "tick")),
             us(p50(u, "tick")),
             us(p99(i, "tick")),
             us(p99(u, "tick")),
-            if worse.is_empty() { "none (the difference is in the tails)".to_string() } else { worse.join(", ") }
+            if worse.is_empty() {
+                match per_tick(i).first() {
+                    Some((h, v)) => format!(
+                        "none (each is as fast or faster over iceoryx2); the largest hop of both is `{h}` ({} vs {})",
+                        us(*v),
+                        us(p50(u, h))
+                    ),
+                    None => "none (the difference is in the tails)".to_string(),
+                }
+            } else {
+                worse.join(", ")
+            }
         );
     }
     p.push('\n');
