@@ -253,6 +253,9 @@ fn create_whole(path: &Path) -> std::io::Result<()> {
     let mut temp = path.as_os_str().to_owned();
     temp.push(format!(".{}.new", std::process::id()));
     let temp = PathBuf::from(temp);
+    // One left by a killed process that had this pid is stale (this process makes its pages
+    // one at a time, under `MAPPINGS`).
+    let _ = std::fs::remove_file(&temp);
     let mut page = vec![0u8; FILE_BYTES];
     page[..4].copy_from_slice(&MAGIC.to_le_bytes());
     page[4..8].copy_from_slice(&LAYOUT.to_le_bytes());
