@@ -12,8 +12,10 @@
 //!
 //! One file per run in `/dev/shm`, `<domain prefix>pegsim-<run>.bells`, one page: a header
 //! line (magic, layout version) and then one 64-byte line per role of the run
-//! ([`ProcessRole::ALL`] order), holding the role's sequence word (bumped by every ring) and
-//! its flags (game over). Any process of the run creates or opens it, in any order, like the
+//! ([`ProcessRole::ALL`] order), holding the role's sequence word (bumped by every ring), its
+//! flags (game over), and the tally of the answers it waits for in a tick with how many it
+//! expects ([`Bell::expect`], [`Bell::ring_answer`]: the world is rung once a tick, by the
+//! command that completes it, not by each). Any process of the run creates or opens it, in any order, like the
 //! run's iceoryx2 services: created whole (written under a temporary name, then linked into
 //! place), so that a file at that name which is not a whole doorbell page of this layout is
 //! refused and never written to.
@@ -34,7 +36,7 @@
 
 use std::path::{Path, PathBuf};
 use std::ptr::NonNull;
-use std::sync::atomic::{AtomicU32, Ordering};
+use std::sync::atomic::{AtomicU32, AtomicU64, Ordering};
 use std::sync::Arc;
 use std::time::Duration;
 
@@ -53,7 +55,7 @@ const LINE: usize = 64;
 const MAGIC: u32 = u32::from_le_bytes(*b"PGBL");
 
 /// The layout's version, the header's second word.
-const LAYOUT: u32 = 1;
+const LAYOUT: u32 = 2;
 
 /// A role's flag: the game is over (the world tells the coordinator).
 const GAME_OVER: u32 = 1;
@@ -439,6 +441,50 @@ impl Bell {
         self.mapping.word(self.line, 4)
     }
 
+    /// The tally of a tick's answers ([`Bell::expect`]): the tick (its low 32 bits) in the
+    /// high half, how many answers have come in the low half.
+    fn tally_word(&self) -> &AtomicU64 {
+        let offset = self.line * LINE + 8;
+        assert!(offset + 8 <= FILE_BYTES);
+        // SAFETY: inside the mapping, 8-byte aligned (page-aligned base, line offsets multiples
+        // of 64); every process touches it atomically.
+        unsafe { &*self.mapping.map.as_ptr().add(offset).cast::<AtomicU64>() }
+    }
+
+    fn expected_word(&self) -> &AtomicU32 {
+        self.mapping.word(self.line, 16)
+    }
+
+    /// (The waiter, before it sends what is answered) Expect `answers` answers for `tick`:
+    /// [`Bell::ring_answer`] rings only for the one that completes them, so the waiter is
+    /// woken once when they are all in, not once per answer.
+    pub fn expect(&self, tick: u64, answers: u32) {
+        self.expected_word().store(answers, Ordering::SeqCst);
+        self.tally_word()
+            .store(u64::from(tick as u32) << 32, Ordering::SeqCst);
+    }
+
+    /// (A sender, after publishing its answer for `tick`) Count the answer and ring if it
+    /// completes the tick's expected answers — or if it is not an answer to the tick expected
+    /// (a hello, a late or early one): the waiter should look at that at once.
+    pub fn ring_answer(&self, tick: u64) {
+        let tally = self.tally_word();
+        let mut seen = tally.load(Ordering::SeqCst);
+        loop {
+            if (seen >> 32) as u32 != tick as u32 {
+                return self.ring();
+            }
+            match tally.compare_exchange_weak(seen, seen + 1, Ordering::SeqCst, Ordering::SeqCst) {
+                Ok(_) => break,
+                Err(now) => seen = now,
+            }
+        }
+        let count = ((seen + 1) & u64::from(u32::MAX)) as u32;
+        if count >= self.expected_word().load(Ordering::SeqCst) {
+            self.ring();
+        }
+    }
+
     /// The sequence word now: a waiter reads it before it looks at its data, then sleeps
     /// only while it still holds this value ([`Bell::wait`]).
     pub fn seq(&self) -> u32 {
@@ -602,6 +648,43 @@ mod tests {
         let again = Bell::open_at(&path, "world").expect("reopen");
         assert_eq!(again.seq(), 0);
         drop(again);
+        assert!(!path.exists());
+    }
+
+    #[test]
+    fn only_the_answer_that_completes_a_tick_rings_and_any_other_always_does() {
+        let path = scratch("answers");
+        let world = Bell::open_at(&path, "world").expect("open");
+        world.expect(7, 3);
+        let rings = |f: &dyn Fn()| {
+            let before = world.seq();
+            f();
+            world.seq() != before
+        };
+        assert!(!rings(&|| world.ring_answer(7)), "the first of three rang");
+        assert!(!rings(&|| world.ring_answer(7)), "the second of three rang");
+        assert!(rings(&|| world.ring_answer(7)), "the third did not ring");
+        assert!(
+            rings(&|| world.ring_answer(7)),
+            "one more than expected must be looked at"
+        );
+        assert!(
+            rings(&|| world.ring_answer(6)),
+            "a late answer must be looked at"
+        );
+        assert!(
+            rings(&|| world.ring_answer(u64::MAX)),
+            "a hello must be looked at"
+        );
+        // The next tick starts its own tally; ticks 2^32 apart are told apart by the reset.
+        world.expect(8, 1);
+        assert!(rings(&|| world.ring_answer(8)));
+        world.expect(9, 0);
+        assert!(
+            rings(&|| world.ring_answer(9)),
+            "nothing expected: any answer rings"
+        );
+        drop(world);
         assert!(!path.exists());
     }
 

@@ -88,7 +88,7 @@ pub fn run(
 impl AgentPorts for IpcAgentPorts<'_, '_> {
     fn send_command(&mut self, cmd: &WheelCommand) -> Result<(), TransportError> {
         self.cmd_out.send(*cmd)?;
-        self.world.wake(EVENT_DATA)?;
+        self.world.wake_answer(cmd.tick)?;
         match (std::mem::take(&mut self.wake_coordinator), &self.team) {
             (true, Some(t)) => t.wake.wake(EVENT_DATA),
             _ => Ok(()),

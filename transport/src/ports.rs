@@ -311,6 +311,19 @@ impl Waker {
             }
         }
     }
+
+    /// Wake the role for an answer to `tick` it waits for (a command to the world): over a
+    /// doorbell only the answer that completes what the role expects rings
+    /// ([`Bell::ring_answer`]); an event always notifies.
+    pub fn wake_answer(&self, tick: u64) -> Result<(), TransportError> {
+        match self {
+            Waker::Event(w) => w.wake(crate::EVENT_DATA),
+            Waker::Bell(b) => {
+                b.ring_answer(tick);
+                Ok(())
+            }
+        }
+    }
 }
 
 /// A notifier that knows its service's name, for errors.

@@ -291,6 +291,15 @@ impl<'a> Waiter<'a> {
         self.core.game_over
     }
 
+    /// Say that `answers` answers to `tick` are to come before the next wait can end: on a
+    /// doorbell only the one that completes them rings ([`Bell::expect`]); nothing changes
+    /// over iceoryx2's event.
+    pub fn expect_answers(&self, tick: u64, answers: u32) {
+        if let Source::Bell(bell) = self.source {
+            bell.expect(tick, answers);
+        }
+    }
+
     /// What the waits did so far.
     pub fn stats(&self) -> WaitStats {
         self.core.stats

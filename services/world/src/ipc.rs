@@ -95,6 +95,10 @@ impl WorldPorts for IpcWorldPorts<'_, '_> {
         Ok(())
     }
 
+    fn expect_commands(&mut self, tick: u64, commands: u32) {
+        self.waiter.expect_answers(tick, commands);
+    }
+
     fn send_observation(&mut self, agent: usize, obs: &Observation) -> Result<(), LinkError> {
         self.observations[agent].send(*obs)?;
         self.wakes[agent].wake(EVENT_DATA)?;

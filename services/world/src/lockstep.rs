@@ -158,6 +158,10 @@ pub trait WorldPorts {
     /// Send agent `agent` its (stamped) observation and wake it.
     fn send_observation(&mut self, agent: usize, obs: &Observation) -> Result<(), LinkError>;
 
+    /// Before the observations of `tick` go out: `commands` commands of it are to come (a
+    /// transport may then wake the world once, for the last of them).
+    fn expect_commands(&mut self, _tick: u64, _commands: u32) {}
+
     /// Block until `inbox.ready()` holds or `until` passes. Every message that arrived from a
     /// writer of its service goes to [`Inbox::arrived`] (in the order of arrival per service;
     /// the commands before the team state in one round); after each round the ports hand the
@@ -490,6 +494,14 @@ impl<P: WorldPorts> WorldLink for Lockstep<P> {
         // Ground truth first: the supervisor must know the game is over before an agent that
         // has its game-over observation exits (else the exit looks like a fault).
         self.ports.send_truth(truth)?;
+        // The commands this tick waits for: every robot that is not absent and is to answer
+        // (nobody answers the game-over observation).
+        let answering = observations
+            .iter()
+            .zip(&self.absent)
+            .filter(|(o, &absent)| o.game_over == 0 && !absent)
+            .count();
+        self.ports.expect_commands(truth.tick, answering as u32);
         for (i, obs) in observations.iter().enumerate() {
             let mut obs = *obs;
             // The frame is made ready first, so that it is there when the agent has the
