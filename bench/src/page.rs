@@ -315,7 +315,7 @@ pub fn render(transport: &Report, game: &GameFile, ctx: &PageContext) -> String 
             let hops = p50(c, "observation") + p50(c, "command");
             let _ = writeln!(
                 p,
-                "- **Tick against the wake-up floor missed** (iceoryx2, block, no frames): {} is {:.1} one-way wake-ups of {}. One agent's path through a tick at its medians: {} (sum {}); its two wake-ups alone, `observation` and `command`, take {} = {:.1} floors, because the world wakes four agents one after the other and six processes share two cores (a woken agent may wait for a core), and `publish` is the world's own step and four rings.",
+                "- **Tick against the wake-up floor missed** (iceoryx2, block, no frames): {} is {:.1} one-way wake-ups of {}. One agent's path through a tick at its medians: {} (sum {}); its two wake-ups, `observation` and `command`, take {} = {:.1} floors, because the world wakes four agents one after the other, six processes share two cores (a woken agent may wait for a core), and `command` lasts until the world takes the tick's commands together, when the last one rings; `publish` is the world's own step and four rings.",
                 us(t50),
                 t50 / w,
                 us(w),
