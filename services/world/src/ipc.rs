@@ -2,8 +2,9 @@
 //! agent's observation on its own service, each agent's sensor frame of the tick written in
 //! place in shared memory on the agent's own service (`--sensor-bytes N`, before the
 //! observation), ground truth for monitors, and the wait on the world's one wake-up (its
-//! doorbell or iceoryx2 listener, [`Waiter`]) that drains every command service and the team state, each only from its own
-//! writer ([`Writers`]).
+//! doorbell or iceoryx2 listener, [`Waiter`]) that drains every command service and the team
+//! state, each only from its own writer ([`Writers`]). Over a doorbell the world says before
+//! each tick how many commands it expects, so that only the last one rings it.
 
 use std::time::Instant;
 
