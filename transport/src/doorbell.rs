@@ -15,10 +15,10 @@
 //! ([`ProcessRole::ALL`] order), holding the role's sequence word (bumped by every ring), its
 //! flags (game over), and the tally of the answers it waits for in a tick with how many it
 //! expects ([`Bell::expect`], [`Bell::ring_answer`]: the world is rung once a tick, by the
-//! command that completes it, not by each). Any process of the run creates or opens it, in any order, like the
-//! run's iceoryx2 services: created whole (written under a temporary name, then linked into
-//! place), so that a file at that name which is not a whole doorbell page of this layout is
-//! refused and never written to.
+//! command that completes it, not by each). Any process of the run creates or opens it, in
+//! any order, like the run's iceoryx2 services: created whole (written under a temporary
+//! name, then linked into place), so that a file at that name which is not a whole doorbell
+//! page of this layout is refused and never written to.
 //!
 //! Its life is its holders': every process that maps it holds a shared `flock` on it for as
 //! long as it does (one mapping per file per process), and whoever finds no other holder —

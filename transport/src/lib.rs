@@ -16,8 +16,9 @@
 //!   [`ipc_agent`] (its iceoryx2 ports), [`uds`] (the same tick over Unix sockets),
 //!   [`sensor`], [`clock`]; the process binaries' flags and main live in `pegsim-process`.
 //!
-//! Data always travels in publish-subscribe samples; events and doorbells only wake the reader, who then
-//! looks at its subscribers. A lost or duplicate wake-up therefore never loses or repeats data.
+//! Data always travels in publish-subscribe samples; events and doorbells only wake the
+//! reader, who then looks at its subscribers. A lost or duplicate wake-up therefore never
+//! loses or repeats data.
 
 #![warn(missing_docs)]
 
