@@ -204,21 +204,17 @@ pub fn run_leftovers(run_id: &str) -> String {
     let mut s = String::new();
     let _ = write!(
         s,
-        "nodes {:?}; services {:?}; doorbell file {}",
+        "nodes {:?}; services {:?}; doorbell file left: {}",
         run_nodes(run_id),
         run_services_detailed(run_id),
-        run_bells(run_id)
+        bells_left(run_id)
     );
     s
 }
 
-/// Whether run `run_id`'s doorbell file is in `/dev/shm` ("present" or "none").
-pub fn run_bells(run_id: &str) -> &'static str {
-    if domain().bells_path(run_id).exists() {
-        "present"
-    } else {
-        "none"
-    }
+/// Whether run `run_id`'s doorbell file is still in `/dev/shm`.
+pub fn bells_left(run_id: &str) -> bool {
+    domain().bells_path(run_id).exists()
 }
 
 /// Panic unless nothing of run `run_id` is left: no node (alive or dead), no service, no
@@ -227,10 +223,10 @@ pub fn run_bells(run_id: &str) -> &'static str {
 pub fn assert_run_gone(run_id: &str, when: &str) {
     let nodes = run_nodes(run_id);
     let services = run_services_detailed(run_id);
-    let bells = run_bells(run_id);
+    let bells = bells_left(run_id);
     assert!(
-        nodes.is_empty() && services.is_empty() && bells == "none",
-        "{when}: run {run_id} left nodes {nodes:?}, services {services:?}, doorbell file {bells}"
+        nodes.is_empty() && services.is_empty() && !bells,
+        "{when}: run {run_id} left nodes {nodes:?}, services {services:?}, doorbell file: {bells}"
     );
 }
 

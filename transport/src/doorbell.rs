@@ -65,6 +65,11 @@ pub fn file_name(prefix: &str, run_id: &str) -> String {
     format!("{prefix}pegsim-{run_id}.bells")
 }
 
+/// Where run `run_id`'s doorbell file of a domain of iceoryx2 prefix `prefix` is.
+pub fn path(prefix: &str, run_id: &str) -> PathBuf {
+    Path::new("/dev/shm").join(file_name(prefix, run_id))
+}
+
 /// The run whose doorbell file this is, if it is one of domain prefix `prefix`.
 pub fn run_of_file<'n>(prefix: &str, name: &'n str) -> Option<&'n str> {
     name.strip_prefix(prefix)?
@@ -116,21 +121,28 @@ impl SharedMap {
 
     /// The 32-bit word at byte `offset` (a multiple of 4, inside the mapping).
     pub fn word(&self, offset: usize) -> &AtomicU32 {
+        // SAFETY: `AtomicU32` is 4 bytes, aligned to 4, valid for any bit pattern.
+        unsafe { &*self.at(offset, 4).cast::<AtomicU32>() }
+    }
+
+    /// The 64-bit word at byte `offset` (a multiple of 8, inside the mapping).
+    pub fn word64(&self, offset: usize) -> &AtomicU64 {
+        // SAFETY: `AtomicU64` is 8 bytes, aligned to 8, valid for any bit pattern.
+        unsafe { &*self.at(offset, 8).cast::<AtomicU64>() }
+    }
+
+    /// The address of the `size`-byte word at byte `offset`, checked to be inside the mapping
+    /// and aligned to `size` (the base is page-aligned). Every process touches such a word
+    /// atomically only.
+    fn at(&self, offset: usize, size: usize) -> *const u8 {
         assert!(
-            offset.is_multiple_of(4) && offset.checked_add(4).is_some_and(|end| end <= self.len),
-            "word {offset} of {}",
+            offset.is_multiple_of(size)
+                && offset.checked_add(size).is_some_and(|end| end <= self.len),
+            "word {offset} ({size} bytes) of {}",
             self.len
         );
-        // SAFETY: inside the mapping and aligned (page-aligned base, checked offset); every
-        // process touches the word atomically.
-        unsafe {
-            &*self
-                .base
-                .as_ptr()
-                .cast::<u8>()
-                .add(offset)
-                .cast::<AtomicU32>()
-        }
+        // SAFETY: inside the mapping (checked above).
+        unsafe { self.base.as_ptr().cast::<u8>().add(offset) }
     }
 
     /// The first byte of the mapping.
@@ -405,8 +417,7 @@ impl Bell {
     /// The doorbell of node role `role` (`world`, `coordinator`, `p1`..`p3`, `evader`) of run
     /// `run_id` in the domain of iceoryx2 prefix `prefix`, the file created if it is not there.
     pub fn open(prefix: &str, run_id: &str, role: &str) -> Result<Bell, TransportError> {
-        let path = Path::new("/dev/shm").join(file_name(prefix, run_id));
-        Bell::open_at(&path, role)
+        Bell::open_at(&path(prefix, run_id), role)
     }
 
     /// As [`Bell::open`], the file at `path`.
@@ -444,11 +455,7 @@ impl Bell {
     /// The tally of a tick's answers ([`Bell::expect`]): the tick (its low 32 bits) in the
     /// high half, how many answers have come in the low half.
     fn tally_word(&self) -> &AtomicU64 {
-        let offset = self.line * LINE + 8;
-        assert!(offset + 8 <= FILE_BYTES);
-        // SAFETY: inside the mapping, 8-byte aligned (page-aligned base, line offsets multiples
-        // of 64); every process touches it atomically.
-        unsafe { &*self.mapping.map.as_ptr().add(offset).cast::<AtomicU64>() }
+        self.mapping.map.word64(self.line * LINE + 8)
     }
 
     fn expected_word(&self) -> &AtomicU32 {

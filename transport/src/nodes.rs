@@ -287,7 +287,7 @@ impl Domain {
 
     /// The path of run `run_id`'s doorbell file in this domain ([`crate::doorbell`]).
     pub fn bells_path(&self, run_id: &str) -> std::path::PathBuf {
-        std::path::Path::new("/dev/shm").join(crate::doorbell::file_name(&self.prefix, run_id))
+        crate::doorbell::path(&self.prefix, run_id)
     }
 
     /// Remove run `run_id`'s doorbell file if no process holds it (a run that is over, or
