@@ -28,6 +28,17 @@ pub enum ZenohError {
         #[source]
         source: Cause,
     },
+    /// The `ZENOH_RUNTIME` environment variable holds a value Zenoh cannot read.
+    #[error(
+        "environment variable ZENOH_RUNTIME={value:?} is not a Zenoh runtime configuration \
+             (RON, e.g. \"(rx: (worker_threads: 2))\"; unset it for pegsim's default): {reason}"
+    )]
+    Runtime {
+        /// The value found.
+        value: String,
+        /// Zenoh's own complaint.
+        reason: String,
+    },
     /// A run id that cannot be part of a key expression.
     #[error("run id {0:?} must be 1-64 letters, digits, '-' or '_'")]
     RunId(String),

@@ -12,6 +12,8 @@
 //! - [`pubsub`]: typed publishers and subscribers with a blocking receive and a deadline.
 //! - [`mailbox`]: one channel per process that its subscribers' callbacks feed, and the
 //!   blocking wait with a deadline on it (the wait-up of the Zenoh ports);
+//! - [`runtime`]: Zenoh's threads: its own layout (why not fewer: a lost host), and a bad
+//!   `ZENOH_RUNTIME` refused with an error instead of Zenoh's panic.
 //! - [`liveliness`]: one liveliness token per process (`pegsim/<run-id>/alive/<role>`) and a
 //!   watcher that reports roles appearing and disappearing.
 //!
@@ -24,6 +26,7 @@ pub mod keys;
 pub mod liveliness;
 pub mod mailbox;
 pub mod pubsub;
+pub mod runtime;
 pub mod session;
 pub mod wire;
 

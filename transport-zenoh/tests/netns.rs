@@ -87,6 +87,17 @@ impl Hosts {
         Proc::start(name, "ip", &full)
     }
 
+    /// The test peer `role` of run `run` inside namespace `i`, connected to namespace 0's
+    /// listening peer ([`endpoint`]`(0)`), with `extra` arguments.
+    fn connected_peer(&self, i: usize, name: &str, role: &str, run: &str, extra: &[&str]) -> Proc {
+        let listen = endpoint(0);
+        self.peer(
+            i,
+            name,
+            &args(role, run, &["--zenoh-connect", &listen], extra),
+        )
+    }
+
     /// Take namespace `i`'s end of the link down: its host is lost without a word.
     fn cut(&self, i: usize) {
         if let Err(e) = ip(&["-n", &self.names[i], "link", "set", &self.links[i], "down"]) {
@@ -114,16 +125,7 @@ fn commands_and_observations_cross_two_network_namespaces() {
     let hosts = Hosts::new();
     let run = run_id("ns");
     let listen = endpoint(0);
-    let mut agent = hosts.peer(
-        1,
-        "agent",
-        &args(
-            "agent",
-            &run,
-            &["--zenoh-connect", &listen],
-            &["--agent", "0"],
-        ),
-    );
+    let mut agent = hosts.connected_peer(1, "agent", "agent", &run, &["--agent", "0"]);
     let mut world = hosts.peer(
         0,
         "world",
@@ -226,4 +228,55 @@ fn a_lost_host_is_seen_gone_when_the_lease_runs_out() {
          (lease 1000 ms)",
         took.as_secs_f64() * 1e3
     );
+}
+
+/// A host lost without a word does not hold up the others for long: a world and an agent in
+/// namespace 0 play tick after tick while a third process in namespace 1, connected to the
+/// world, loses its link. The world notices when the lease runs out and closes that link; the
+/// exchange with the agent must go on meanwhile (its longest round trip under the lease). This
+/// is what rules out a smaller Zenoh thread layout (`src/runtime.rs`): Zenoh closes the lost
+/// link on a runtime worker that then blocks in `close(2)` for the TCP linger time (10 s), and
+/// with one worker the whole session stands still.
+#[test]
+fn a_lost_host_does_not_hold_up_the_others() {
+    let hosts = Hosts::new();
+    let run = run_id("nsh");
+    let listen = endpoint(0);
+    let lease = Duration::from_millis(pegsim_zenoh::session::LEASE_MS);
+    // Long enough to span the cut, the lease and the link's close after it.
+    let play_ms = (3 * lease).as_millis().to_string();
+    let mut world = hosts.peer(
+        0,
+        "world",
+        &args(
+            "world",
+            &run,
+            &["--zenoh-listen", &listen],
+            &["--agent", "1", "--ticks", "0", "--for-ms", &play_ms],
+        ),
+    );
+    let bystander = hosts.connected_peer(1, "pursuer2", "alive", &run, &["--role", "pursuer2"]);
+    let up = bystander.line(Duration::from_secs(30));
+    assert!(
+        up.as_deref().is_some_and(|l| l.starts_with("alive")),
+        "the bystander did not come up: {up:?}"
+    );
+    let mut agent = hosts.connected_peer(0, "agent", "agent", &run, &["--agent", "1"]);
+    let playing = world.line(Duration::from_secs(30));
+    assert_eq!(
+        playing.as_deref(),
+        Some("playing"),
+        "the world did not start"
+    );
+    hosts.cut(1);
+    let (status, summary) = world.finish(Duration::from_secs(60));
+    assert!(status.success(), "world failed: {summary}");
+    let longest = Duration::from_micros(field(&summary, "rtt_max_us").expect(&summary));
+    assert!(
+        longest < lease,
+        "a round trip took {longest:?} while another host was lost (lease {lease:?}): {summary}"
+    );
+    let (status, last) = agent.finish(Duration::from_secs(20));
+    assert!(status.success(), "agent failed: {last}");
+    println!("zenoh, a host lost beside a running exchange: {summary}");
 }

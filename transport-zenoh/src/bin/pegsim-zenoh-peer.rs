@@ -3,9 +3,9 @@
 //!
 //! - `world`: waits for the agent's hello, then plays `--ticks` lockstep ticks (observation k
 //!   out, command k back), echoing the agent's memory block like pegsim's world, then game
-//!   over until the agent's liveliness token goes; prints one
-//!   summary line (`ticks=… counter=… rtt_p50_us=… rtt_p99_us=…`) and exits 0 when every
-//!   command answered its tick.
+//!   over until the agent's liveliness token goes (`--for-ms`: ticks on until that long has
+//!   passed); prints `playing` once the first tick is answered and one summary line (`ticks=… counter=… rtt_p50_us=… rtt_p99_us=…
+//!   rtt_max_us=…`) and exits 0 when every command answered its tick.
 //! - `agent`: says hello until its first observation, answers each with a command, exits at
 //!   game over; `--corrupt version|size` instead sends commands the receiver must refuse,
 //!   each followed by a good hello.
@@ -61,6 +61,10 @@ enum Role {
         /// Ticks to play.
         #[arg(long, default_value_t = 100)]
         ticks: u64,
+        /// Play on past `--ticks` until this long has passed since the first tick, ms (a
+        /// stream of ticks that spans a fault the test makes meanwhile).
+        #[arg(long, default_value_t = 0)]
+        for_ms: u64,
     },
     /// Play an agent.
     Agent {
@@ -123,7 +127,7 @@ fn counter(memory: &[u8]) -> u64 {
     u64::from_le_bytes(b)
 }
 
-fn world(c: &Common, agent: AgentId, ticks: u64) -> Result<String, String> {
+fn world(c: &Common, agent: AgentId, ticks: u64, for_ms: u64) -> Result<String, String> {
     let session = c.zenoh.open().map_err(|e| e.to_string())?;
     let _alive = AliveToken::declare(&session, &c.run_id, ProcessRole::World).map_err(s)?;
     let peers = AliveWatcher::watch(&session, &c.run_id).map_err(s)?;
@@ -137,11 +141,15 @@ fn world(c: &Common, agent: AgentId, ticks: u64) -> Result<String, String> {
         ..Observation::default()
     };
     let mut rtts = Vec::with_capacity(ticks as usize);
-    for tick in 0..=ticks {
+    let play_for = Duration::from_millis(for_ms);
+    let mut started = None;
+    let mut tick = 0;
+    loop {
         obs.tick = tick;
         obs.time = tick as f64 * 0.01;
-        obs.game_over = u8::from(tick == ticks);
-        if tick == ticks {
+        let over = tick >= ticks && started.is_some_and(|t: Instant| t.elapsed() >= play_for);
+        obs.game_over = u8::from(over);
+        if over {
             break;
         }
         let sent = Instant::now();
@@ -166,6 +174,12 @@ fn world(c: &Common, agent: AgentId, ticks: u64) -> Result<String, String> {
             return Err(format!("tick {tick}: command {cmd:?} does not answer it"));
         }
         obs.memory = cmd.memory;
+        if started.is_none() {
+            started = Some(sent);
+            // For a test that makes a fault while the exchange runs.
+            println!("playing");
+        }
+        tick += 1;
     }
     // Game over, repeated until the agent's liveliness token goes: the agent has read it
     // and ended (a message still queued when this process exits could be lost).
@@ -190,10 +204,11 @@ fn world(c: &Common, agent: AgentId, ticks: u64) -> Result<String, String> {
             .map_or(0, Duration::as_micros)
     };
     Ok(format!(
-        "ticks={ticks} counter={} rtt_p50_us={} rtt_p99_us={}",
+        "ticks={tick} counter={} rtt_p50_us={} rtt_p99_us={} rtt_max_us={}",
         counter(&obs.memory),
         pct(50),
-        pct(99)
+        pct(99),
+        rtts.last().map_or(0, Duration::as_micros)
     ))
 }
 
@@ -368,7 +383,8 @@ fn main() -> ExitCode {
             common,
             agent: a,
             ticks,
-        } => agent_id(*a).and_then(|a| world(common, a, *ticks)),
+            for_ms,
+        } => agent_id(*a).and_then(|a| world(common, a, *ticks, *for_ms)),
         Role::Agent {
             common,
             agent: a,

@@ -52,7 +52,24 @@ pub struct Proc {
 impl Proc {
     /// Start `program args` (stdin piped and held, so an `alive` peer lives until dropped).
     pub fn start(name: &str, program: &str, args: &[String]) -> Proc {
-        let mut child = Command::new(program)
+        Proc::start_env(name, program, args, &[])
+    }
+
+    /// [`Proc::start`] with environment variables set (`Some`) or removed (`None`).
+    pub fn start_env(
+        name: &str,
+        program: &str,
+        args: &[String],
+        env: &[(&str, Option<&str>)],
+    ) -> Proc {
+        let mut command = Command::new(program);
+        for (key, value) in env {
+            match value {
+                Some(v) => command.env(key, v),
+                None => command.env_remove(key),
+            };
+        }
+        let mut child = command
             .args(args)
             .stdin(Stdio::piped())
             .stdout(Stdio::piped())
