@@ -168,7 +168,27 @@ fn doorbells_and_events_play_the_same_game() {
         assert_eq!(run["wake"], wake, "{what}: the summary's wake kind");
         assert_eq!(run["advanced_by_poll"].as_u64(), Some(0), "{what}");
         assert_latency_complete(&what, &run, false);
+        if wake == "bell" {
+            assert_one_wake_up_a_tick_for_the_pursuers(&what, &run);
+        }
         assert_run_gone(&run_id, &what);
+    }
+}
+
+/// Over pegsim's doorbell a pursuer is woken once a tick, by the last of its two inputs (its
+/// observation, the team state), not by each: its wake-ups in vain, as its commands report
+/// them, stay a small fraction of its ticks (one a tick each, without the tally).
+fn assert_one_wake_up_a_tick_for_the_pursuers(what: &str, run: &serde_json::Value) {
+    let ticks = run["ticks"].as_u64().expect("ticks");
+    let in_vain = &run["latency"]["woken_in_vain_by"];
+    for pursuer in ["p1", "p2", "p3"] {
+        let n = in_vain[pursuer]
+            .as_u64()
+            .unwrap_or_else(|| panic!("{what}: no in-vain count of {pursuer}: {in_vain}"));
+        assert!(
+            n * 20 < ticks,
+            "{what}: {pursuer} woken in vain {n} times in {ticks} ticks (over 5%)"
+        );
     }
 }
 

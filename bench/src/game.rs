@@ -180,6 +180,11 @@ pub struct GameResult {
     pub world_wakeups_per_tick: Option<f64>,
     /// Of those, wake-ups after which the world still had to wait (mean over games).
     pub world_vain_wakeups_per_tick: Option<f64>,
+    /// Wake-ups of all agents per tick after which they still had to wait (a pursuer woken by
+    /// its observation before the team state, or the other way round), from their commands;
+    /// mean over games, where the world keeps an account too (iceoryx2, Zenoh).
+    #[serde(default)]
+    pub agents_vain_wakeups_per_tick: Option<f64>,
     /// Ticks that moved on because some process polled instead of being woken (sum).
     pub advanced_by_poll: u64,
     /// The tick's cumulative distribution: (latency ns, fraction of ticks at or below).
@@ -302,6 +307,10 @@ impl GameResult {
                 g.latency
                     .world_waits
                     .and_then(|w| per_tick(g, w.woken_in_vain))
+            }),
+            agents_vain_wakeups_per_tick: mean(&|g| {
+                g.latency.world_waits?;
+                per_tick(g, g.latency.woken_in_vain_by.values().sum())
             }),
             advanced_by_poll: games.iter().map(|g| g.latency.advanced_by_poll).sum(),
             sensor_mismatches: games.iter().map(|g| g.latency.sensor_mismatches).sum(),

@@ -31,6 +31,7 @@ pub fn summary_table(results: &[GameResult], floors: &[WakeFloor]) -> String {
         "minflt/tick",
         "world wake/tick",
         "in vain",
+        "agents in vain",
         "by poll",
     ];
     let rows: Vec<Vec<String>> = results
@@ -57,6 +58,7 @@ pub fn summary_table(results: &[GameResult], floors: &[WakeFloor]) -> String {
                 per_tick(r.rusage_minflt_per_tick),
                 per_tick(r.world_wakeups_per_tick),
                 per_tick(r.world_vain_wakeups_per_tick),
+                per_tick(r.agents_vain_wakeups_per_tick),
                 r.advanced_by_poll.to_string(),
             ]
         })
@@ -71,7 +73,7 @@ pub fn summary_table(results: &[GameResult], floors: &[WakeFloor]) -> String {
          the children over the whole run (start-up included); csw = context switches and \
          minflt = minor page faults of the children per tick (getrusage, whole run); world \
          wake = times the world was woken per tick, in vain = of those, wake-ups after which it \
-         still waited; by poll = ticks that moved on because a process polled instead of being \
+         still waited; agents in vain = the same for all four agents together, per tick; by poll = ticks that moved on because a process polled instead of being \
          woken (must be 0)\n",
     );
     out

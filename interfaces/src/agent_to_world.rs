@@ -29,7 +29,9 @@ pub struct WheelCommand {
     pub phase: u8,
     /// The agent's role ([`Role::code`]).
     pub role: u8,
-    /// Padding, always zero.
+    /// The transport's accounting of the agent's wait for this tick, never read by the game
+    /// (`pegsim_transport::agent`: bit 0 moved on by a poll, 1 a lost wake-up, 2 a slow
+    /// notify, 3-5 wake-ups in vain); zero from an agent that keeps none.
     pub reserved: u8,
     /// The tick this command answers.
     pub tick: u64,

@@ -37,6 +37,20 @@ pub const FOUND_PENDING: u8 = 2;
 /// counts them by sender (`slow_notifies_by`), beside the lost wake-ups they may explain.
 pub const SLOW_NOTIFY: u8 = 4;
 
+/// Where an agent puts, in [`WheelCommand::reserved`], how many of its wake-ups while waiting
+/// for the tick were in vain (woken, but still not ready: e.g. a pursuer woken by its
+/// observation before the team state came), saturating at [`IN_VAIN_MAX`]: bits 3-5. The
+/// world totals them by agent (`woken_in_vain_by`); the game never reads them.
+pub const IN_VAIN_SHIFT: u8 = 3;
+
+/// The largest in-vain count a command carries (three bits).
+pub const IN_VAIN_MAX: u8 = 7;
+
+/// The in-vain wake-ups a command reports ([`IN_VAIN_SHIFT`]).
+pub fn woken_in_vain(cmd: &WheelCommand) -> u8 {
+    (cmd.reserved >> IN_VAIN_SHIFT) & IN_VAIN_MAX
+}
+
 /// How often an agent repeats its hello until the world answers.
 const HELLO_EVERY: Duration = Duration::from_millis(50);
 
@@ -195,6 +209,11 @@ pub trait AgentPorts {
 
     /// Whether this agent reads sensor frames.
     fn has_frames(&self) -> bool;
+
+    /// (A pursuer, before it sends what tick `tick` needs) Its wait for `tick` needs `inputs`
+    /// messages (the observation and the team state): a transport that can may then wake it
+    /// once, for the last of them.
+    fn expect_inputs(&mut self, _tick: u64, _inputs: u32) {}
 
     /// The process's wait-up accounting so far, for transports that keep one.
     fn wait_stats(&self) -> Option<WaitStats> {
@@ -387,6 +406,11 @@ pub fn lockstep<P: AgentPorts>(
         // hold the team state of k (which every pursuer needs for k+1) for good under `pause`.
         // Sent first, a kill before the command leaves the world at k: the restarted pursuer
         // answers k again, identically (its duplicate team message is dropped).
+        if state.pursuer {
+            // Before the team message: the team state it leads to is one of tick k+1's two
+            // inputs, and either may come as soon as the messages of k are out.
+            ports.expect_inputs(obs.tick + 1, 2);
+        }
         if let Some(mut m) = msg.filter(|_| state.pursuer) {
             m.sent_ns = now_ns();
             ports.send_team_before_command(&m)?;
@@ -397,7 +421,12 @@ pub fn lockstep<P: AgentPorts>(
             received_ns,
             state.frame.filter(|f| f.tick == obs.tick),
         );
-        let polled = match (greeted_before, before, ports.wait_stats()) {
+        let after = ports.wait_stats();
+        if let (true, Some(before), Some(after)) = (greeted_before, before, after) {
+            let in_vain = after.woken_in_vain.saturating_sub(before.woken_in_vain);
+            cmd.reserved |= (in_vain.min(u64::from(IN_VAIN_MAX)) as u8) << IN_VAIN_SHIFT;
+        }
+        let polled = match (greeted_before, before, after) {
             (true, Some(before), Some(after)) => after.advanced_by_poll_since(&before),
             _ => None,
         };

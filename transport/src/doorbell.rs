@@ -465,28 +465,57 @@ impl Bell {
     /// (The waiter, before it sends what is answered) Expect `answers` answers for `tick`:
     /// [`Bell::ring_answer`] rings only for the one that completes them, so the waiter is
     /// woken once when they are all in, not once per answer.
+    ///
+    /// A tally of an older tick is reset; one of `tick` (answers that came early) or of a
+    /// newer tick (the waiter is behind) is kept, so that no answer is ever dropped from its
+    /// tick's count: an answer is either counted in its tick's tally or rings on its own
+    /// (see [`Bell::ring_answer`]), and a waiter is never left short of the ring that
+    /// completes what it holds.
     pub fn expect(&self, tick: u64, answers: u32) {
         self.expected_word().store(answers, Ordering::SeqCst);
-        self.tally_word()
-            .store(u64::from(tick as u32) << 32, Ordering::SeqCst);
-    }
-
-    /// (A sender, after publishing its answer for `tick`) Count the answer and ring if it
-    /// completes the tick's expected answers — or if it is not an answer to the tick expected
-    /// (a hello, a late or early one): the waiter should look at that at once.
-    pub fn ring_answer(&self, tick: u64) {
         let tally = self.tally_word();
         let mut seen = tally.load(Ordering::SeqCst);
-        loop {
-            if (seen >> 32) as u32 != tick as u32 {
-                return self.ring();
-            }
-            match tally.compare_exchange_weak(seen, seen + 1, Ordering::SeqCst, Ordering::SeqCst) {
+        while newer(tick as u32, (seen >> 32) as u32) {
+            let fresh = u64::from(tick as u32) << 32;
+            match tally.compare_exchange_weak(seen, fresh, Ordering::SeqCst, Ordering::SeqCst) {
                 Ok(_) => break,
                 Err(now) => seen = now,
             }
         }
-        let count = ((seen + 1) & u64::from(u32::MAX)) as u32;
+    }
+
+    /// (The waiter, when it starts) Expect nothing: every answer rings until the next
+    /// [`Bell::expect`] (what a process that died had expected is not its successor's).
+    pub fn expect_nothing(&self) {
+        self.expected_word().store(0, Ordering::SeqCst);
+    }
+
+    /// (A sender, after publishing its answer for `tick`) Count the answer and ring if it
+    /// completes the tick's expected answers. An answer for a tick newer than the one tallied
+    /// (early: its waiter has not said it expects it yet, e.g. a pursuer still deciding when
+    /// the coordinator relays without it) starts that tick's tally and rings; any other (a
+    /// hello, a late answer) rings without counting: the waiter should look at it at once.
+    pub fn ring_answer(&self, tick: u64) {
+        let tally = self.tally_word();
+        let mut seen = tally.load(Ordering::SeqCst);
+        let counted = loop {
+            let tallied = (seen >> 32) as u32;
+            let (next, early) = if tick == pegsim_interfaces::HELLO_TICK {
+                return self.ring();
+            } else if tallied == tick as u32 {
+                (seen + 1, false)
+            } else if newer(tick as u32, tallied) {
+                ((u64::from(tick as u32) << 32) | 1, true)
+            } else {
+                return self.ring();
+            };
+            match tally.compare_exchange_weak(seen, next, Ordering::SeqCst, Ordering::SeqCst) {
+                Ok(_) if early => return self.ring(),
+                Ok(_) => break next,
+                Err(now) => seen = now,
+            }
+        };
+        let count = (counted & u64::from(u32::MAX)) as u32;
         if count >= self.expected_word().load(Ordering::SeqCst) {
             self.ring();
         }
@@ -536,6 +565,12 @@ impl Bell {
     pub fn wait(&self, seen: u32, timeout: Duration) {
         futex_wait(self.seq_word(), seen, timeout);
     }
+}
+
+/// Whether tick `a` comes after tick `b`, both taken modulo 2^32 as the tally keeps them
+/// (a game is far shorter than 2^31 ticks).
+fn newer(a: u32, b: u32) -> bool {
+    (1..1 << 31).contains(&a.wrapping_sub(b))
 }
 
 #[cfg(test)]
@@ -683,7 +718,7 @@ mod tests {
             rings(&|| world.ring_answer(u64::MAX)),
             "a hello must be looked at"
         );
-        // The next tick starts its own tally; ticks 2^32 apart are told apart by the reset.
+        // The next tick starts its own tally.
         world.expect(8, 1);
         assert!(rings(&|| world.ring_answer(8)));
         world.expect(9, 0);
@@ -692,6 +727,56 @@ mod tests {
             "nothing expected: any answer rings"
         );
         drop(world);
+        assert!(!path.exists());
+    }
+
+    /// A pursuer waits for two inputs a tick (its observation, the team state); one of them
+    /// may come before the pursuer has said it expects the tick (the coordinator relays
+    /// without it under `stall`): that one rings, and still counts once the pursuer expects
+    /// the tick, so that the other completes it — none lost, none in vain.
+    #[test]
+    fn an_answer_before_its_tick_is_expected_rings_and_stays_counted() {
+        let path = scratch("early");
+        let pursuer = Bell::open_at(&path, "p1").expect("open");
+        let rings = |f: &dyn Fn()| {
+            let before = pursuer.seq();
+            f();
+            pursuer.seq() != before
+        };
+        pursuer.expect(4, 2);
+        assert!(!rings(&|| pursuer.ring_answer(4)));
+        assert!(rings(&|| pursuer.ring_answer(4)), "tick 4 complete");
+        // The team state for tick 5 comes while the pursuer still decides tick 4.
+        assert!(rings(&|| pursuer.ring_answer(5)), "an early answer rings");
+        pursuer.expect(5, 2);
+        assert!(
+            rings(&|| pursuer.ring_answer(5)),
+            "the early answer was forgotten: the second of two did not ring"
+        );
+        // A pursuer behind the game (the world moved on without it, under `stall`): inputs of
+        // tick 8 come while it still expects 6. They ring and are tallied for 8; the pursuer's
+        // expectation of 7 keeps that tally, so the late inputs of 7 ring on their own, and
+        // when it expects 8 the second input of 8 completes the two.
+        pursuer.expect(6, 2);
+        assert!(rings(&|| pursuer.ring_answer(8)), "an early answer rings");
+        assert!(rings(&|| pursuer.ring_answer(6)), "late now: 8 is tallied");
+        pursuer.expect(7, 2);
+        assert!(rings(&|| pursuer.ring_answer(7)), "7 is behind the tally");
+        pursuer.expect(8, 2);
+        assert!(rings(&|| pursuer.ring_answer(8)), "the count of 8 was lost");
+        // A successor expects nothing of what its predecessor did.
+        pursuer.expect_nothing();
+        assert!(rings(&|| pursuer.ring_answer(8)));
+        assert!(rings(&|| pursuer.ring_answer(9)));
+        // Ticks are compared modulo 2^32: 2^32 − 1 comes before 2^32.
+        pursuer.expect((1 << 32) - 1, 2);
+        assert!(
+            rings(&|| pursuer.ring_answer(1 << 32)),
+            "early across the wrap"
+        );
+        pursuer.expect(1 << 32, 2);
+        assert!(rings(&|| pursuer.ring_answer(1 << 32)));
+        drop(pursuer);
         assert!(!path.exists());
     }
 

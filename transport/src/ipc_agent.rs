@@ -110,6 +110,10 @@ impl AgentPorts for IpcAgentPorts<'_, '_> {
         Ok(())
     }
 
+    fn expect_inputs(&mut self, tick: u64, inputs: u32) {
+        self.waiter.expect_answers(tick, inputs);
+    }
+
     fn send_team(&mut self, msg: &TeamMessage) -> Result<(), TransportError> {
         match &self.team {
             Some(t) => {

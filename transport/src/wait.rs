@@ -257,6 +257,8 @@ pub fn with_bell_waiter<R>(
     // world ended on a fault) is not this process's: iceoryx2's event, too, tells only the
     // listener that exists when it is sent.
     bell.clear_game_over();
+    // Nor is what it expected: until this process says what it waits for, every answer rings.
+    bell.expect_nothing();
     let mut waiter = Waiter::new(Source::Bell(bell), strategy);
     // Installs iceoryx2's SIGINT/SIGTERM handler if no node did yet; a request that came
     // already is kept for the first wait.
@@ -291,9 +293,9 @@ impl<'a> Waiter<'a> {
         self.core.game_over
     }
 
-    /// Say that `answers` answers to `tick` are to come before the next wait can end: on a
-    /// doorbell only the one that completes them rings ([`Bell::expect`]); nothing changes
-    /// over iceoryx2's event.
+    /// Say that `answers` answers to `tick` (a world's commands, a pursuer's observation and
+    /// team state) are to come before the wait for them can end: on a doorbell only the one
+    /// that completes them rings ([`Bell::expect`]); nothing changes over iceoryx2's event.
     pub fn expect_answers(&self, tick: u64, answers: u32) {
         if let Source::Bell(bell) = self.source {
             bell.expect(tick, answers);

@@ -7,7 +7,7 @@
 use std::time::{Duration, Instant};
 
 use pegsim_interfaces::names;
-use pegsim_interfaces::{TeamMessage, TeamState, N_PURSUERS};
+use pegsim_interfaces::{TeamMessage, TeamState, HELLO_TICK, N_PURSUERS};
 use pegsim_transport::{
     ear, node_name, open_node, publisher, subscriber, waker, with_ear, LossPolicy, Receiver,
     Sender, TransportError, WaitOutcome, WaitStrategy, Waiter, WakeKind, Waker, Writers,
@@ -75,10 +75,20 @@ fn wake_pursuers(wakes: &[Waker]) -> Result<(), TransportError> {
     wakes.iter().try_for_each(|w| w.wake(EVENT_DATA))
 }
 
+/// Wake every pursuer for the team state of `tick`, one of the two inputs of its tick `tick`
+/// + 1 (over a doorbell only the last of the two rings: `Bell::ring_answer`).
+fn wake_pursuers_for(wakes: &[Waker], tick: u64) -> Result<(), TransportError> {
+    wakes.iter().try_for_each(|w| w.wake_answer(tick + 1))
+}
+
 impl CoordinatorPorts for IpcCoordinatorPorts<'_, '_, '_> {
     fn send_state(&mut self, state: &TeamState) -> Result<(), TransportError> {
         self.down.send(*state)?;
-        wake_pursuers(&self.wakes)
+        if state.tick == HELLO_TICK {
+            wake_pursuers(&self.wakes)
+        } else {
+            wake_pursuers_for(&self.wakes, state.tick)
+        }
     }
 
     fn wait(

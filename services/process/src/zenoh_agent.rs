@@ -17,10 +17,10 @@ use pegsim_transport::agent::{
     lockstep, AgentExit, AgentInbox, AgentPorts, Decide, FrameRead, Patience,
 };
 use pegsim_transport::clock::now_ns;
-use pegsim_transport::{launcher_pid, open_node, IpcNode, TransportError, WaitOutcome};
+use pegsim_transport::{launcher_pid, open_node, IpcNode, TransportError, WaitOutcome, WaitStats};
 use pegsim_zenoh::{
     decode_frame, keys, subscribe_into, subscribe_raw_into, AliveToken, CallbackSubscriber,
-    MailWait, Mailbox, Publisher, RefusedMessage, Sample, Step, ZenohArgs, ZenohError,
+    MailStats, MailWait, Mailbox, Publisher, RefusedMessage, Sample, Step, ZenohArgs, ZenohError,
 };
 
 /// What reaches an agent's mailbox (with the time it came, for the benchmark's stamps).
@@ -162,6 +162,25 @@ impl AgentPorts for ZenohAgentPorts<'_> {
 
     fn has_frames(&self) -> bool {
         self.frames
+    }
+
+    fn wait_stats(&self) -> Option<WaitStats> {
+        Some(mail_wait_stats(self.mailbox.stats()))
+    }
+}
+
+/// A Zenoh mailbox's wake-ups in the iceoryx2 waiter's terms, for the accounting every
+/// transport reports alike (nothing is ever found by a poll: the channel hands over every
+/// message it holds).
+pub fn mail_wait_stats(m: MailStats) -> WaitStats {
+    WaitStats {
+        waits: m.waits,
+        ready_at_once: m.ready_at_once,
+        blocked: m.blocked,
+        woken: m.woken,
+        woken_in_vain: m.woken_in_vain,
+        polled: m.polled,
+        ..WaitStats::default()
     }
 }
 

@@ -102,7 +102,13 @@ impl WorldPorts for IpcWorldPorts<'_, '_> {
 
     fn send_observation(&mut self, agent: usize, obs: &Observation) -> Result<(), LinkError> {
         self.observations[agent].send(*obs)?;
-        self.wakes[agent].wake(EVENT_DATA)?;
+        if obs.game_over == 0 {
+            // One of a pursuer's two inputs of the tick (its doorbell rings for the last).
+            self.wakes[agent].wake_answer(obs.tick)?;
+        } else {
+            // The end is looked at at once, whatever else the agent waits for.
+            self.wakes[agent].wake(EVENT_DATA)?;
+        }
         self.last_sent[agent] = Some(*obs);
         Ok(())
     }

@@ -153,6 +153,12 @@ pub struct LatencyReport {
     /// counts as lost (`lost_wakeups_by`): a late sender, not a lost notification.
     #[serde(default)]
     pub slow_notifies_by: BTreeMap<String, u64>,
+    /// By agent (`evader`, `p1`..): wake-ups in its waits for a tick after which it still had
+    /// to wait (e.g. a pursuer woken by its observation before the team state), as its
+    /// commands report them (`pegsim_transport::agent::woken_in_vain`; 0 from an agent that
+    /// keeps no account).
+    #[serde(default)]
+    pub woken_in_vain_by: BTreeMap<String, u64>,
     /// The `compute` hop of each agent alone (`evader`, `p1`..): what one robot's program
     /// costs per tick, e.g. a user's Python evader beside pegsim's pursuers.
     #[serde(default)]
@@ -202,6 +208,7 @@ pub struct HopRecorder {
     advanced_by_poll_by: BTreeMap<String, u64>,
     lost_wakeups_by: BTreeMap<String, u64>,
     slow_notifies_by: BTreeMap<String, u64>,
+    woken_in_vain_by: BTreeMap<String, u64>,
     world_waits: Option<pegsim_transport::WaitStats>,
 }
 
@@ -250,6 +257,10 @@ impl HopRecorder {
             advanced_by_poll_by: polling_processes(),
             lost_wakeups_by: polling_processes(),
             slow_notifies_by: polling_processes(),
+            woken_in_vain_by: pegsim_interfaces::AgentId::ALL
+                .iter()
+                .map(|a| (a.name(), 0))
+                .collect(),
             world_waits: None,
         }
     }
@@ -323,6 +334,8 @@ impl HopRecorder {
         if cmd.reserved & pegsim_transport::agent::SLOW_NOTIFY != 0 {
             *self.slow_notifies_by.entry(name.clone()).or_default() += 1;
         }
+        *self.woken_in_vain_by.entry(name.clone()).or_default() +=
+            u64::from(pegsim_transport::agent::woken_in_vain(cmd));
         self.cpu
             .entry(name)
             .or_default()
@@ -396,6 +409,7 @@ impl HopRecorder {
             advanced_by_poll: self.advanced_by_poll,
             advanced_by_poll_by: self.advanced_by_poll_by.clone(),
             lost_wakeups_by: self.lost_wakeups_by.clone(),
+            woken_in_vain_by: self.woken_in_vain_by.clone(),
             world_waits: self.world_waits,
             slow_notifies_by: {
                 let mut by = self.slow_notifies_by.clone();
@@ -525,5 +539,27 @@ mod tests {
         assert!(rep.slow_notifies_by.contains_key("world"));
         // A slow notification is not a poll.
         assert_eq!(rep.advanced_by_poll, 0);
+    }
+
+    #[test]
+    fn agents_wake_ups_in_vain_are_totalled_by_agent() {
+        use pegsim_transport::agent::{IN_VAIN_SHIFT, POLLED};
+        let mut r = HopRecorder::new(0);
+        for (tick, in_vain) in [(0u64, 1u8), (1, 7)] {
+            r.tick_started(tick);
+            let cmd = WheelCommand {
+                tick,
+                // Beside the poll bit, which it must not be read from.
+                reserved: (in_vain << IN_VAIN_SHIFT) | POLLED,
+                ..WheelCommand::default()
+            };
+            r.command(1, &cmd, 10);
+            r.command(0, &WheelCommand::default(), 10);
+            r.collected();
+        }
+        let rep = r.report();
+        assert_eq!(rep.woken_in_vain_by["p1"], 8);
+        assert_eq!(rep.woken_in_vain_by["evader"], 0);
+        assert_eq!(rep.woken_in_vain_by["p3"], 0, "every agent listed");
     }
 }

@@ -330,19 +330,11 @@ impl WorldPorts for ZenohWorldPorts<'_> {
         })
     }
 
-    /// The mailbox's wake-ups, in the iceoryx2 waiter's terms (nothing is ever found by a
-    /// poll: the channel hands over every message it holds).
+    /// The mailbox's wake-ups, in the iceoryx2 waiter's terms.
     fn wait_stats(&self) -> Option<WaitStats> {
-        let m = self.mailbox.stats();
-        Some(WaitStats {
-            waits: m.waits,
-            ready_at_once: m.ready_at_once,
-            blocked: m.blocked,
-            woken: m.woken,
-            woken_in_vain: m.woken_in_vain,
-            polled: m.polled,
-            ..WaitStats::default()
-        })
+        Some(pegsim_process::zenoh_agent::mail_wait_stats(
+            self.mailbox.stats(),
+        ))
     }
 
     /// Tell the coordinator the game is over (agents learn it from their last observation).
