@@ -406,9 +406,13 @@ pub fn lockstep<P: AgentPorts>(
         // hold the team state of k (which every pursuer needs for k+1) for good under `pause`.
         // Sent first, a kill before the command leaves the world at k: the restarted pursuer
         // answers k again, identically (its duplicate team message is dropped).
-        if state.pursuer {
+        if state.pursuer && team_patience.is_none() {
             // Before the team message: the team state it leads to is one of tick k+1's two
-            // inputs, and either may come as soon as the messages of k are out.
+            // inputs, and either may come as soon as the messages of k are out. (Not with a
+            // patience for the team state, `stall`: a pursuer may then go on without it, and
+            // looks at its inputs every poll anyway; with the count there, a restarted
+            // coordinator took up to a patience to be back in some drills, against about a
+            // millisecond without — not explained, so not done.)
             ports.expect_inputs(obs.tick + 1, 2);
         }
         if let Some(mut m) = msg.filter(|_| state.pursuer) {
