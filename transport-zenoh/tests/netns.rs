@@ -98,6 +98,17 @@ impl Hosts {
         )
     }
 
+    /// The test peer's `world` of run `run` in namespace 0, listening on [`endpoint`]`(0)`,
+    /// with `extra` arguments.
+    fn world(&self, run: &str, extra: &[&str]) -> Proc {
+        let listen = endpoint(0);
+        self.peer(
+            0,
+            "world",
+            &args("world", run, &["--zenoh-listen", &listen], extra),
+        )
+    }
+
     /// Take namespace `i`'s end of the link down: its host is lost without a word.
     fn cut(&self, i: usize) {
         if let Err(e) = ip(&["-n", &self.names[i], "link", "set", &self.links[i], "down"]) {
@@ -124,18 +135,8 @@ fn endpoint(i: usize) -> String {
 fn commands_and_observations_cross_two_network_namespaces() {
     let hosts = Hosts::new();
     let run = run_id("ns");
-    let listen = endpoint(0);
     let mut agent = hosts.connected_peer(1, "agent", "agent", &run, &["--agent", "0"]);
-    let mut world = hosts.peer(
-        0,
-        "world",
-        &args(
-            "world",
-            &run,
-            &["--zenoh-listen", &listen],
-            &["--agent", "0", "--ticks", "200"],
-        ),
-    );
+    let mut world = hosts.world(&run, &["--agent", "0", "--ticks", "200"]);
     let (status, summary) = world.finish(Duration::from_secs(60));
     assert!(status.success(), "world failed: {summary}");
     assert_eq!(field(&summary, "counter"), Some(200), "{summary}");
@@ -241,19 +242,12 @@ fn a_lost_host_is_seen_gone_when_the_lease_runs_out() {
 fn a_lost_host_does_not_hold_up_the_others() {
     let hosts = Hosts::new();
     let run = run_id("nsh");
-    let listen = endpoint(0);
     let lease = Duration::from_millis(pegsim_zenoh::session::LEASE_MS);
     // Long enough to span the cut, the lease and the link's close after it.
     let play_ms = (3 * lease).as_millis().to_string();
-    let mut world = hosts.peer(
-        0,
-        "world",
-        &args(
-            "world",
-            &run,
-            &["--zenoh-listen", &listen],
-            &["--agent", "1", "--ticks", "0", "--for-ms", &play_ms],
-        ),
+    let mut world = hosts.world(
+        &run,
+        &["--agent", "1", "--ticks", "0", "--for-ms", &play_ms],
     );
     let bystander = hosts.connected_peer(1, "pursuer2", "alive", &run, &["--role", "pursuer2"]);
     let up = bystander.line(Duration::from_secs(30));
