@@ -17,10 +17,10 @@
 //! worker, which then blocks in `close(2)` for those 10 s: with one worker the whole session
 //! stands still. A world and an agent on one host, a third process on another whose link went
 //! down (`tests/netns.rs`, `a_lost_host_does_not_hold_up_the_others`): the world's longest
-//! round trip was 1.0 s with Zenoh's layout (twice), 10.0 s with `rx`/`acc` on one `app`
-//! worker, and with everything on one worker the exchange stopped for more than 20 s (three
-//! runs of four; two links to the lost host, 10 s each). `ZENOH_RUNTIME` stays the user's
-//! choice, for a run that can afford it.
+//! round trip was 20 ms to 1.0 s with Zenoh's layout (five runs), 10.0-10.2 s with `rx`/`acc`
+//! on one `app` worker, and with everything on one worker the exchange stopped for more than
+//! 20 s (five runs of six; two links to the lost host, 10 s each). `ZENOH_RUNTIME` stays the
+//! user's choice, for a run that can afford it.
 
 use std::sync::OnceLock;
 
