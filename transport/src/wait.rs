@@ -80,8 +80,11 @@ fn take_once(listener: &Listener<Svc>, game_over: &mut bool) -> usize {
 enum LastLook {
     /// The wait has only begun: its data may have come before it.
     Start,
-    /// A notification woke the WaitSet (or was waiting before the block).
+    /// A notification woke the WaitSet.
     Woken,
+    /// A notification was waiting before the block (taken without sleeping: looked at like a
+    /// wake-up, but not counted as one, in vain or not).
+    Pending,
     /// The poll timed out and found event bits in the listener with its socket empty: the
     /// next block tells whether their sender's write to the socket was only late.
     Suspect,
@@ -370,7 +373,7 @@ impl<'a> Waiter<'a> {
             if drain_listener(listener, &mut self.core.game_over) > 0 {
                 self.core.stats.pending_before_block += 1;
                 heard_at = Instant::now();
-                last = LastLook::Woken;
+                last = LastLook::Pending;
                 continue;
             }
             let timeout = (deadline - Instant::now().min(deadline)).min(POLL);
@@ -467,7 +470,7 @@ impl<'a> Waiter<'a> {
                 seen = now_seq;
                 self.core.stats.pending_before_block += 1;
                 heard_at = Instant::now();
-                last = LastLook::Woken;
+                last = LastLook::Pending;
                 continue;
             }
             let timeout = (deadline - Instant::now().min(deadline)).min(POLL);
@@ -522,7 +525,10 @@ impl Core {
                         self.stats.advanced_by_poll += 1;
                         self.stats.rescued += 1;
                     }
-                    LastLook::Woken | LastLook::NothingCame | LastLook::Suspect => {}
+                    LastLook::Woken
+                    | LastLook::Pending
+                    | LastLook::NothingCame
+                    | LastLook::Suspect => {}
                 }
                 return Ok(Look::Done(WaitOutcome::Ready));
             }

@@ -265,6 +265,40 @@ fn without_its_notification(kind: WakeKind) {
     .expect("waitset");
 }
 
+/// A notification that comes while the wait looks (before it blocks) is looked at at once, but
+/// it is not a wake-up: nothing slept. The counters say `pending_before_block`, and neither a
+/// wake-up nor one in vain (the bench page's "in vain" columns count sleeps that were woken
+/// for nothing).
+#[test]
+fn a_notification_found_before_blocking_is_not_counted_as_a_wake_up() {
+    for kind in [WakeKind::Event, WakeKind::Bell] {
+        let pair = Pair::new(&format!("pending{kind}{}", std::process::id()), kind);
+        with_ear(&pair.ear, WaitStrategy::Block, |waiter| {
+            let looks = Cell::new(0u32);
+            let outcome = waiter
+                .wait_until(Instant::now() + Duration::from_millis(30), &mut || {
+                    looks.set(looks.get() + 1);
+                    if looks.get() == 1 {
+                        // During the first look: a notification with nothing new behind it.
+                        pair.waker.wake(EVENT_DATA)?;
+                    }
+                    Ok(false)
+                })
+                .expect("wait");
+            let stats = waiter.stats();
+            assert_eq!(outcome, WaitOutcome::TimedOut, "{kind}: {stats:?}");
+            assert_eq!(looks.get(), 2, "{kind}: looked again at once: {stats:?}");
+            assert_eq!(stats.pending_before_block, 1, "{kind}: {stats:?}");
+            assert_eq!(
+                (stats.woken, stats.woken_in_vain),
+                (0, 0),
+                "{kind}: counted as a wake-up: {stats:?}"
+            );
+        })
+        .expect("waitset");
+    }
+}
+
 /// A notification that never comes (a restarted peer's first ones can be lost) must not hold
 /// a game for good: after `RESCUE` without any notification the wait looks at its data, and
 /// says so in its counters.
