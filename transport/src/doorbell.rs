@@ -15,7 +15,8 @@
 //! ([`ProcessRole::ALL`] order), holding the role's sequence word (bumped by every ring), its
 //! flags (game over), and the tally of the answers it waits for in a tick with how many it
 //! expects ([`Bell::expect`], [`Bell::ring_answer`]: the world is rung once a tick, by the
-//! command that completes it, not by each). Any process of the run creates or opens it, in
+//! command that completes it, not by each; a pursuer once, by the second of its observation and
+//! team state). Any process of the run creates or opens it, in
 //! any order, like the run's iceoryx2 services: created whole (written under a temporary
 //! name, then linked into place), so that a file at that name which is not a whole doorbell
 //! page of this layout is refused and never written to.
@@ -492,8 +493,8 @@ impl Bell {
 
     /// (A sender, after publishing its answer for `tick`) Count the answer and ring if it
     /// completes the tick's expected answers. An answer for a tick newer than the one tallied
-    /// (early: its waiter has not said it expects it yet, e.g. a pursuer still deciding when
-    /// the coordinator relays without it) starts that tick's tally and rings; any other (a
+    /// (early: its waiter has not said it expects it yet — a peer that moved on without it,
+    /// a restarted world resending) starts that tick's tally and rings; any other (a
     /// hello, a late answer) rings without counting: the waiter should look at it at once.
     pub fn ring_answer(&self, tick: u64) {
         let tally = self.tally_word();
@@ -731,9 +732,9 @@ mod tests {
     }
 
     /// A pursuer waits for two inputs a tick (its observation, the team state); one of them
-    /// may come before the pursuer has said it expects the tick (the coordinator relays
-    /// without it under `stall`): that one rings, and still counts once the pursuer expects
-    /// the tick, so that the other completes it — none lost, none in vain.
+    /// may come before the pursuer has said it expects the tick (a peer that moved on without
+    /// it): that one rings, and still counts once the pursuer expects the tick, so that the
+    /// other completes it — none lost, none in vain.
     #[test]
     fn an_answer_before_its_tick_is_expected_rings_and_stays_counted() {
         let path = scratch("early");
@@ -753,7 +754,7 @@ mod tests {
             rings(&|| pursuer.ring_answer(5)),
             "the early answer was forgotten: the second of two did not ring"
         );
-        // A pursuer behind the game (the world moved on without it, under `stall`): inputs of
+        // A pursuer behind the game (the world moved on without it): inputs of
         // tick 8 come while it still expects 6. They ring and are tallied for 8; the pursuer's
         // expectation of 7 keeps that tally, so the late inputs of 7 ring on their own, and
         // when it expects 8 the second input of 8 completes the two.
