@@ -10,7 +10,7 @@
 //! pegsim keeps Zenoh's layout. Fewer threads are faster on a small machine — measured
 //! A/B/A/B on 2026-12-23 (`pegsim bench game --transport zenoh`, seeds 1-3, 2 cores), every
 //! runtime handed over to one `app` worker took the tick p50 from 488-537 µs to 378-453 µs
-//! without frames (870-915 → 670-755 µs at 64 KiB, 3.76 → 3.02-3.39 ms at 1 MiB), context
+//! without frames (865-915 → 670-755 µs at 64 KiB, 3.76 → 3.02-3.39 ms at 1 MiB), context
 //! switches a tick from 57 to 31 and CPU a tick from 924-1018 to 699-816 µs; `rx` and `acc`
 //! alone handed over to `app`, 411-464 µs — but neither survives a lost host. Zenoh's TCP
 //! link sets `SO_LINGER` to 10 s, and a link whose host is cut off is closed on a runtime

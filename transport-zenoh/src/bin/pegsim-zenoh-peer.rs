@@ -4,8 +4,9 @@
 //! - `world`: waits for the agent's hello, then plays `--ticks` lockstep ticks (observation k
 //!   out, command k back), echoing the agent's memory block like pegsim's world, then game
 //!   over until the agent's liveliness token goes (`--for-ms`: ticks on until that long has
-//!   passed); prints `playing` once the first tick is answered and one summary line (`ticks=… counter=… rtt_p50_us=… rtt_p99_us=…
-//!   rtt_max_us=…`) and exits 0 when every command answered its tick.
+//!   passed); prints `playing` once the first tick is answered, then one summary line
+//!   (`ticks=… counter=… rtt_p50_us=… rtt_p99_us=… rtt_max_us=…`), and exits 0 when every
+//!   command answered its tick.
 //! - `agent`: says hello until its first observation, answers each with a command, exits at
 //!   game over; `--corrupt version|size` instead sends commands the receiver must refuse,
 //!   each followed by a good hello.
