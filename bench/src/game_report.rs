@@ -73,8 +73,9 @@ pub fn summary_table(results: &[GameResult], floors: &[WakeFloor]) -> String {
          the children over the whole run (start-up included); csw = context switches and \
          minflt = minor page faults of the children per tick (getrusage, whole run); world \
          wake = times the world was woken per tick, in vain = of those, wake-ups after which it \
-         still waited; agents in vain = the same for all four agents together, per tick; by poll = ticks that moved on because a process polled instead of being \
-         woken (must be 0)\n",
+         still waited; agents in vain = the same for all four agents together, per tick; by \
+         poll = ticks that moved on because a process polled instead of being woken (must be \
+         0)\n",
     );
     out
 }

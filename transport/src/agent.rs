@@ -425,19 +425,15 @@ pub fn lockstep<P: AgentPorts>(
             received_ns,
             state.frame.filter(|f| f.tick == obs.tick),
         );
-        let after = ports.wait_stats();
-        if let (true, Some(before), Some(after)) = (greeted_before, before, after) {
+        // The tick's own waits, as the transport counted them (none before the greeting).
+        if let (true, Some(before), Some(after)) = (greeted_before, before, ports.wait_stats()) {
             let in_vain = after.woken_in_vain.saturating_sub(before.woken_in_vain);
             cmd.reserved |= (in_vain.min(u64::from(IN_VAIN_MAX)) as u8) << IN_VAIN_SHIFT;
-        }
-        let polled = match (greeted_before, before, after) {
-            (true, Some(before), Some(after)) => after.advanced_by_poll_since(&before),
-            _ => None,
-        };
-        if let Some(lost) = polled {
-            cmd.reserved |= POLLED;
-            if lost {
-                cmd.reserved |= FOUND_PENDING;
+            if let Some(lost) = after.advanced_by_poll_since(&before) {
+                cmd.reserved |= POLLED;
+                if lost {
+                    cmd.reserved |= FOUND_PENDING;
+                }
             }
         }
         let slow_wakes = crate::slow_wakes();

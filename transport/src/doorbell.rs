@@ -15,11 +15,11 @@
 //! ([`ProcessRole::ALL`] order), holding the role's sequence word (bumped by every ring), its
 //! flags (game over), and the tally of the answers it waits for in a tick with how many it
 //! expects ([`Bell::expect`], [`Bell::ring_answer`]: the world is rung once a tick, by the
-//! command that completes it, not by each; a pursuer once, by the second of its observation and
-//! team state). Any process of the run creates or opens it, in
-//! any order, like the run's iceoryx2 services: created whole (written under a temporary
-//! name, then linked into place), so that a file at that name which is not a whole doorbell
-//! page of this layout is refused and never written to.
+//! command that completes it, not by each; a pursuer once, by the second of its observation
+//! and team state). Any process of the run creates or opens it, in any order, like the run's
+//! iceoryx2 services: created whole (written under a temporary name, then linked into place),
+//! so that a file at that name which is not a whole doorbell page of this layout is refused
+//! and never written to.
 //!
 //! Its life is its holders': every process that maps it holds a shared `flock` on it for as
 //! long as it does (one mapping per file per process), and whoever finds no other holder —
@@ -359,6 +359,12 @@ impl Mapping {
         debug_assert!(offset + 4 <= LINE);
         self.map.word(line * LINE + offset)
     }
+
+    /// The 64-bit word at `offset` of line `line`.
+    fn word64(&self, line: usize, offset: usize) -> &AtomicU64 {
+        debug_assert!(offset + 8 <= LINE);
+        self.map.word64(line * LINE + offset)
+    }
 }
 
 impl Drop for Mapping {
@@ -456,7 +462,7 @@ impl Bell {
     /// The tally of a tick's answers ([`Bell::expect`]): the tick (its low 32 bits) in the
     /// high half, how many answers have come in the low half.
     fn tally_word(&self) -> &AtomicU64 {
-        self.mapping.map.word64(self.line * LINE + 8)
+        self.mapping.word64(self.line, 8)
     }
 
     fn expected_word(&self) -> &AtomicU32 {
@@ -477,7 +483,7 @@ impl Bell {
         let tally = self.tally_word();
         let mut seen = tally.load(Ordering::SeqCst);
         while newer(tick as u32, (seen >> 32) as u32) {
-            let fresh = u64::from(tick as u32) << 32;
+            let fresh = tally_of(tick, 0);
             match tally.compare_exchange_weak(seen, fresh, Ordering::SeqCst, Ordering::SeqCst) {
                 Ok(_) => break,
                 Err(now) => seen = now,
@@ -497,16 +503,17 @@ impl Bell {
     /// a restarted world resending) starts that tick's tally and rings; any other (a
     /// hello, a late answer) rings without counting: the waiter should look at it at once.
     pub fn ring_answer(&self, tick: u64) {
+        if tick == pegsim_interfaces::HELLO_TICK {
+            return self.ring();
+        }
         let tally = self.tally_word();
         let mut seen = tally.load(Ordering::SeqCst);
         let counted = loop {
             let tallied = (seen >> 32) as u32;
-            let (next, early) = if tick == pegsim_interfaces::HELLO_TICK {
-                return self.ring();
-            } else if tallied == tick as u32 {
+            let (next, early) = if tallied == tick as u32 {
                 (seen + 1, false)
             } else if newer(tick as u32, tallied) {
-                ((u64::from(tick as u32) << 32) | 1, true)
+                (tally_of(tick, 1), true)
             } else {
                 return self.ring();
             };
@@ -566,6 +573,11 @@ impl Bell {
     pub fn wait(&self, seen: u32, timeout: Duration) {
         futex_wait(self.seq_word(), seen, timeout);
     }
+}
+
+/// The tally word of `count` answers to `tick`: the tick's low 32 bits in the high half.
+fn tally_of(tick: u64, count: u32) -> u64 {
+    (u64::from(tick as u32) << 32) | u64::from(count)
 }
 
 /// Whether tick `a` comes after tick `b`, both taken modulo 2^32 as the tally keeps them
@@ -694,37 +706,33 @@ mod tests {
         assert!(!path.exists());
     }
 
+    /// Whether an answer to `tick` rings `bell` (its sequence word moves).
+    fn answer_rings(bell: &Bell, tick: u64) -> bool {
+        let before = bell.seq();
+        bell.ring_answer(tick);
+        bell.seq() != before
+    }
+
     #[test]
     fn only_the_answer_that_completes_a_tick_rings_and_any_other_always_does() {
         let path = scratch("answers");
         let world = Bell::open_at(&path, "world").expect("open");
         world.expect(7, 3);
-        let rings = |f: &dyn Fn()| {
-            let before = world.seq();
-            f();
-            world.seq() != before
-        };
-        assert!(!rings(&|| world.ring_answer(7)), "the first of three rang");
-        assert!(!rings(&|| world.ring_answer(7)), "the second of three rang");
-        assert!(rings(&|| world.ring_answer(7)), "the third did not ring");
+        assert!(!answer_rings(&world, 7), "the first of three rang");
+        assert!(!answer_rings(&world, 7), "the second of three rang");
+        assert!(answer_rings(&world, 7), "the third did not ring");
         assert!(
-            rings(&|| world.ring_answer(7)),
+            answer_rings(&world, 7),
             "one more than expected must be looked at"
         );
-        assert!(
-            rings(&|| world.ring_answer(6)),
-            "a late answer must be looked at"
-        );
-        assert!(
-            rings(&|| world.ring_answer(u64::MAX)),
-            "a hello must be looked at"
-        );
+        assert!(answer_rings(&world, 6), "a late answer must be looked at");
+        assert!(answer_rings(&world, u64::MAX), "a hello must be looked at");
         // The next tick starts its own tally.
         world.expect(8, 1);
-        assert!(rings(&|| world.ring_answer(8)));
+        assert!(answer_rings(&world, 8));
         world.expect(9, 0);
         assert!(
-            rings(&|| world.ring_answer(9)),
+            answer_rings(&world, 9),
             "nothing expected: any answer rings"
         );
         drop(world);
@@ -739,19 +747,14 @@ mod tests {
     fn an_answer_before_its_tick_is_expected_rings_and_stays_counted() {
         let path = scratch("early");
         let pursuer = Bell::open_at(&path, "p1").expect("open");
-        let rings = |f: &dyn Fn()| {
-            let before = pursuer.seq();
-            f();
-            pursuer.seq() != before
-        };
         pursuer.expect(4, 2);
-        assert!(!rings(&|| pursuer.ring_answer(4)));
-        assert!(rings(&|| pursuer.ring_answer(4)), "tick 4 complete");
+        assert!(!answer_rings(&pursuer, 4));
+        assert!(answer_rings(&pursuer, 4), "tick 4 complete");
         // The team state for tick 5 comes while the pursuer still decides tick 4.
-        assert!(rings(&|| pursuer.ring_answer(5)), "an early answer rings");
+        assert!(answer_rings(&pursuer, 5), "an early answer rings");
         pursuer.expect(5, 2);
         assert!(
-            rings(&|| pursuer.ring_answer(5)),
+            answer_rings(&pursuer, 5),
             "the early answer was forgotten: the second of two did not ring"
         );
         // A pursuer behind the game (the world moved on without it): inputs of
@@ -759,24 +762,21 @@ mod tests {
         // expectation of 7 keeps that tally, so the late inputs of 7 ring on their own, and
         // when it expects 8 the second input of 8 completes the two.
         pursuer.expect(6, 2);
-        assert!(rings(&|| pursuer.ring_answer(8)), "an early answer rings");
-        assert!(rings(&|| pursuer.ring_answer(6)), "late now: 8 is tallied");
+        assert!(answer_rings(&pursuer, 8), "an early answer rings");
+        assert!(answer_rings(&pursuer, 6), "late now: 8 is tallied");
         pursuer.expect(7, 2);
-        assert!(rings(&|| pursuer.ring_answer(7)), "7 is behind the tally");
+        assert!(answer_rings(&pursuer, 7), "7 is behind the tally");
         pursuer.expect(8, 2);
-        assert!(rings(&|| pursuer.ring_answer(8)), "the count of 8 was lost");
+        assert!(answer_rings(&pursuer, 8), "the count of 8 was lost");
         // A successor expects nothing of what its predecessor did.
         pursuer.expect_nothing();
-        assert!(rings(&|| pursuer.ring_answer(8)));
-        assert!(rings(&|| pursuer.ring_answer(9)));
+        assert!(answer_rings(&pursuer, 8));
+        assert!(answer_rings(&pursuer, 9));
         // Ticks are compared modulo 2^32: 2^32 − 1 comes before 2^32.
         pursuer.expect((1 << 32) - 1, 2);
-        assert!(
-            rings(&|| pursuer.ring_answer(1 << 32)),
-            "early across the wrap"
-        );
+        assert!(answer_rings(&pursuer, 1 << 32), "early across the wrap");
         pursuer.expect(1 << 32, 2);
-        assert!(rings(&|| pursuer.ring_answer(1 << 32)));
+        assert!(answer_rings(&pursuer, 1 << 32));
         drop(pursuer);
         assert!(!path.exists());
     }

@@ -312,8 +312,9 @@ impl Waker {
         }
     }
 
-    /// Wake the role for an answer to `tick` it waits for (a command to the world): over a
-    /// doorbell only the answer that completes what the role expects rings
+    /// Wake the role for an answer to `tick` it waits for (a command to the world; an
+    /// observation or team state to a pursuer): over a doorbell only the answer that
+    /// completes what the role expects rings
     /// ([`Bell::ring_answer`]); an event always notifies.
     pub fn wake_answer(&self, tick: u64) -> Result<(), TransportError> {
         match self {
