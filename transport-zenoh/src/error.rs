@@ -31,7 +31,8 @@ pub enum ZenohError {
     /// The `ZENOH_RUNTIME` environment variable holds a value Zenoh cannot read.
     #[error(
         "environment variable ZENOH_RUNTIME={value:?} is not a Zenoh runtime configuration \
-             (RON, e.g. \"(rx: (worker_threads: 2))\"; unset it for Zenoh's own layout): {reason}"
+             (RON, e.g. \"(rx: (worker_threads: 2))\"; unset it for pegsim's layout, \"()\" for Zenoh's \
+             own): {reason}"
     )]
     Runtime {
         /// The value found.

@@ -1,26 +1,30 @@
-//! Zenoh's threads in a pegsim process: Zenoh's own layout, and a user's `ZENOH_RUNTIME`
-//! checked before Zenoh reads it.
+//! Zenoh's threads in a pegsim process: pegsim's layout (every Zenoh runtime on one worker
+//! thread) unless the user's `ZENOH_RUNTIME` says otherwise, and that variable checked before
+//! Zenoh reads it.
 //!
 //! Zenoh 1.10 runs its work on five tokio runtimes (`app`, `acc`, `tx`, `rx`, `net`; six
-//! worker threads in all), configured only through the `ZENOH_RUNTIME` environment variable
-//! (RON), read once, the first time a session needs a runtime — and read with `unwrap`: a value
-//! it cannot parse panics the process at its first session. [`check`] reads it first, inside
-//! `catch_unwind`, and turns that into an error naming the variable and what is wrong.
+//! worker threads in all by default), configured only through the `ZENOH_RUNTIME` environment
+//! variable (RON), read once, the first time a session needs a runtime — and read with
+//! `unwrap`: a value it cannot parse panics the process at its first session. [`prepare`]
+//! reads it first, inside `catch_unwind`, and turns that into an error naming the variable and
+//! what is wrong.
 //!
-//! pegsim keeps Zenoh's layout. Fewer threads are faster on a small machine — measured
-//! A/B/A/B on 2026-12-23 (`pegsim bench game --transport zenoh`, seeds 1-3, 2 cores), every
-//! runtime handed over to one `app` worker took the tick p50 from 488-537 µs to 378-453 µs
-//! without frames (865-915 → 670-755 µs at 64 KiB, 3.76 → 3.02-3.39 ms at 1 MiB), context
-//! switches a tick from 57 to 31 and CPU a tick from 924-1018 to 699-816 µs; `rx` and `acc`
-//! alone handed over to `app`, 411-464 µs — but neither survives a lost host. Zenoh's TCP
-//! link sets `SO_LINGER` to 10 s, and a link whose host is cut off is closed on a runtime
-//! worker, which then blocks in `close(2)` for those 10 s: with one worker the whole session
-//! stands still. A world and an agent on one host, a third process on another whose link went
-//! down (`tests/netns.rs`, `a_lost_host_does_not_hold_up_the_others`): the world's longest
-//! round trip was 20 ms to 1.0 s with Zenoh's layout (five runs), 10.0-10.2 s with `rx`/`acc`
-//! on one `app` worker, and with everything on one worker the exchange stopped for more than
-//! 20 s (five runs of six; two links to the lost host, 10 s each). `ZENOH_RUNTIME` stays the
-//! user's choice, for a run that can afford it.
+//! **pegsim's layout** ([`PEGSIM_LAYOUT`]): every runtime handed over to one `app` worker. A
+//! pegsim process's Zenoh work is a few small messages a tick; six threads a process, six
+//! processes on a small machine, cost a thread wake-up per message in each direction. Measured
+//! A/B/A/B on 2026-12-23 (`pegsim bench game --transport zenoh`, seeds 1-3, 2 cores), the one
+//! worker took the loopback tick p50 from 488-537 µs to 378-453 µs without frames (865-915 →
+//! 670-755 µs at 64 KiB, 3.76 → 3.02-3.39 ms at 1 MiB), context switches a tick from 57 to 31
+//! and CPU a tick from 924-1018 to 699-816 µs.
+//!
+//! It depends on Zenoh's TCP links closing at once. Zenoh sets `SO_LINGER` on them, 10 s unless
+//! the build says otherwise, and a link whose host is cut off is closed on a runtime worker,
+//! which then blocks in `close(2)` for the linger time: with one worker the whole session stood
+//! still for over 20 s when one host was lost. pegsim's build sets the linger to 0
+//! (`.cargo/config.toml`, `TCP_LINGER_TIMEOUT`, which Zenoh reads at compile time): a closed
+//! link is reset at once. `tests/netns.rs` `a_lost_host_does_not_hold_up_the_others` holds the
+//! two together (it fails with this layout and Zenoh's 10 s linger), and `tests/runtime.rs`
+//! checks the linger of a live link.
 
 use std::sync::OnceLock;
 
@@ -29,15 +33,23 @@ use crate::error::ZenohError;
 /// The environment variable Zenoh reads its runtimes' threads from.
 pub const VARIABLE: &str = "ZENOH_RUNTIME";
 
-/// Check that Zenoh can read the `ZENOH_RUNTIME` in force (nothing to check when it is not
-/// set). Called before a process's first session ([`crate::ZenohArgs::open`]); once a
-/// process, later calls return the first answer.
-pub fn check() -> Result<(), ZenohError> {
+/// pegsim's layout, the value of [`VARIABLE`] a pegsim process sets when it is not set: every
+/// runtime on one `app` worker. `ZENOH_RUNTIME='()'` gives Zenoh's own layout back.
+pub const PEGSIM_LAYOUT: &str = "(app: (worker_threads: 1), acc: (handover: app), \
+                                 tx: (handover: app), rx: (handover: app), net: (handover: app))";
+
+/// Set pegsim's layout when `ZENOH_RUNTIME` is not set, and check that Zenoh can read the one
+/// in force. Called before a process's first session ([`crate::ZenohArgs::open`]), which in
+/// every pegsim process comes before it starts threads of its own; once a process, later calls
+/// return the first answer. A child process started afterwards inherits the variable.
+pub fn prepare() -> Result<(), ZenohError> {
     static ANSWER: OnceLock<Result<(), String>> = OnceLock::new();
     ANSWER
-        .get_or_init(|| match std::env::var_os(VARIABLE) {
-            None => Ok(()),
-            Some(_) => check_zenoh_reads_it(),
+        .get_or_init(|| {
+            if std::env::var_os(VARIABLE).is_none() {
+                std::env::set_var(VARIABLE, PEGSIM_LAYOUT);
+            }
+            check_zenoh_reads_it()
         })
         .clone()
         .map_err(|reason| ZenohError::Runtime {

@@ -196,11 +196,11 @@ impl ZenohArgs {
         Ok(config)
     }
 
-    /// Open the session (Zenoh's blocking API; Zenoh runs its own threads, as
-    /// `ZENOH_RUNTIME` says if it is set: [`crate::runtime`]).
+    /// Open the session (Zenoh's blocking API; Zenoh runs its own threads, as `ZENOH_RUNTIME`
+    /// says, pegsim's layout when it is not set: [`crate::runtime`]).
     pub fn open(&self) -> Result<Session, ZenohError> {
         let config = self.config()?;
-        crate::runtime::check()?;
+        crate::runtime::prepare()?;
         zenoh::open(config)
             .wait()
             .map_err(|source| ZenohError::Open {

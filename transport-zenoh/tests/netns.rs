@@ -234,10 +234,11 @@ fn a_lost_host_is_seen_gone_when_the_lease_runs_out() {
 /// A host lost without a word does not hold up the others for long: a world and an agent in
 /// namespace 0 play tick after tick while a third process in namespace 1, connected to the
 /// world, loses its link. The world notices when the lease runs out and closes that link; the
-/// exchange with the agent must go on meanwhile (its longest round trip under the lease). This
-/// is what rules out a smaller Zenoh thread layout (`src/runtime.rs`): Zenoh closes the lost
-/// link on a runtime worker that then blocks in `close(2)` for the TCP linger time (10 s), and
-/// with one worker the whole session stands still.
+/// exchange with the agent must go on meanwhile (its longest round trip under the lease). Zenoh
+/// closes the lost link on a runtime worker, and pegsim runs Zenoh on one worker
+/// (`src/runtime.rs`): with Zenoh's TCP linger of 10 s that worker blocked in `close(2)` and
+/// the whole session stood still (10.0-10.2 s, over 20 s with two links to the lost host);
+/// pegsim's build closes links at once. The test fails if either half is undone.
 #[test]
 fn a_lost_host_does_not_hold_up_the_others() {
     let hosts = Hosts::new();

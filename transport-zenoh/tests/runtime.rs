@@ -1,7 +1,7 @@
-//! Zenoh's threads in a pegsim process (`src/runtime.rs`): Zenoh's own layout by default, the
-//! user's `ZENOH_RUNTIME` read when set, and a value Zenoh cannot read refused with an error
-//! naming the variable (Zenoh itself would panic). Real processes (the crate's test peer), since
-//! the variable is read once a process.
+//! Zenoh's threads in a pegsim process (`src/runtime.rs`): pegsim's layout by default, the
+//! user's `ZENOH_RUNTIME` read when set, a value Zenoh cannot read refused with an error naming
+//! the variable (Zenoh itself would panic), and the TCP links' linger that the layout depends
+//! on. Real processes (the crate's test peer), since the variable is read once a process.
 
 mod support;
 
@@ -11,6 +11,7 @@ use pegsim_interfaces::names::ProcessRole;
 use pegsim_interfaces::AgentId;
 use pegsim_zenoh::{AliveWatcher, Presence};
 use support::{args, listening_session, run_id, Proc, PEER};
+use zenoh::Wait;
 
 /// The names of a live process's threads (Zenoh names its runtimes' threads `app-0`, `rx-1`, …).
 fn thread_names(pid: u32) -> Vec<String> {
@@ -75,26 +76,111 @@ fn workers(names: &[String], runtime: &str) -> usize {
 }
 
 #[test]
-fn a_process_keeps_zenohs_thread_layout_unless_zenoh_runtime_says_otherwise() {
-    // Zenoh's own layout (why pegsim keeps it: src/runtime.rs): five runtimes, two rx
-    // workers.
+fn a_process_runs_pegsims_thread_layout_unless_zenoh_runtime_says_otherwise() {
+    // pegsim's layout (src/runtime.rs): every runtime handed over to `app`.
     let (default, _link) = alive_peer("runtime-default", None);
     let names = thread_names(default.pid());
+    assert_eq!(runtimes_with_threads(&names), ["app"], "{names:?}");
+
+    // "()" gives Zenoh's own layout back: five runtimes, two rx workers. (Tokio names a
+    // runtime's blocking threads like its workers: at least two.)
+    let (zenohs, _link) = alive_peer("runtime-zenohs", Some("()"));
+    let names = thread_names(zenohs.pid());
     assert_eq!(
         runtimes_with_threads(&names),
         ["acc", "app", "net", "rx", "tx"],
         "{names:?}"
     );
-    // (Tokio names a runtime's blocking threads like its workers: at least two.)
     assert!(workers(&names, "rx") >= 2, "{names:?}");
 
-    // A user's own choice is read: every runtime handed over to two app workers.
-    let one_pool = "(app: (worker_threads: 2), acc: (handover: app), tx: (handover: app), \
-                    rx: (handover: app), net: (handover: app))";
-    let (users, _link) = alive_peer("runtime-users", Some(one_pool));
+    // A user's own choice is read: only rx handed over.
+    let (users, _link) = alive_peer("runtime-users", Some("(rx: (handover: app))"));
     let names = thread_names(users.pid());
-    assert_eq!(runtimes_with_threads(&names), ["app"], "{names:?}");
-    assert!(workers(&names, "app") >= 2, "{names:?}");
+    assert_eq!(
+        runtimes_with_threads(&names),
+        ["acc", "app", "net", "tx"],
+        "{names:?}"
+    );
+}
+
+/// Every connected TCP socket of this process: (its fd, SO_LINGER's on/off and seconds).
+fn tcp_links_lingers() -> Vec<(i32, i32, i32)> {
+    let mut found = Vec::new();
+    for entry in std::fs::read_dir("/proc/self/fd").expect("/proc/self/fd") {
+        let Some(fd) = entry
+            .ok()
+            .and_then(|e| e.file_name().to_str()?.parse::<i32>().ok())
+        else {
+            continue;
+        };
+        let mut kind: libc::c_int = 0;
+        let mut len = std::mem::size_of::<libc::c_int>() as libc::socklen_t;
+        let mut peer: libc::sockaddr_storage = unsafe { std::mem::zeroed() };
+        let mut peer_len = std::mem::size_of::<libc::sockaddr_storage>() as libc::socklen_t;
+        let mut linger = libc::linger {
+            l_onoff: 0,
+            l_linger: 0,
+        };
+        let mut linger_len = std::mem::size_of::<libc::linger>() as libc::socklen_t;
+        // SAFETY: each call writes at most the length it is given into a local of that size;
+        // an fd that is not a socket (or has closed meanwhile) makes the call fail.
+        let connected_tcp = unsafe {
+            libc::getsockopt(
+                fd,
+                libc::SOL_SOCKET,
+                libc::SO_TYPE,
+                (&mut kind as *mut libc::c_int).cast(),
+                &mut len,
+            ) == 0
+                && kind == libc::SOCK_STREAM
+                && libc::getpeername(
+                    fd,
+                    (&mut peer as *mut libc::sockaddr_storage).cast(),
+                    &mut peer_len,
+                ) == 0
+                && [libc::AF_INET, libc::AF_INET6].contains(&(peer.ss_family as libc::c_int))
+                && libc::getsockopt(
+                    fd,
+                    libc::SOL_SOCKET,
+                    libc::SO_LINGER,
+                    (&mut linger as *mut libc::linger).cast(),
+                    &mut linger_len,
+                ) == 0
+        };
+        if connected_tcp {
+            found.push((fd, linger.l_onoff, linger.l_linger));
+        }
+    }
+    found
+}
+
+#[test]
+fn zenohs_tcp_links_close_at_once() {
+    // pegsim's layout needs a lost link closed without lingering (src/runtime.rs): both ends
+    // of a link between two sessions of this process must have SO_LINGER on with 0 s.
+    let (endpoint, listening) = listening_session();
+    let connecting = pegsim_zenoh::ZenohArgs::connecting(&endpoint)
+        .expect("endpoint")
+        .open()
+        .expect("session");
+    let deadline = Instant::now() + Duration::from_secs(30);
+    while listening.info().peers_zid().wait().next().is_none()
+        || connecting.info().peers_zid().wait().next().is_none()
+    {
+        assert!(
+            Instant::now() < deadline,
+            "the sessions did not connect in 30 s"
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let links = tcp_links_lingers();
+    assert!(links.len() >= 2, "both ends of the link: {links:?}");
+    for (fd, on, seconds) in &links {
+        assert!(
+            *on != 0 && *seconds == 0,
+            "fd {fd}: SO_LINGER on={on} {seconds} s (the build's TCP_LINGER_TIMEOUT not in force?)"
+        );
+    }
 }
 
 #[test]
