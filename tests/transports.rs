@@ -116,6 +116,28 @@ fn zenoh_seeds_equal_sim() {
         );
         assert_six_ended(&what, &run, &run_id);
         assert_latency_complete(&what, &run, false);
+        // Woken once a tick, by the last input it needs: the world by the last command, each
+        // agent by its observation and (a pursuer, but not under `stall`, where it may go on
+        // without it) the team state.
+        assert_woken_in_vain_rarely(
+            &what,
+            &run,
+            "world",
+            &run["latency"]["world_waits"]["woken_in_vain"],
+        );
+        let agents: &[&str] = if extra.is_empty() {
+            &["evader", "p1", "p2", "p3"]
+        } else {
+            &["evader"]
+        };
+        for agent in agents {
+            assert_woken_in_vain_rarely(
+                &what,
+                &run,
+                agent,
+                &run["latency"]["woken_in_vain_by"][agent],
+            );
+        }
     }
 }
 
@@ -176,20 +198,25 @@ fn doorbells_and_events_play_the_same_game() {
 }
 
 /// Over pegsim's doorbell a pursuer is woken once a tick, by the last of its two inputs (its
-/// observation, the team state), not by each: its wake-ups in vain, as its commands report
-/// them, stay a small fraction of its ticks (one a tick each, without the tally).
+/// observation, the team state), not by each.
 fn assert_one_wake_up_a_tick_for_the_pursuers(what: &str, run: &serde_json::Value) {
-    let ticks = run["ticks"].as_u64().expect("ticks");
-    let in_vain = &run["latency"]["woken_in_vain_by"];
     for pursuer in ["p1", "p2", "p3"] {
-        let n = in_vain[pursuer]
-            .as_u64()
-            .unwrap_or_else(|| panic!("{what}: no in-vain count of {pursuer}: {in_vain}"));
-        assert!(
-            n * 20 < ticks,
-            "{what}: {pursuer} woken in vain {n} times in {ticks} ticks (over 5%)"
-        );
+        let count = &run["latency"]["woken_in_vain_by"][pursuer];
+        assert_woken_in_vain_rarely(what, run, pursuer, count);
     }
+}
+
+/// `who`'s wake-ups in vain (`count`, from the run's summary) are a small fraction of the
+/// run's ticks: under 5% (one a tick, or more, where each input wakes it).
+fn assert_woken_in_vain_rarely(what: &str, run: &serde_json::Value, who: &str, count: &Value) {
+    let ticks = run["ticks"].as_u64().expect("ticks");
+    let n = count
+        .as_u64()
+        .unwrap_or_else(|| panic!("{what}: no in-vain count of {who}: {}", run["latency"]));
+    assert!(
+        n * 20 < ticks,
+        "{what}: {who} woken in vain {n} times in {ticks} ticks (over 5%)"
+    );
 }
 
 /// What the uds transport does not do is refused before any process starts.

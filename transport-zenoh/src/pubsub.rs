@@ -69,18 +69,14 @@ impl<T> Publisher<T> {
     /// event comes; the liveliness tokens are the second signal for that case.)
     pub fn on_matching<E: Send + 'static>(
         &self,
-        tx: std::sync::mpsc::Sender<E>,
+        tx: crate::MailSender<E>,
         event: impl Fn() -> E + Send + Sync + 'static,
     ) -> Result<(), ZenohError> {
-        let tx = std::sync::Mutex::new(tx);
         self.inner
             .matching_listener()
             .callback(move |status| {
                 if status.matching() {
-                    if let Ok(tx) = tx.lock() {
-                        // The receiving loop has ended: nothing is waiting for it any more.
-                        let _ = tx.send(event());
-                    }
+                    tx.send(event());
                 }
             })
             .background()

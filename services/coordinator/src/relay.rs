@@ -40,6 +40,9 @@ pub trait Inbox {
     fn take_reply(&mut self) -> [Option<TeamState>; 2];
     /// Whether what the wait is for has come.
     fn ready(&self) -> bool;
+    /// How many more team messages the wait needs at least (a transport that can may wake it
+    /// only once they are in): 1 for the first of a tick, then one a pursuer still awaited.
+    fn awaited(&self) -> usize;
 }
 
 /// What a transport gives the coordinator's relay.
@@ -120,13 +123,14 @@ impl Gather {
     }
 
     fn complete(&self, tick: u64, alive: &[bool; N_PURSUERS]) -> bool {
-        (0..N_PURSUERS).all(|i| {
-            !alive[i]
-                || self
-                    .pending
-                    .iter()
-                    .any(|m| m.tick == tick && m.from as usize == i + 1)
-        })
+        (0..N_PURSUERS).all(|i| !alive[i] || self.has_message(tick, i))
+    }
+
+    /// Whether pursuer `i` (0-based) has sent its team message of `tick`.
+    fn has_message(&self, tick: u64, i: usize) -> bool {
+        self.pending
+            .iter()
+            .any(|m| m.tick == tick && m.from as usize == i + 1)
     }
 }
 
@@ -151,6 +155,16 @@ impl Inbox for Gather {
             [self.before_last_state, self.last_state]
         } else {
             [None, None]
+        }
+    }
+
+    fn awaited(&self) -> usize {
+        match self.phase {
+            // A tick relayed again ends on a newer tick's message too.
+            Phase::First | Phase::Tick { resent: true, .. } => 1,
+            Phase::Tick { tick, alive, .. } => (0..N_PURSUERS)
+                .filter(|&i| alive[i] && !self.has_message(tick, i))
+                .count(),
         }
     }
 

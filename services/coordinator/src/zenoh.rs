@@ -10,11 +10,11 @@
 use std::time::{Duration, Instant};
 
 use pegsim_interfaces::names::ProcessRole;
-use pegsim_interfaces::{AgentId, GroundTruth, TeamMessage, TeamState, N_PURSUERS};
+use pegsim_interfaces::{AgentId, GroundTruth, TeamMessage, TeamState, HELLO_TICK, N_PURSUERS};
 use pegsim_transport::{launcher_pid, open_node, LossPolicy, TransportError, WaitOutcome};
 use pegsim_zenoh::{
     keys, subscribe_into, watch_into, AliveToken, CallbackSubscriber, MailWait, Mailbox, Presence,
-    PresenceChange, Publisher, RefusedMessage, Step, ZenohArgs, ZenohError,
+    PresenceChange, Publisher, RefusedMessage, Step, Wake, ZenohArgs, ZenohError,
 };
 
 use crate::relay::{relay, CoordinatorExit, CoordinatorPorts, Inbox};
@@ -26,6 +26,16 @@ enum Event {
     Team(Result<TeamMessage, RefusedMessage>),
     Over(Result<GroundTruth, RefusedMessage>),
     Presence(PresenceChange),
+}
+
+/// How an event wakes the coordinator's wait: a tick's team messages are counted (the wait for
+/// the rest of a tick is woken once, by the last it needs); a hello, the game's end, a pursuer
+/// gone or back and a refused message wake it at once.
+fn wake(event: &Event) -> Wake {
+    match event {
+        Event::Team(Ok(m)) if m.tick != HELLO_TICK => Wake::Counted,
+        _ => Wake::AtOnce,
+    }
 }
 
 fn zenoh_error(e: ZenohError) -> TransportError {
@@ -46,7 +56,7 @@ pub fn run(
     // (and SIGINT/SIGTERM are seen through it).
     let node = open_node(run_id, "coordinator")?;
     let session = zenoh.open().map_err(zenoh_error)?;
-    let mailbox = Mailbox::new(launcher_pid());
+    let mailbox = Mailbox::counting(launcher_pid(), wake);
     let up = keys::team_up(run_id).map_err(zenoh_error)?;
     let over = keys::game_over(run_id).map_err(zenoh_error)?;
     let subscribers = vec![
@@ -100,7 +110,7 @@ impl CoordinatorPorts for ZenohCoordinatorPorts<'_> {
                     return if inbox.ready() {
                         Step::Ready
                     } else {
-                        Step::Wait
+                        Step::WaitFor(inbox.awaited())
                     };
                 }
                 Some(Event::Team(Ok(m))) => inbox.arrived(m),

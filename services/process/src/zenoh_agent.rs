@@ -12,7 +12,7 @@
 use std::time::{Duration, Instant};
 
 use pegsim_interfaces::names::ProcessRole;
-use pegsim_interfaces::{AgentId, Observation, TeamMessage, TeamState, WheelCommand};
+use pegsim_interfaces::{AgentId, Observation, TeamMessage, TeamState, WheelCommand, HELLO_TICK};
 use pegsim_transport::agent::{
     lockstep, AgentExit, AgentInbox, AgentPorts, Decide, FrameRead, Patience,
 };
@@ -20,7 +20,8 @@ use pegsim_transport::clock::now_ns;
 use pegsim_transport::{launcher_pid, open_node, IpcNode, TransportError, WaitOutcome, WaitStats};
 use pegsim_zenoh::{
     decode_frame, keys, subscribe_into, subscribe_raw_into, AliveToken, CallbackSubscriber,
-    MailStats, MailWait, Mailbox, Publisher, RefusedMessage, Sample, Step, ZenohArgs, ZenohError,
+    MailStats, MailWait, Mailbox, Publisher, RefusedMessage, Sample, Step, Wake, ZenohArgs,
+    ZenohError,
 };
 
 /// What reaches an agent's mailbox (with the time it came, for the benchmark's stamps).
@@ -31,6 +32,18 @@ enum Event {
     Team(Result<TeamState, RefusedMessage>),
     /// A sensor frame, not read yet.
     Frame(Sample),
+}
+
+/// How an event wakes the agent's wait: its inputs (the observation, the team state, the sensor
+/// frame) are counted, so that a pursuer that expects two (or three) is woken once, by the last;
+/// the game's end, a coordinator's hello and a refused message wake it at once.
+fn wake(event: &Event) -> Wake {
+    match event {
+        Event::Observation(Ok(o), _) if o.game_over == 0 => Wake::Counted,
+        Event::Team(Ok(s)) if s.tick != HELLO_TICK => Wake::Counted,
+        Event::Frame(_) => Wake::Counted,
+        _ => Wake::AtOnce,
+    }
 }
 
 fn zenoh_error(agent: AgentId, e: ZenohError) -> TransportError {
@@ -52,7 +65,7 @@ pub fn run(
     let node = open_node(run_id, &agent.name())?;
     let err = |e| zenoh_error(agent, e);
     let session = zenoh.open().map_err(err)?;
-    let mailbox = Mailbox::new(launcher_pid());
+    let mailbox = Mailbox::counting(launcher_pid(), wake);
     let obs = keys::observation(run_id, agent).map_err(err)?;
     let mut subscribers = vec![subscribe_into(&session, &obs, mailbox.sender(), |o| {
         Event::Observation(o, now_ns())
@@ -86,6 +99,7 @@ pub fn run(
         team,
         frames,
         unread_frame: None,
+        expected_inputs: None,
         _subscribers: subscribers,
     };
     lockstep(&mut ports, agent.index() as u8, patience, decide)
@@ -101,6 +115,8 @@ struct ZenohAgentPorts<'n> {
     frames: bool,
     /// The newest frame that came, until its observation is in.
     unread_frame: Option<Sample>,
+    /// The messages the next wait needs besides a frame ([`AgentPorts::expect_inputs`]).
+    expected_inputs: Option<u32>,
     _subscribers: Vec<CallbackSubscriber>,
 }
 
@@ -124,9 +140,18 @@ impl AgentPorts for ZenohAgentPorts<'_> {
         inbox: &mut dyn AgentInbox,
     ) -> Result<WaitOutcome, TransportError> {
         let unread_frame = &mut self.unread_frame;
+        // The inputs still to come: the observation (and the team state when the lockstep
+        // said so), and the frame. Any input counts down, so an unexpected one can only make
+        // the wait look early.
+        let mut due = self.expected_inputs.take().unwrap_or(1) as usize + usize::from(self.frames);
         let mut handle = |event: Option<Event>| -> Step {
+            if matches!(
+                event,
+                Some(Event::Observation(Ok(_), _) | Event::Team(Ok(_)) | Event::Frame(_))
+            ) {
+                due = due.saturating_sub(1);
+            }
             match event {
-                None if inbox.ready() => return Step::Ready,
                 None => {}
                 Some(Event::Observation(Ok(o), received_ns)) => inbox.observation(o, received_ns),
                 Some(Event::Team(Ok(s))) => inbox.team(s),
@@ -140,7 +165,12 @@ impl AgentPorts for ZenohAgentPorts<'_> {
                     read_frame(&sample, inbox);
                 }
             }
-            Step::Wait
+            // (Asked of `None`, after each batch; an answer to an event only says go on.)
+            if inbox.ready() {
+                Step::Ready
+            } else {
+                Step::WaitFor(due)
+            }
         };
         let node = self.node;
         Ok(
@@ -162,6 +192,10 @@ impl AgentPorts for ZenohAgentPorts<'_> {
 
     fn has_frames(&self) -> bool {
         self.frames
+    }
+
+    fn expect_inputs(&mut self, _tick: u64, inputs: u32) {
+        self.expected_inputs = Some(inputs);
     }
 
     fn wait_stats(&self) -> Option<WaitStats> {

@@ -25,7 +25,7 @@ use pegsim_transport::{launcher_pid, publisher, sensor, IpcNode, Sender, WaitSta
 use pegsim_zenoh::keys::SensorFrame;
 use pegsim_zenoh::{
     keys, subscribe_into, watch_into, AliveToken, CallbackSubscriber, MailWait, Mailbox, Presence,
-    PresenceChange, Publisher, RefusedMessage, Step, ZenohArgs, ZenohError,
+    PresenceChange, Publisher, RefusedMessage, Step, Wake, ZenohArgs, ZenohError,
 };
 
 use crate::lockstep::{who, Arrival, Inbox, LinkError, Waited, WorldPorts};
@@ -39,6 +39,19 @@ enum Event {
     Presence(PresenceChange),
     /// Agent `i`'s observation key has a subscriber again (its session connected).
     Matched(usize),
+}
+
+/// How an event wakes the world's wait: a tick's commands are counted (the wait is woken once,
+/// by the last it needs); the team state is taken along quietly, since the world never waits
+/// for it (the team hop is off the critical path, [`crate::lockstep`]) — as over iceoryx2, it
+/// is read, and its hop timed, when the commands wake the world; what changes the wait (a
+/// hello, a process gone or back, a refused message) wakes it at once.
+fn wake(event: &Event) -> Wake {
+    match event {
+        Event::Command(_, Ok(c)) if c.tick != HELLO_TICK => Wake::Counted,
+        Event::Team(Ok(s)) if s.tick != HELLO_TICK => Wake::Quiet,
+        _ => Wake::AtOnce,
+    }
 }
 
 fn zenoh_error(e: ZenohError) -> LinkError {
@@ -96,7 +109,7 @@ impl<'n> ZenohWorldPorts<'n> {
         sensor_bytes: u64,
     ) -> Result<Self, LinkError> {
         let session = zenoh.open().map_err(zenoh_error)?;
-        let mailbox = Mailbox::new(launcher_pid());
+        let mailbox = Mailbox::counting(launcher_pid(), wake);
         let mut subscribers = Vec::new();
         let mut observations = Vec::new();
         let mut frames = Vec::new();
@@ -255,7 +268,8 @@ impl WorldPorts for ZenohWorldPorts<'_> {
                     vanished = Some(slot);
                     return Step::Interrupt;
                 }
-                return Step::Wait;
+                // Woken once, by the last command the tick needs.
+                return Step::WaitFor((0..N_ROBOTS).filter(|&i| inbox.waiting_for(i)).count());
             };
             // What the event asks for, `?` on a failed send (then the wait ends with it).
             let take = || -> Result<Step, LinkError> {
