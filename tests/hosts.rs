@@ -26,8 +26,8 @@ use std::process::Command;
 use std::sync::atomic::{AtomicU32, Ordering};
 
 use pegsim_e2e::{
-    assert_same_game, bin, children_of, domain, parse_one_json, proc_cmdline, send_signal,
-    sim_json, unique_run_id, ChildGuard, Signal, TruthMonitor, Value, GAME,
+    assert_same_game, bin, children_of, domain, parse_one_json, poll_until, proc_cmdline,
+    send_signal, sim_json, unique_run_id, ChildGuard, Signal, TruthMonitor, Value, GAME,
 };
 use pegsim_transport::{Domain, ScratchDomain};
 
@@ -147,26 +147,32 @@ impl Hosts {
 
     /// [`Hosts::start_with`], host i also given the flags `own[i]`.
     fn start_each(&mut self, run_id: &str, roles: [&str; 3], own: [&[&str]; 3], game: &[&str]) {
-        for (i, (roles, endpoint)) in roles.iter().zip(ENDPOINTS).enumerate() {
-            let side = ["a", "b", "c"][i];
-            let mut cmd = Command::new("ip");
-            cmd.args(["netns", "exec", &self.names[i]])
-                .arg(bin("pegsim"))
-                .args(["host", "--json", "--run-id", run_id, "--roles", roles]);
-            let flag = if i == 0 {
-                "--zenoh-listen"
-            } else {
-                "--zenoh-connect"
-            };
-            cmd.args([flag, endpoint]).args(own[i]).args(game);
-            if i > 0 {
-                let (key, value) = self.domains[i - 1].env();
-                cmd.env(key, value);
-            }
-            let label = format!("{run_id}-{side}");
-            self.procs
-                .push(ChildGuard::spawn(&label, cmd, &self.log_dir));
+        for i in 0..3 {
+            self.start_host(i, run_id, roles[i], own[i], game);
         }
+    }
+
+    /// Start host `i` (0: a, 1: b, 2: c; in this order, for [`Hosts::finish`]) with `roles`
+    /// and the flags `own`.
+    fn start_host(&mut self, i: usize, run_id: &str, roles: &str, own: &[&str], game: &[&str]) {
+        let side = ["a", "b", "c"][i];
+        let mut cmd = Command::new("ip");
+        cmd.args(["netns", "exec", &self.names[i]])
+            .arg(bin("pegsim"))
+            .args(["host", "--json", "--run-id", run_id, "--roles", roles]);
+        let flag = if i == 0 {
+            "--zenoh-listen"
+        } else {
+            "--zenoh-connect"
+        };
+        cmd.args([flag, ENDPOINTS[i]]).args(own).args(game);
+        if i > 0 {
+            let (key, value) = self.domains[i - 1].env();
+            cmd.env(key, value);
+        }
+        let label = format!("{run_id}-{side}");
+        self.procs
+            .push(ChildGuard::spawn(&label, cmd, &self.log_dir));
     }
 
     /// Wait for the three hosts of the last `start` to end well; their reports (a, b, c).
@@ -451,7 +457,25 @@ fn the_world_hosts_access_control_keeps_ground_truth_from_an_agent_host_that_ask
     for (guarded, own) in [(false, &[][..]), (true, &acl_flag[..])] {
         let run = unique_run_id(&format!("hosts-acl{}", u8::from(guarded)));
         let mut spy = hosts.eavesdrop(&run, "truth,obs/evader");
-        hosts.start_each(&run, ROLES, [own, &[], &[]], &["--seed", &seed.to_string()]);
+        let game = ["--seed", &seed.to_string()];
+        hosts.start_host(0, &run, ROLES[0], own, &game);
+        hosts.start_host(1, &run, ROLES[1], &[], &game);
+        // The evader's host last, once the eavesdropper is connected to the world: the game
+        // cannot begin before (the world waits for the evader), so no tick goes out before
+        // the eavesdropper is there (it retries its connect with a back-off of up to 1 s).
+        poll_until(
+            std::time::Duration::from_secs(60),
+            "the eavesdropper to see the world",
+            || {
+                let out = spy.stdout();
+                if out.contains("world seen") {
+                    Ok(())
+                } else {
+                    Err(out)
+                }
+            },
+        );
+        hosts.start_host(2, &run, ROLES[2], &[], &game);
         let [world, _, _] = hosts.finish();
         let what = if guarded {
             "with the ACL"

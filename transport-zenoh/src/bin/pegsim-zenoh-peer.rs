@@ -347,6 +347,18 @@ fn eavesdrop(c: &Common, names: &[String]) -> Result<String, String> {
         counts.push((name.clone(), count));
     }
     println!("subscribed");
+    // Then the world: once its token is here, the link to it is up and these subscriptions
+    // went to it with the link's first declarations (a test starts the game only then, lest
+    // the first ticks go out before this process is connected).
+    let watcher = AliveWatcher::watch(&session, &c.run_id).map_err(s)?;
+    let until = Instant::now() + Duration::from_millis(c.idle_ms);
+    if !watcher
+        .wait_for(ProcessRole::World, Presence::Appeared, until)
+        .map_err(s)?
+    {
+        return Err("the world never appeared".to_string());
+    }
+    println!("world seen");
     if over_rx
         .recv_timeout(Duration::from_millis(c.idle_ms))
         .is_err()
