@@ -238,7 +238,9 @@ fn a_lost_host_is_seen_gone_when_the_lease_runs_out() {
 /// closes the lost link on a runtime worker, and pegsim runs Zenoh on one worker
 /// (`src/runtime.rs`): with Zenoh's TCP linger of 10 s that worker blocked in `close(2)` and
 /// the whole session stood still (10.0-10.2 s, over 20 s with two links to the lost host);
-/// pegsim's build closes links at once. The test fails if either half is undone.
+/// pegsim's build closes links at once (and without that keeps Zenoh's layout, under which the
+/// test passes too: `tests/runtime.rs` checks the build). With one worker and a 10 s linger it
+/// fails (22 s).
 #[test]
 fn a_lost_host_does_not_hold_up_the_others() {
     let hosts = Hosts::new();

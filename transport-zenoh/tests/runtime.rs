@@ -156,8 +156,13 @@ fn tcp_links_lingers() -> Vec<(i32, i32, i32)> {
 
 #[test]
 fn zenohs_tcp_links_close_at_once() {
-    // pegsim's layout needs a lost link closed without lingering (src/runtime.rs): both ends
-    // of a link between two sessions of this process must have SO_LINGER on with 0 s.
+    // pegsim's layout needs a lost link closed without lingering (src/runtime.rs): this build
+    // says so, and both ends of a link between two sessions of this process have SO_LINGER on
+    // with 0 s.
+    assert!(
+        pegsim_zenoh::runtime::LINKS_CLOSE_AT_ONCE,
+        "built without TCP_LINGER_TIMEOUT=0 (.cargo/config.toml)"
+    );
     let (endpoint, listening) = listening_session();
     let connecting = pegsim_zenoh::ZenohArgs::connecting(&endpoint)
         .expect("endpoint")
