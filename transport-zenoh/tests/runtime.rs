@@ -159,10 +159,11 @@ fn zenohs_tcp_links_close_at_once() {
     // pegsim's layout needs a lost link closed without lingering (src/runtime.rs): this build
     // says so, and both ends of a link between two sessions of this process have SO_LINGER on
     // with 0 s.
-    assert!(
-        pegsim_zenoh::runtime::LINKS_CLOSE_AT_ONCE,
-        "built without TCP_LINGER_TIMEOUT=0 (.cargo/config.toml)"
-    );
+    let build = match pegsim_zenoh::runtime::LINKS_CLOSE_AT_ONCE {
+        true => "TCP_LINGER_TIMEOUT=0",
+        false => "no TCP_LINGER_TIMEOUT=0 (.cargo/config.toml)",
+    };
+    assert_eq!(build, "TCP_LINGER_TIMEOUT=0", "how this test was built");
     let (endpoint, listening) = listening_session();
     let connecting = pegsim_zenoh::ZenohArgs::connecting(&endpoint)
         .expect("endpoint")
