@@ -24,8 +24,8 @@
 //! (`.cargo/config.toml`, `TCP_LINGER_TIMEOUT`, which Zenoh reads at compile time): a closed
 //! link is reset at once; a build without it keeps Zenoh's layout ([`LINKS_CLOSE_AT_ONCE`]).
 //! `tests/netns.rs` `a_lost_host_does_not_hold_up_the_others` fails with this layout and a
-//! 10 s linger (22 s, measured), and `tests/runtime.rs` checks
-//! the build's setting, the linger of a live link and the layouts.
+//! 10 s linger (22 s, measured), and `tests/runtime.rs` checks the build's setting, the linger
+//! of a live link and the layouts.
 
 use std::sync::OnceLock;
 
@@ -36,7 +36,8 @@ pub const VARIABLE: &str = "ZENOH_RUNTIME";
 
 /// Whether this build closes Zenoh's TCP links at once: Zenoh reads its linger from the
 /// compile-time variable `TCP_LINGER_TIMEOUT`, and so does this crate, in the same build (this
-/// repository's `.cargo/config.toml` sets it; another workspace that builds pegsim-zenoh may not).
+/// repository's `.cargo/config.toml` sets it; another workspace that builds pegsim-zenoh may
+/// not).
 pub const LINKS_CLOSE_AT_ONCE: bool = match option_env!("TCP_LINGER_TIMEOUT") {
     // ("0", compared byte by byte: a constant cannot compare strings.)
     Some(v) => matches!(v.as_bytes(), [b'0']),
@@ -50,9 +51,10 @@ pub const PEGSIM_LAYOUT: &str = "(app: (worker_threads: 1), acc: (handover: app)
                                  tx: (handover: app), rx: (handover: app), net: (handover: app))";
 
 /// Set pegsim's layout when `ZENOH_RUNTIME` is not set (and this build's links close at once),
-/// and check that Zenoh can read the one in force. Called before a process's first session ([`crate::ZenohArgs::open`]), which in
-/// every pegsim process comes before it starts threads of its own; once a process, later calls
-/// return the first answer. A child process started afterwards inherits the variable.
+/// and check that Zenoh can read the one in force. Called before a process's first session
+/// ([`crate::ZenohArgs::open`]), which in every pegsim process comes before it starts threads
+/// of its own; once a process, later calls return the first answer. A child process started
+/// afterwards inherits the variable.
 pub fn prepare() -> Result<(), ZenohError> {
     static ANSWER: OnceLock<Result<(), String>> = OnceLock::new();
     ANSWER

@@ -9,9 +9,8 @@ use std::time::{Duration, Instant};
 
 use pegsim_interfaces::names::ProcessRole;
 use pegsim_interfaces::AgentId;
-use pegsim_zenoh::{AliveWatcher, Presence};
+use pegsim_zenoh::{AliveToken, AliveWatcher, Presence};
 use support::{args, listening_session, run_id, Proc, PEER};
-use zenoh::Wait;
 
 /// The names of a live process's threads (Zenoh names its runtimes' threads `app-0`, `rx-1`, …).
 fn thread_names(pid: u32) -> Vec<String> {
@@ -165,20 +164,20 @@ fn zenohs_tcp_links_close_at_once() {
     };
     assert_eq!(build, "TCP_LINGER_TIMEOUT=0", "how this test was built");
     let (endpoint, listening) = listening_session();
+    let run = run_id("linger");
+    let watcher = AliveWatcher::watch(&listening, &run).expect("watch");
     let connecting = pegsim_zenoh::ZenohArgs::connecting(&endpoint)
         .expect("endpoint")
         .open()
         .expect("session");
+    // The connecting session's token reaching the listening one: the link is up, both ends.
+    let role = ProcessRole::Agent(AgentId::Evader);
+    let _token = AliveToken::declare(&connecting, &run, role).expect("token");
     let deadline = Instant::now() + Duration::from_secs(30);
-    while listening.info().peers_zid().wait().next().is_none()
-        || connecting.info().peers_zid().wait().next().is_none()
-    {
-        assert!(
-            Instant::now() < deadline,
-            "the sessions did not connect in 30 s"
-        );
-        std::thread::sleep(Duration::from_millis(10));
-    }
+    let seen = watcher
+        .wait_for(role, Presence::Appeared, deadline)
+        .expect("watch");
+    assert!(seen, "the sessions did not connect in 30 s");
     let links = tcp_links_lingers();
     assert!(links.len() >= 2, "both ends of the link: {links:?}");
     for (fd, on, seconds) in &links {

@@ -204,8 +204,8 @@ impl AgentPorts for ZenohAgentPorts<'_> {
 }
 
 /// A Zenoh mailbox's wake-ups in the iceoryx2 waiter's terms, for the accounting every
-/// transport reports alike (nothing is ever found by a poll: the channel hands over every
-/// message it holds).
+/// transport reports alike (nothing is ever found by a poll: a callback wakes a blocked wait
+/// whenever the queue holds what it asked for).
 pub fn mail_wait_stats(m: MailStats) -> WaitStats {
     WaitStats {
         waits: m.waits,
