@@ -5,7 +5,7 @@
 
 use pegsim_e2e::{
     assert_run_gone, assert_same_game, processes, run_json, run_process_alive, sim_json,
-    unique_run_id, Value,
+    unique_run_id, Run, Value, GAME,
 };
 
 /// The world's latency report of a run covers all its ticks and all four agents.
@@ -188,12 +188,94 @@ fn doorbells_and_events_play_the_same_game() {
         let what = format!("seed {seed}: pegsim run --wake {wake}");
         assert_same_game(&format!("{what} vs pegsim sim"), &run, &sim_json(seed));
         assert_eq!(run["wake"], wake, "{what}: the summary's wake kind");
-        assert_eq!(run["advanced_by_poll"].as_u64(), Some(0), "{what}");
+        assert_eq!(
+            run["advanced_by_poll"].as_u64(),
+            Some(0),
+            "{what}: by process {}, lost {}, the world's waits {}",
+            run["latency"]["advanced_by_poll_by"],
+            run["latency"]["lost_wakeups_by"],
+            run["latency"]["world_waits"]
+        );
         assert_latency_complete(&what, &run, false);
         if wake == "bell" {
             assert_one_wake_up_a_tick_for_the_pursuers(&what, &run);
         }
         assert_run_gone(&run_id, &what);
+    }
+}
+
+/// Over iceoryx2's event with both cores busy, so that senders are preempted in the middle of
+/// `notify` (between their receiver's event bit and the socket write that wakes it): the games
+/// still move on wake-ups alone and stay `pegsim sim`'s. Three spinning threads of this test
+/// contend with two games side by side, three rounds. Until the waits stopped looking into
+/// their listener on a poll timeout, a poll that fell inside such a `notify` took the bit, now
+/// and then with the write landing during the take, and the wait was left to the rescue: 18 of
+/// 24 games under this kind of load moved on the poll.
+#[test]
+fn event_games_under_cpu_contention_never_move_on_the_poll() {
+    let spinning = Spinners::start(3);
+    for round in 0..3u64 {
+        let games: Vec<_> = [1, 2]
+            .map(|n| {
+                let seed = 2 * round + n;
+                let run_id = unique_run_id(&format!("busy-event{seed}"));
+                let args = ["--seed", &seed.to_string(), "--wake", "event"].map(String::from);
+                let args: Vec<&str> = args.iter().map(String::as_str).collect();
+                (seed, run_id.clone(), Run::launch(&run_id, &args))
+            })
+            .into_iter()
+            .collect();
+        for (seed, run_id, mut game) in games {
+            let run = game.finish_json(GAME);
+            let what = format!("seed {seed}: pegsim run --wake event beside {spinning}");
+            assert_same_game(&format!("{what} vs pegsim sim"), &run, &sim_json(seed));
+            assert_eq!(
+                run["advanced_by_poll"].as_u64(),
+                Some(0),
+                "{what}: by process {}, lost {}",
+                run["latency"]["advanced_by_poll_by"],
+                run["latency"]["lost_wakeups_by"]
+            );
+            assert_run_gone(&run_id, &what);
+        }
+    }
+}
+
+/// Threads that keep the cores busy until dropped (also when a test panics).
+struct Spinners {
+    stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
+    threads: Vec<std::thread::JoinHandle<()>>,
+}
+
+impl Spinners {
+    fn start(n: usize) -> Spinners {
+        let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+        let threads = (0..n)
+            .map(|_| {
+                let stop = stop.clone();
+                std::thread::spawn(move || {
+                    while !stop.load(std::sync::atomic::Ordering::Relaxed) {
+                        std::hint::spin_loop();
+                    }
+                })
+            })
+            .collect();
+        Spinners { stop, threads }
+    }
+}
+
+impl std::fmt::Display for Spinners {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{} spinning threads", self.threads.len())
+    }
+}
+
+impl Drop for Spinners {
+    fn drop(&mut self) {
+        self.stop.store(true, std::sync::atomic::Ordering::Relaxed);
+        for t in self.threads.drain(..) {
+            let _ = t.join();
+        }
     }
 }
 

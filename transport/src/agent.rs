@@ -23,8 +23,9 @@ use crate::clock::{now_ns, process_cpu_ns};
 use crate::{sensor, TransportError, WaitOutcome, WaitStats, POLL};
 
 /// The bit of [`WheelCommand::reserved`] an agent sets when its wait for the tick's
-/// observation (and team state) moved on because it polled, not because it was woken: the
-/// world counts such ticks (`advanced_by_poll`). The game never reads it.
+/// observation (and team state) moved on without a wake-up (on the rescue look,
+/// [`crate::RESCUE`]): the world counts such ticks (`advanced_by_poll`). The game never reads
+/// it.
 pub const POLLED: u8 = 1;
 
 /// The bit of [`WheelCommand::reserved`] an agent sets when, besides [`POLLED`], its wait

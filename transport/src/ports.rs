@@ -278,9 +278,10 @@ impl<T: ZeroCopySend + std::fmt::Debug + Copy + 'static> Receiver<T> {
 
 /// Notifications of this process that took longer than the poll ([`crate::POLL`]) inside
 /// iceoryx2's `notify`: the sender was preempted between setting its receiver's event bit and
-/// writing the socket that wakes it, so a receiver whose poll ran out in between found the bit
-/// without its wake-up — the signature the waits count as a lost wake-up
-/// ([`crate::WaitStats::pending_after_poll`]).
+/// writing the socket that wakes it. Its receiver is woken late, not lost: a wait leaves its
+/// listener alone on a poll timeout (until the rescue), so the write still wakes it. Until
+/// 2026-12-23 a poll took the bit, and with it, now and then, the write landing during the
+/// take: such waits were counted as lost wake-ups.
 static SLOW_WAKES: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
 
 /// How many of this process's notifications took longer than the poll (see [`SLOW_WAKES`]).

@@ -13,9 +13,8 @@ use crate::doorbell::Bell;
 use crate::{Svc, TransportError, WaitStrategy, EVENT_GAME_OVER};
 
 /// How often a wait wakes up at the latest, to check the parent process (SIGINT/SIGTERM
-/// interrupt the wait themselves). After a poll timeout the listener is read: a notification
-/// found there (counted, [`WaitStats::advanced_by_poll`]) lets the wait look at its data; a
-/// poll that finds nothing does not (until [`RESCUE`]), so the game never moves on the poll.
+/// interrupt the wait themselves). A poll timeout looks neither at the data nor into the
+/// listener (until [`RESCUE`]), so the game never moves on the poll.
 pub const POLL: Duration = Duration::from_millis(2);
 
 /// How long a wait goes without any notification before it looks at its data anyway: the
@@ -85,14 +84,9 @@ enum LastLook {
     /// A notification was waiting before the block (taken without sleeping: looked at like a
     /// wake-up, but not counted as one, in vain or not).
     Pending,
-    /// The poll timed out and found event bits in the listener with its socket empty: the
-    /// next block tells whether their sender's write to the socket was only late.
-    Suspect,
-    /// A block after [`LastLook::Suspect`] timed out too: the wake-up was lost.
-    FoundAfterPoll,
     /// [`RESCUE`] passed without a notification: look at the data anyway.
     Rescue,
-    /// The poll timed out with nothing in the listener: nothing to look at.
+    /// The poll timed out: nothing to look at (the listener is not even looked into).
     NothingCame,
 }
 
@@ -140,32 +134,28 @@ pub struct WaitStats {
     pub woken_in_vain: u64,
     /// Blocks that ended on the poll timeout ([`POLL`]) without a notification.
     pub polled: u64,
-    /// Waits whose condition was found true on a notification that a poll timeout found in
-    /// the listener, its event bit set, its socket empty, and nothing coming in the next poll
-    /// either: the WaitSet had not been woken for it — a lost wake-up; and the waits a
-    /// [`RESCUE`] look ended (also in `rescued`). The poll never moves a wait on without a
-    /// notification ([`Waiter::wait_until`]).
+    /// Waits that did not end on a wake-up: the look taken after [`RESCUE`] without any
+    /// notification found their data (also in `rescued`). The poll never moves a wait on
+    /// ([`Waiter::wait_until`]).
     pub advanced_by_poll: u64,
-    /// Notifications found in the listener after a poll timeout, with its socket empty and
-    /// none coming in the poll after: they had not woken the WaitSet (lost wake-ups).
+    /// Rescue looks that found event bits in the listener with its socket empty: a
+    /// notification had come (or its sender had set its bit and then stopped for the whole
+    /// [`RESCUE`]) without waking the WaitSet — a lost wake-up.
     pub pending_after_poll: u64,
-    /// Notifications found after a poll timeout that were only late: the socket was readable
-    /// (they came between the timeout and the look), or their sender's write woke the next
-    /// block.
-    pub late_after_poll: u64,
     /// Notifications found waiting in the listener right before a block (and taken, so that
     /// they cannot wake it in vain): left by a wait that found its data without blocking, or
     /// just arrived.
     pub pending_before_block: u64,
-    /// Waits that found their data on a look taken after [`RESCUE`] without any notification:
-    /// the notification was lost outright (also counted in `advanced_by_poll`).
+    /// Waits that found their data on the look taken after [`RESCUE`] without any
+    /// notification: the notification was lost, or its sender stopped between the two for
+    /// that long (also counted in `advanced_by_poll`).
     pub rescued: u64,
 }
 
 impl WaitStats {
-    /// Whether the waits counted since `before` moved on a notification found only by a poll
-    /// (`Some`), and if so whether it was a lost wake-up (`Some(true)`: the bits were there
-    /// with the socket empty and nothing came in the next poll).
+    /// Whether the waits counted since `before` moved on without a wake-up (`Some`), and if
+    /// so whether it was a lost wake-up (`Some(true)`: the rescue look found event bits with
+    /// the socket empty).
     pub fn advanced_by_poll_since(&self, before: &WaitStats) -> Option<bool> {
         (self.advanced_by_poll > before.advanced_by_poll)
             .then_some(self.pending_after_poll > before.pending_after_poll)
@@ -314,9 +304,8 @@ impl<'a> Waiter<'a> {
     /// dies. `ready` is called first, then after every notification; it should drain the
     /// process's subscribers and say whether what it waits for has come.
     ///
-    /// The poll ([`POLL`]) never moves a wait on by itself: after a poll timeout `ready` is
-    /// called only if the listener holds a notification that did not wake the WaitSet
-    /// ([`WaitStats::advanced_by_poll`] counts the waits that ended so). A sample whose
+    /// The poll ([`POLL`]) never moves a wait on by itself: after a poll timeout the wait
+    /// blocks again without calling `ready` or touching the listener. A sample whose
     /// notification never comes (its sender killed between the two, a restarted peer's
     /// notifier not yet connected) is taken at the next notification, or by the look taken
     /// after [`RESCUE`] without any ([`WaitStats::rescued`]), or the wait runs into its
@@ -369,8 +358,12 @@ impl<'a> Waiter<'a> {
             // Take what the listener already holds before blocking: notifications of samples
             // the last `ready()` already took (a wait that found its data at once leaves them),
             // which would wake this block in vain, and any flag state they left behind (see
-            // [`drain_listener`]). Something new among them is looked at first.
-            if drain_listener(listener, &mut self.core.game_over) > 0 {
+            // [`drain_listener`]). Something new among them is looked at first. After a poll
+            // timeout the listener is as the last drain left it, but for notifications on
+            // their way, whose writes wake the block: it is left alone.
+            if last != LastLook::NothingCame
+                && drain_listener(listener, &mut self.core.game_over) > 0
+            {
                 self.core.stats.pending_before_block += 1;
                 heard_at = Instant::now();
                 last = LastLook::Pending;
@@ -397,36 +390,24 @@ impl<'a> Waiter<'a> {
             last = if notified {
                 heard_at = Instant::now();
                 self.core.stats.woken += 1;
-                if last == LastLook::Suspect {
-                    self.core.stats.late_after_poll += 1;
-                }
                 LastLook::Woken
             } else {
                 self.core.stats.polled += 1;
-                // A notification that came without waking the WaitSet is taken here, so that
-                // it cannot hold the listener's state for the next one. With its socket
-                // readable it came after the timeout (late, not lost); with the socket empty
-                // it is a lost wake-up or a sender caught between setting its event bit and
-                // writing to the socket: the wait blocks once more to tell which — the
-                // sender's write wakes it (late), a lost one never comes.
-                let late = socket_readable(listener);
-                let found = drain_listener(listener, &mut self.core.game_over);
-                if found > 0 {
-                    heard_at = Instant::now();
-                }
-                match found {
-                    0 if last == LastLook::Suspect => {
+                // A poll timeout leaves the listener alone: a notification whose sender was
+                // preempted between its event bit and its socket write (milliseconds on a
+                // loaded machine) wakes the next block when the write comes. Taking its bit
+                // here would take that write too, if it landed during the take, and leave
+                // the wait to the rescue. Only a wait that heard nothing for [`RESCUE`]
+                // takes what the listener holds, and looks.
+                if heard_at.elapsed() >= RESCUE {
+                    let unannounced = !socket_readable(listener);
+                    if drain_listener(listener, &mut self.core.game_over) > 0 && unannounced {
+                        // Event bits without a write for a whole rescue: a lost wake-up.
                         self.core.stats.pending_after_poll += 1;
-                        LastLook::FoundAfterPoll
                     }
-                    0 if heard_at.elapsed() >= RESCUE => LastLook::Rescue,
-                    0 => LastLook::NothingCame,
-                    _ if late => {
-                        // It would have woken the next block at once: a wake-up like any.
-                        self.core.stats.late_after_poll += 1;
-                        LastLook::Woken
-                    }
-                    _ => LastLook::Suspect,
+                    LastLook::Rescue
+                } else {
+                    LastLook::NothingCame
                 }
             };
             match result {
@@ -516,23 +497,19 @@ impl Core {
         deadline: Instant,
         ready: &mut dyn FnMut() -> Result<bool, TransportError>,
     ) -> Result<Look, TransportError> {
-        if !matches!(last, LastLook::NothingCame | LastLook::Suspect) {
+        if last != LastLook::NothingCame {
             if ready()? {
                 match last {
                     LastLook::Start => self.stats.ready_at_once += 1,
-                    LastLook::FoundAfterPoll => self.stats.advanced_by_poll += 1,
                     LastLook::Rescue => {
                         self.stats.advanced_by_poll += 1;
                         self.stats.rescued += 1;
                     }
-                    LastLook::Woken
-                    | LastLook::Pending
-                    | LastLook::NothingCame
-                    | LastLook::Suspect => {}
+                    LastLook::Woken | LastLook::Pending | LastLook::NothingCame => {}
                 }
                 return Ok(Look::Done(WaitOutcome::Ready));
             }
-            if matches!(last, LastLook::Woken | LastLook::FoundAfterPoll) {
+            if last == LastLook::Woken {
                 self.stats.woken_in_vain += 1;
             }
             if last == LastLook::Rescue {
