@@ -28,7 +28,7 @@
 use std::io::{self, Read, Write};
 use std::net::{Shutdown, SocketAddr, TcpListener, TcpStream};
 use std::process::ExitCode;
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::atomic::{AtomicU64, AtomicU8, Ordering};
 use std::sync::mpsc::{self, Receiver, SyncSender};
 use std::sync::{Arc, Mutex, PoisonError};
 use std::thread;
@@ -278,11 +278,50 @@ fn connection(
             return;
         }
     };
-    counts.open.fetch_add(1, Ordering::Relaxed);
-    if let Err(e) = forward(&client, &target, delay, counts) {
+    let pair = PairOpen::new(&counts.open);
+    if let Err(e) = forward(&client, &target, delay, counts, &pair) {
         eprintln!("pegsim-delay: connection {n} from {from}: {e}");
     }
-    counts.open.fetch_sub(1, Ordering::Relaxed);
+    pair.closed();
+}
+
+/// A pair's place in [`Counts::open`], given back when its last direction ends, before that
+/// direction's close goes out: a peer that has seen both ends of its connection never finds
+/// the pair still counted open (the pair's threads may still be winding down).
+struct PairOpen<'a> {
+    directions: AtomicU8,
+    open: &'a AtomicU64,
+}
+
+impl<'a> PairOpen<'a> {
+    fn new(open: &'a AtomicU64) -> PairOpen<'a> {
+        open.fetch_add(1, Ordering::SeqCst);
+        PairOpen {
+            directions: AtomicU8::new(2),
+            open,
+        }
+    }
+
+    /// One direction has ended (its writer is about to close its side, or both).
+    fn direction_ended(&self) {
+        self.end(1);
+    }
+
+    /// The pair is closed as a whole (idempotent).
+    fn closed(&self) {
+        self.end(2);
+    }
+
+    fn end(&self, directions: u8) {
+        let ended = self
+            .directions
+            .fetch_update(Ordering::SeqCst, Ordering::SeqCst, |left| {
+                (left > 0).then(|| left.saturating_sub(directions))
+            });
+        if ended.is_ok_and(|left| left <= directions) {
+            self.open.fetch_sub(1, Ordering::SeqCst);
+        }
+    }
 }
 
 /// The four threads of a pair (a reader and a writer each way); returns when all have ended.
@@ -291,6 +330,7 @@ fn forward(
     target: &TcpStream,
     delay: Duration,
     counts: &Counts,
+    pair: &PairOpen<'_>,
 ) -> io::Result<()> {
     for s in [client, target] {
         s.set_nodelay(true)?;
@@ -305,7 +345,14 @@ fn forward(
             .and_then(|_| builder().spawn_scoped(s, move || read_chunks(t_read, delay, &down_tx)))
             .and_then(|_| {
                 builder().spawn_scoped(s, move || {
-                    write_chunks(down_rx, target, client, &counts.to_client, &counts.late)
+                    write_chunks(
+                        down_rx,
+                        target,
+                        client,
+                        &counts.to_client,
+                        &counts.late,
+                        pair,
+                    )
                 })
             });
         if let Err(e) = started {
@@ -315,7 +362,7 @@ fn forward(
             let _ = target.shutdown(Shutdown::Both);
             return Err(io::Error::new(e.kind(), format!("no thread for it: {e}")));
         }
-        write_chunks(up_rx, client, target, &counts.to_target, &counts.late);
+        write_chunks(up_rx, client, target, &counts.to_target, &counts.late, pair);
         Ok(())
     })
 }
@@ -350,15 +397,17 @@ fn read_chunks(mut src: TcpStream, delay: Duration, queue: &SyncSender<Chunk>) {
 }
 
 /// Write each queued chunk of `src` to `dst` when it is due, counting the bytes written and
-/// how late each chunk was.
+/// how late each chunk was; at the direction's end, tell `pair` before closing.
 fn write_chunks(
     queue: Receiver<Chunk>,
     src: &TcpStream,
     mut dst: &TcpStream,
     written: &AtomicU64,
     late: &Mutex<Histogram<u64>>,
+    pair: &PairOpen<'_>,
 ) {
     let close_both = || {
+        pair.closed();
         let _ = src.shutdown(Shutdown::Both);
         let _ = dst.shutdown(Shutdown::Both);
     };
@@ -380,12 +429,15 @@ fn write_chunks(
                 Err(_) => return close_both(),
             },
             Chunk::End(_) => {
+                pair.direction_ended();
                 let _ = dst.shutdown(Shutdown::Write);
                 return;
             }
             Chunk::Failed(_) => return close_both(),
         }
     }
+    // The reader went without an end (it cannot, but for a panic): this direction is over.
+    pair.direction_ended();
 }
 
 /// `pegsim-delay`'s main: see the module docs.
