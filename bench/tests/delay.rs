@@ -124,9 +124,13 @@ fn receive_pieces(mut s: &TcpStream) -> (Vec<u8>, Vec<Instant>) {
     let (mut data, mut arrived) = (Vec::new(), Vec::new());
     let mut buf = vec![0u8; 16 * 1024];
     loop {
-        let n = s
-            .read(&mut buf)
-            .unwrap_or_else(|e| panic!("read after {} bytes: {e}", data.len()));
+        let n = match s.read(&mut buf) {
+            Ok(n) => n,
+            // A signal that interrupts the read (seen once in 60 runs, EINTR) is not the
+            // connection's doing: read again.
+            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
+            Err(e) => panic!("read after {} bytes: {e}", data.len()),
+        };
         if n == 0 {
             return (data, arrived);
         }
