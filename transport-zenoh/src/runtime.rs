@@ -17,6 +17,12 @@
 //! 670-755 µs at 64 KiB, 3.76 → 3.02-3.39 ms at 1 MiB), context switches a tick from 57 to 31
 //! and CPU a tick from 924-1018 to 699-816 µs.
 //!
+//! It needs room in Zenoh's sending queues: a push into a full one waits for the link's
+//! sending task, which runs on the same worker, so the session stands still until the push
+//! gives up (5 s). Agents push from their callbacks, Zenoh's receiving task pushes its control
+//! messages; pegsim's session defaults give every priority 16 batches, Zenoh's most
+//! ([`crate::session::PEGSIM_DEFAULTS`]; with Zenoh's 2, 2-3 of 20 games stalled at the start).
+//!
 //! It depends on Zenoh's TCP links closing at once. Zenoh sets `SO_LINGER` on them, 10 s unless
 //! the build says otherwise, and a link whose host is cut off is closed on a runtime worker,
 //! which then blocks in `close(2)` for the linger time: with one worker the whole session stood

@@ -31,7 +31,7 @@ pub const LEASE_MS: u64 = 2000;
 pub const KEEP_ALIVE: u64 = 4;
 
 /// pegsim's settings where the config file has none: (key path, json5 value).
-pub const PEGSIM_DEFAULTS: [(&str, &str); 4] = [
+pub const PEGSIM_DEFAULTS: [(&str, &str); 5] = [
     // Only the endpoints a run is given: no multicast discovery of whatever else is on the LAN.
     ("scouting/multicast/enabled", "false"),
     // Zenoh retries a connect after 1 s, 2 s, 4 s; a run's processes start within milliseconds
@@ -44,6 +44,17 @@ pub const PEGSIM_DEFAULTS: [(&str, &str); 4] = [
     // should agree, and every pegsim process has these.
     ("transport/link/tx/lease", "2000"),
     ("transport/link/tx/keep_alive", "4"),
+    // Room for 16 batches a priority, Zenoh's most, against its 2. With pegsim's thread layout
+    // (one worker: `crate::runtime`) a push from a callback (an agent answers in its callback)
+    // or from Zenoh's own receiving task into a full queue waits for the sending task, which
+    // runs on that same worker: the session stood still until the push gave up (5 s) and
+    // Zenoh closed the link. With 2 batches (a message each, as pegsim's are express) that
+    // happened at a game's start in 2-3 of 20 games; with 16, in none of 20.
+    (
+        "transport/link/tx/queue/size",
+        "{ control: 16, real_time: 16, interactive_high: 16, interactive_low: 16, \
+           data_high: 16, data: 16, data_low: 16, background: 16 }",
+    ),
 ];
 
 const LISTEN: &str = "--zenoh-listen";
@@ -412,6 +423,31 @@ mod tests {
             lease(&with_file(both).config().expect("config")),
             ("10000".to_string(), "8".to_string())
         );
+    }
+
+    /// The data queue's size as Zenoh reads the configuration.
+    fn data_queue(c: &Config) -> String {
+        c.get_json("transport/link/tx/queue/size/data")
+            .expect("queue size")
+    }
+
+    #[test]
+    fn the_sending_queues_are_pegsims_unless_the_file_sets_them() {
+        // Zenoh's own default differs, so the assertions below show pegsim's applied.
+        assert_eq!(data_queue(&Config::default()), "2");
+        let plain = ZenohArgs::default().config().expect("config");
+        assert_eq!(data_queue(&plain), "16");
+        assert_eq!(
+            plain
+                .get_json("transport/link/tx/queue/size/control")
+                .expect("queue size"),
+            "16"
+        );
+        let own = file(
+            "queues-own.json5",
+            "{ transport: { link: { tx: { queue: { size: { data: 4 } } } } } }",
+        );
+        assert_eq!(data_queue(&with_file(own).config().expect("config")), "4");
     }
 
     #[test]
