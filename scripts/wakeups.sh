@@ -2,14 +2,13 @@
 # Lost wake-ups (issue 10): play RUNS consecutive `pegsim run` games (release build, iceoryx2,
 # seeds cycling through SEEDS) and count, from each world's summary, the ticks that advanced
 # because some process polled instead of being woken (`advanced_by_poll`). Prints one line per
-# game that had any, then the totals; exits 1 if any tick advanced by the poll. Of those waits,
-# `lost` counts the ones whose poll found a notification that had not woken the process (a
-# lost wake-up proper); the others were late (the sample came before its notification) or
-# ended by the look a wait takes after 100 ms without any notification (`RESCUE`).
-# `notifies_slower_than_the_poll` counts the `notify` calls of every process (the coordinator's
-# as it reports them at its end) that took longer than the 2 ms poll (the sender preempted
-# between its receiver's event bit and its socket write: the receiver's poll then finds the bit
-# without a wake-up, which it counts as lost).
+# game that had any, then the totals; exits 1 if any tick advanced by the poll. A wait moves on
+# without a wake-up only by the look it takes after 100 ms without any notification (`RESCUE`);
+# `lost` counts the ones whose look found a notification in the listener that had not woken the
+# process (a lost wake-up proper). `notifies_slower_than_the_poll` counts the `notify` calls of
+# every process (the coordinator's as it reports them at its end) that took longer than the
+# 2 ms poll: the sender was preempted between its receiver's event bit and its socket write.
+# Since 2026-12-23 a poll leaves the listener alone, so such a notification only comes late.
 #
 # Environment: RUNS (default 1000), SEEDS (default 10: seeds 1..SEEDS), WAIT (default block),
 # WAKE (default bell: pegsim's doorbell; event: iceoryx2's events),

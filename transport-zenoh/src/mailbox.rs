@@ -51,9 +51,19 @@ pub fn subscribe_into<T: Message, E: Send + 'static>(
     tx: MailSender<E>,
     to_event: impl Fn(Result<T, RefusedMessage>) -> E + Send + Sync + 'static,
 ) -> Result<CallbackSubscriber, ZenohError> {
-    subscribe_raw_into(session, topic, tx, move |sample| {
+    subscribe_messages(session, topic, move |message| tx.send(to_event(message)))
+}
+
+/// Subscribe to `topic`; each sample, checked and decoded as [`subscribe_into`] does, goes to
+/// `on_message` on the Zenoh thread that received it (for a process that answers there).
+pub fn subscribe_messages<T: Message>(
+    session: &Session,
+    topic: &Topic<T>,
+    on_message: impl Fn(Result<T, RefusedMessage>) + Send + Sync + 'static,
+) -> Result<CallbackSubscriber, ZenohError> {
+    subscribe_samples(session, topic, move |sample| {
         let bytes = sample.payload().to_bytes();
-        to_event(decode(sample.key_expr().as_str(), &bytes))
+        on_message(decode(sample.key_expr().as_str(), &bytes))
     })
 }
 
@@ -65,10 +75,20 @@ pub fn subscribe_raw_into<T, E: Send + 'static>(
     tx: MailSender<E>,
     to_event: impl Fn(Sample) -> E + Send + Sync + 'static,
 ) -> Result<CallbackSubscriber, ZenohError> {
+    subscribe_samples(session, topic, move |sample| tx.send(to_event(sample)))
+}
+
+/// Subscribe to `topic`; each sample, as it came, goes to `on_sample` on the Zenoh thread that
+/// received it.
+pub fn subscribe_samples<T>(
+    session: &Session,
+    topic: &Topic<T>,
+    on_sample: impl Fn(Sample) + Send + Sync + 'static,
+) -> Result<CallbackSubscriber, ZenohError> {
     let key = topic.key().to_string();
     let inner = session
         .declare_subscriber(key.clone())
-        .callback(move |sample| tx.send(to_event(sample)))
+        .callback(on_sample)
         .wait()
         .map_err(|source| ZenohError::Declare {
             what: "subscriber",
@@ -438,9 +458,13 @@ mod tests {
         let s = mailbox.stats();
         assert_eq!(s.waits, 2);
         assert_eq!(s.ready_at_once, 1, "the second wait had to block: {s:?}");
-        // Woken for 3, and for 2 too if it came after the wait blocked (then in vain).
+        // Woken for 3, and for 2 too if it came after the wait blocked (then in vain) — or
+        // only for 2, in vain, when 3 came before the wait blocked again.
         assert!((1..=2).contains(&s.woken), "{s:?}");
-        assert_eq!(s.woken_in_vain, s.woken - 1, "{s:?}");
+        assert!(
+            s.woken_in_vain == s.woken - 1 || (s.woken, s.woken_in_vain) == (1, 1),
+            "{s:?}"
+        );
         assert_eq!(s.polled, 0, "{s:?}");
 
         let timed_out = mailbox.wait(

@@ -55,9 +55,10 @@ pub fn woken_in_vain(cmd: &WheelCommand) -> u8 {
 /// How often an agent repeats its hello until the world answers.
 const HELLO_EVERY: Duration = Duration::from_millis(50);
 
-/// The decision of one tick: the command, and for pursuers the team message.
+/// The decision of one tick: the command, and for pursuers the team message. `Send`: a
+/// transport may decide on the thread its inputs came in on.
 pub type Decide<'a> =
-    dyn FnMut(&Observation, &TeamState) -> (WheelCommand, Option<TeamMessage>) + 'a;
+    dyn FnMut(&Observation, &TeamState) -> (WheelCommand, Option<TeamMessage>) + Send + 'a;
 
 /// How an agent's run ended.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -166,8 +167,8 @@ pub trait AgentInbox {
     fn ready(&self) -> bool;
 }
 
-/// What a transport gives an agent's lockstep.
-pub trait AgentPorts {
+/// What an agent sends, through whichever transport: what [`Lockstep`] answers with.
+pub trait AgentOutbox {
     /// Say hello: a hello command to the world and, for a pursuer, a hello team message to
     /// the coordinator (which answers with the last team state, relayed before it existed).
     fn send_hello(
@@ -189,14 +190,22 @@ pub trait AgentPorts {
     fn send_team(&mut self, msg: &TeamMessage) -> Result<(), TransportError>;
 
     /// Send the pursuer's team message of the tick, which goes out before its command (see
-    /// [`lockstep`]); a transport whose wake-up is apart from its data may wake the
-    /// coordinator only after the command ([`AgentPorts::send_command`] next), so that the
+    /// [`Lockstep::answer`]); a transport whose wake-up is apart from its data may wake the
+    /// coordinator only after the command ([`AgentOutbox::send_command`] next), so that the
     /// world is woken first — the message is in the coordinator's queue either way. By
-    /// default [`AgentPorts::send_team`].
+    /// default [`AgentOutbox::send_team`].
     fn send_team_before_command(&mut self, msg: &TeamMessage) -> Result<(), TransportError> {
         self.send_team(msg)
     }
 
+    /// (A pursuer, before it sends what tick `tick` needs) Its wait for `tick` needs `inputs`
+    /// messages (the observation and the team state): a transport that can may then wake it
+    /// once, for the last of them.
+    fn expect_inputs(&mut self, _tick: u64, _inputs: u32) {}
+}
+
+/// What a transport gives an agent's [`lockstep`]: its outbox, and a wait for what comes.
+pub trait AgentPorts: AgentOutbox {
     /// Block until `inbox.ready()` holds or `until` passes, handing over what arrived from the
     /// world and the coordinator (only from them).
     fn wait(
@@ -210,11 +219,6 @@ pub trait AgentPorts {
 
     /// Whether this agent reads sensor frames.
     fn has_frames(&self) -> bool;
-
-    /// (A pursuer, before it sends what tick `tick` needs) Its wait for `tick` needs `inputs`
-    /// messages (the observation and the team state): a transport that can may then wake it
-    /// once, for the last of them.
-    fn expect_inputs(&mut self, _tick: u64, _inputs: u32) {}
 
     /// The process's wait-up accounting so far, for transports that keep one.
     fn wait_stats(&self) -> Option<WaitStats> {
@@ -311,93 +315,128 @@ pub struct Patience {
     pub team: Option<Duration>,
 }
 
-/// Play agent `index`'s side of the lockstep over `ports` until the game ends, waiting as
-/// `patience` says.
-pub fn lockstep<P: AgentPorts>(
-    ports: &mut P,
-    index: u8,
-    patience: Patience,
-    decide: &mut Decide,
-) -> Result<AgentExit, TransportError> {
-    let Patience {
-        idle,
-        team: team_patience,
-    } = patience;
-    let hello = WheelCommand {
-        version: PROTOCOL_VERSION,
-        agent: index,
-        tick: HELLO_TICK,
-        ..WheelCommand::default()
-    };
-    let team_hello = ports.has_team().then_some(TeamMessage {
-        from: index,
-        tick: HELLO_TICK,
-        ..TeamMessage::default()
-    });
-    let says_hello = ports.says_hello();
-    let mut state = Tick {
-        pursuer: ports.has_team(),
-        frames: ports.has_frames(),
-        latest: None,
-        frame: None,
-        team: TeamHistory::default(),
-        last_tick: None,
-        observed_at: Instant::now(),
-        team_patience,
-        coordinator_hello: false,
-    };
-    // The last team message sent, for a coordinator that restarts before relaying it.
-    let mut last_team: Option<TeamMessage> = None;
-    let mut slow_wakes_reported = crate::slow_wakes();
-    // Over a transport whose connection is the hello, the agent is greeted already.
-    let mut greeted = !says_hello;
-    let mut last_hello: Option<Instant> = None;
-    loop {
-        let until = Instant::now() + idle;
-        let before = ports.wait_stats();
-        let outcome = loop {
-            if !greeted && last_hello.is_none_or(|t: Instant| t.elapsed() >= HELLO_EVERY) {
-                last_hello = Some(Instant::now());
-                ports.send_hello(&hello, team_hello.as_ref())?;
-            }
-            // Until its first observation the wait ends for the next hello; after it only a
-            // notification (or the idle timeout) ends it. A pursuer with a patience for the
-            // team state (`stall`) looks again every poll, since its patience runs from an
-            // observation that may come in the middle of a wait.
-            let step = match last_hello {
-                _ if state.pursuer && team_patience.is_some() => (Instant::now() + POLL).min(until),
-                Some(t) if !greeted => (t + HELLO_EVERY).min(until),
-                _ => until,
-            };
-            let outcome = ports.wait(step, &mut state)?;
-            if outcome != WaitOutcome::TimedOut || Instant::now() >= until {
-                break outcome;
-            }
-        };
-        match outcome {
-            WaitOutcome::Ready => {}
-            WaitOutcome::Terminated => return Ok(AgentExit::Terminated),
-            WaitOutcome::Orphaned => return Ok(AgentExit::Orphaned),
-            WaitOutcome::GameOver => return Ok(AgentExit::GameOver),
-            WaitOutcome::TimedOut => return Ok(AgentExit::Idle),
+/// An agent's side of the lockstep between its waits: what has come in, and what the agent
+/// answers once it has all it needs. [`lockstep`] drives it with blocking waits; a transport
+/// that delivers on threads of its own may drive it there instead, answering in the callback
+/// that completes a tick's inputs (`pegsim_process::zenoh_agent`).
+pub struct Lockstep {
+    state: Tick,
+    hello: WheelCommand,
+    team_hello: Option<TeamMessage>,
+    /// The last team message sent, for a coordinator that restarts before relaying it.
+    last_team: Option<TeamMessage>,
+    slow_wakes_reported: u64,
+    /// Whether the world has answered (over a transport whose connection is the hello, from
+    /// the start).
+    greeted: bool,
+    last_hello: Option<Instant>,
+}
+
+impl Lockstep {
+    /// Agent `index`'s lockstep before its first observation: `pursuer` reads team states,
+    /// `frames` sensor frames; `says_hello` as [`AgentPorts::says_hello`].
+    pub fn new(
+        index: u8,
+        pursuer: bool,
+        frames: bool,
+        says_hello: bool,
+        patience: Patience,
+    ) -> Lockstep {
+        Lockstep {
+            state: Tick {
+                pursuer,
+                frames,
+                latest: None,
+                frame: None,
+                team: TeamHistory::default(),
+                last_tick: None,
+                observed_at: Instant::now(),
+                team_patience: patience.team,
+                coordinator_hello: false,
+            },
+            hello: WheelCommand {
+                version: PROTOCOL_VERSION,
+                agent: index,
+                tick: HELLO_TICK,
+                ..WheelCommand::default()
+            },
+            team_hello: pursuer.then_some(TeamMessage {
+                from: index,
+                tick: HELLO_TICK,
+                ..TeamMessage::default()
+            }),
+            last_team: None,
+            slow_wakes_reported: crate::slow_wakes(),
+            greeted: !says_hello,
+            last_hello: None,
         }
+    }
+
+    /// Where the messages that arrive go.
+    pub fn inbox(&mut self) -> &mut dyn AgentInbox {
+        &mut self.state
+    }
+
+    /// Whether the agent has what it needs to answer ([`Lockstep::answer`]).
+    pub fn ready(&self) -> bool {
+        self.state.ready()
+    }
+
+    /// Say hello (again) if the world has not answered yet and the last hello is
+    /// [`HELLO_EVERY`] old.
+    pub fn hello_if_due<O: AgentOutbox + ?Sized>(
+        &mut self,
+        ports: &mut O,
+    ) -> Result<(), TransportError> {
+        if !self.greeted && self.last_hello.is_none_or(|t| t.elapsed() >= HELLO_EVERY) {
+            self.last_hello = Some(Instant::now());
+            ports.send_hello(&self.hello, self.team_hello.as_ref())?;
+        }
+        Ok(())
+    }
+
+    /// When a wait that may go on until `until` should end to look again: until the first
+    /// observation, for the next hello; after it, only at `until` — but a pursuer with a
+    /// patience for the team state (`stall`) looks every poll, since its patience runs from an
+    /// observation that may come in the middle of a wait.
+    pub fn look_again_by(&self, until: Instant) -> Instant {
+        match self.last_hello {
+            _ if self.state.pursuer && self.state.team_patience.is_some() => {
+                (Instant::now() + POLL).min(until)
+            }
+            Some(t) if !self.greeted => (t + HELLO_EVERY).min(until),
+            _ => until,
+        }
+    }
+
+    /// Answer what has come, once [`Lockstep::ready`] holds: the command of the tick (and a
+    /// pursuer's team message before it), or a restarted coordinator's last team message.
+    /// `waited` is the transport's wait accounting when the wait for this tick began and
+    /// when it ended, if it keeps one. Returns the agent's end, if the game is over for it.
+    pub fn answer<O: AgentOutbox + ?Sized>(
+        &mut self,
+        ports: &mut O,
+        decide: &mut Decide,
+        waited: Option<(WaitStats, WaitStats)>,
+    ) -> Result<Option<AgentExit>, TransportError> {
+        let state = &mut self.state;
         // The world does not wait for the team state (the pursuers do), so a coordinator that
         // died before relaying tick k−1 would hold the game for good: when its successor says
         // hello, each pursuer sends it its last team message again.
         if std::mem::take(&mut state.coordinator_hello) {
-            if let Some(m) = &last_team {
+            if let Some(m) = &self.last_team {
                 ports.send_team(m)?;
             }
-            continue;
+            return Ok(None);
         }
         // The first observation is waited for while saying hello on a timer: it is not a
         // lockstep wait, so it is not counted.
-        let greeted_before = std::mem::replace(&mut greeted, true);
+        let greeted_before = std::mem::replace(&mut self.greeted, true);
         let Some((obs, received_ns)) = state.latest.take() else {
-            continue;
+            return Ok(None);
         };
         if obs.game_over == 1 {
-            return Ok(AgentExit::GameOver);
+            return Ok(Some(AgentExit::GameOver));
         }
         let team_in = state.team.input_for(obs.tick);
         let (mut cmd, msg) = decide(&obs, &team_in);
@@ -407,7 +446,7 @@ pub fn lockstep<P: AgentPorts>(
         // hold the team state of k (which every pursuer needs for k+1) for good under `pause`.
         // Sent first, a kill before the command leaves the world at k: the restarted pursuer
         // answers k again, identically (its duplicate team message is dropped).
-        if state.pursuer && team_patience.is_none() {
+        if state.pursuer && state.team_patience.is_none() {
             // Before the team message: the team state it leads to is one of tick k+1's two
             // inputs, and either may come as soon as the messages of k are out. (Not with a
             // patience for the team state, `stall`: a pursuer may then go on without it, and
@@ -419,7 +458,7 @@ pub fn lockstep<P: AgentPorts>(
         if let Some(mut m) = msg.filter(|_| state.pursuer) {
             m.sent_ns = now_ns();
             ports.send_team_before_command(&m)?;
-            last_team = Some(m);
+            self.last_team = Some(m);
         }
         stamp_command(
             &mut cmd,
@@ -427,7 +466,7 @@ pub fn lockstep<P: AgentPorts>(
             state.frame.filter(|f| f.tick == obs.tick),
         );
         // The tick's own waits, as the transport counted them (none before the greeting).
-        if let (true, Some(before), Some(after)) = (greeted_before, before, ports.wait_stats()) {
+        if let (true, Some((before, after))) = (greeted_before, waited) {
             let in_vain = after.woken_in_vain.saturating_sub(before.woken_in_vain);
             cmd.reserved |= (in_vain.min(u64::from(IN_VAIN_MAX)) as u8) << IN_VAIN_SHIFT;
             if let Some(lost) = after.advanced_by_poll_since(&before) {
@@ -438,12 +477,52 @@ pub fn lockstep<P: AgentPorts>(
             }
         }
         let slow_wakes = crate::slow_wakes();
-        if slow_wakes > slow_wakes_reported {
+        if slow_wakes > self.slow_wakes_reported {
             cmd.reserved |= SLOW_NOTIFY;
-            slow_wakes_reported = slow_wakes;
+            self.slow_wakes_reported = slow_wakes;
         }
         ports.send_command(&cmd)?;
         state.last_tick = Some(obs.tick);
+        Ok(None)
+    }
+}
+
+/// Play agent `index`'s side of the lockstep over `ports` until the game ends, waiting as
+/// `patience` says.
+pub fn lockstep<P: AgentPorts>(
+    ports: &mut P,
+    index: u8,
+    patience: Patience,
+    decide: &mut Decide,
+) -> Result<AgentExit, TransportError> {
+    let mut step = Lockstep::new(
+        index,
+        ports.has_team(),
+        ports.has_frames(),
+        ports.says_hello(),
+        patience,
+    );
+    loop {
+        let until = Instant::now() + patience.idle;
+        let before = ports.wait_stats();
+        let outcome = loop {
+            step.hello_if_due(ports)?;
+            let outcome = ports.wait(step.look_again_by(until), step.inbox())?;
+            if outcome != WaitOutcome::TimedOut || Instant::now() >= until {
+                break outcome;
+            }
+        };
+        match outcome {
+            WaitOutcome::Ready => {}
+            WaitOutcome::Terminated => return Ok(AgentExit::Terminated),
+            WaitOutcome::Orphaned => return Ok(AgentExit::Orphaned),
+            WaitOutcome::GameOver => return Ok(AgentExit::GameOver),
+            WaitOutcome::TimedOut => return Ok(AgentExit::Idle),
+        }
+        let waited = before.zip(ports.wait_stats());
+        if let Some(exit) = step.answer(ports, decide, waited)? {
+            return Ok(exit);
+        }
     }
 }
 
@@ -459,7 +538,7 @@ mod tests {
         handed: u64,
     }
 
-    impl AgentPorts for Scripted {
+    impl AgentOutbox for Scripted {
         fn send_command(&mut self, cmd: &WheelCommand) -> Result<(), TransportError> {
             if cmd.tick != HELLO_TICK {
                 self.sent.push("command");
@@ -473,7 +552,9 @@ mod tests {
             }
             Ok(())
         }
+    }
 
+    impl AgentPorts for Scripted {
         fn wait(
             &mut self,
             _until: Instant,

@@ -8,7 +8,9 @@ use std::time::Instant;
 use pegsim_interfaces::names;
 use pegsim_interfaces::{AgentId, Observation, TeamMessage, TeamState, WheelCommand};
 
-use crate::agent::{lockstep, AgentExit, AgentInbox, AgentPorts, Decide, FrameRead, Patience};
+use crate::agent::{
+    lockstep, AgentExit, AgentInbox, AgentOutbox, AgentPorts, Decide, FrameRead, Patience,
+};
 use crate::clock::now_ns;
 use crate::{
     ear, frame_subscriber, open_node, publisher, subscriber, waker, with_ear, FrameReceiver,
@@ -85,7 +87,7 @@ pub fn run(
     })?
 }
 
-impl AgentPorts for IpcAgentPorts<'_, '_> {
+impl AgentOutbox for IpcAgentPorts<'_, '_> {
     fn send_command(&mut self, cmd: &WheelCommand) -> Result<(), TransportError> {
         self.cmd_out.send(*cmd)?;
         self.world.wake_answer(cmd.tick)?;
@@ -123,7 +125,9 @@ impl AgentPorts for IpcAgentPorts<'_, '_> {
             None => Ok(()),
         }
     }
+}
 
+impl AgentPorts for IpcAgentPorts<'_, '_> {
     fn wait(
         &mut self,
         until: Instant,

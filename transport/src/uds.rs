@@ -32,7 +32,7 @@ use nix::poll::{poll, PollFd, PollFlags, PollTimeout};
 use pegsim_interfaces::{AgentId, Observation, TeamMessage, TeamState, WheelCommand, N_PURSUERS};
 use zerocopy::{FromBytes, Immutable, IntoBytes};
 
-use crate::agent::{lockstep, AgentExit, AgentInbox, AgentPorts, Decide, FrameRead};
+use crate::agent::{lockstep, AgentExit, AgentInbox, AgentOutbox, AgentPorts, Decide, FrameRead};
 use crate::clock::now_ns;
 use crate::{sensor, TransportError, WaitOutcome, WaitStrategy};
 
@@ -452,7 +452,7 @@ pub struct UdsAgentPorts {
     frame_buf: Vec<u8>,
 }
 
-impl AgentPorts for UdsAgentPorts {
+impl AgentOutbox for UdsAgentPorts {
     /// The connection is the hello.
     fn send_hello(
         &mut self,
@@ -480,7 +480,9 @@ impl AgentPorts for UdsAgentPorts {
             sent => sent,
         }
     }
+}
 
+impl AgentPorts for UdsAgentPorts {
     fn wait(
         &mut self,
         until: Instant,

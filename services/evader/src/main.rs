@@ -23,6 +23,6 @@ fn main() -> ExitCode {
         "pegsim-evader",
         AgentId::Evader,
         &args.agent,
-        &mut |obs, _team| (pegsim_evader::decide(obs), None),
+        |obs: &_, _team: &_| (pegsim_evader::decide(obs), None),
     )
 }

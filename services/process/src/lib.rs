@@ -5,7 +5,7 @@ use std::time::Duration;
 
 use pegsim_interfaces::AgentId;
 
-use pegsim_transport::agent::{AgentExit, Decide, Patience};
+use pegsim_transport::agent::{AgentExit, Patience};
 
 pub mod zenoh_agent;
 use pegsim_transport::WaitStrategy;
@@ -121,7 +121,14 @@ pub fn agent_main(
     program: &str,
     agent: AgentId,
     args: &AgentArgs,
-    decide: &mut Decide,
+    mut decide: impl FnMut(
+            &pegsim_interfaces::Observation,
+            &pegsim_interfaces::TeamState,
+        ) -> (
+            pegsim_interfaces::WheelCommand,
+            Option<pegsim_interfaces::TeamMessage>,
+        ) + Send
+        + 'static,
 ) -> ExitCode {
     init_tracing();
     if let Err(code) = args.run.check(program) {
@@ -129,7 +136,7 @@ pub fn agent_main(
     }
     let corrupt = args.corrupt;
     let mut decide_and_corrupt =
-        |obs: &pegsim_interfaces::Observation, team: &pegsim_interfaces::TeamState| {
+        move |obs: &pegsim_interfaces::Observation, team: &pegsim_interfaces::TeamState| {
             let (mut cmd, msg) = decide(obs, team);
             if let Some(c) = corrupt {
                 c.apply(&mut cmd);
@@ -166,7 +173,7 @@ pub fn agent_main(
             &run.zenoh,
             patience,
             run.sensor_bytes,
-            &mut decide_and_corrupt,
+            Box::new(decide_and_corrupt),
         ),
     };
     match played {

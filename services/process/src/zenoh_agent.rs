@@ -1,49 +1,45 @@
-//! An agent's ports over Zenoh (`--transport zenoh`, [`AgentPorts`] for
-//! [`pegsim_transport::agent::lockstep`]). The agent subscribes to its own observation key
+//! An agent over Zenoh (`--transport zenoh`). The agent subscribes to its own observation key
 //! only (`pegsim/<run>/obs/<agent>`) and, a pursuer, to `pegsim/<run>/team/down` — never to
-//! ground truth or another agent's key, so Zenoh routes nothing else to the agent's host. What
-//! arrives goes through subscriber callbacks into the agent's one [`Mailbox`], on which the
-//! lockstep blocks with its deadline. With `--sensor-bytes` it also subscribes to its own
-//! sensor-frame key (`pegsim/<run>/sensor/<agent>`); a frame is held as it came and read
-//! (summed) only once its observation is in, as over iceoryx2, so that reading it is never
-//! counted in the observation's hop. The agent's liveliness token
-//! (`pegsim/<run>/alive/<role>`) tells the world it is there, and when it is gone.
+//! ground truth or another agent's key, so Zenoh routes nothing else to the agent's host. With
+//! `--sensor-bytes` it also subscribes to its own sensor-frame key
+//! (`pegsim/<run>/sensor/<agent>`); a frame is held as it came and read (summed) only once its
+//! observation is in, as over iceoryx2, so that reading it is never counted in the
+//! observation's hop. The agent's liveliness token (`pegsim/<run>/alive/<role>`) tells the
+//! world it is there, and when it is gone.
+//!
+//! **The agent answers where its inputs come in.** Zenoh hands every sample to a callback on
+//! one of its own threads. Handing it on to the process's thread, as the world and the
+//! coordinator do ([`pegsim_zenoh::Mailbox`]), costs two thread wake-ups a tick on the agent's
+//! side of the tick's critical path (the callback waking the process's thread, which then
+//! wakes Zenoh's again to send the command) — on two cores shared by six processes, about
+//! 100 µs of a 600 µs tick (the bench page's `compute` hop over Zenoh). So the agent's
+//! [`Lockstep`] lives under a mutex that the callbacks share: the callback that completes a
+//! tick's inputs decides and sends the command itself. The process's own thread keeps what is
+//! not driven by a message: the hellos until the world answers, a pursuer's patience for the
+//! team state under `stall`, the idle timeout, SIGINT/SIGTERM and a dead launcher.
 
+use std::sync::{Arc, Condvar, Mutex, MutexGuard, PoisonError};
 use std::time::{Duration, Instant};
 
 use pegsim_interfaces::names::ProcessRole;
-use pegsim_interfaces::{AgentId, Observation, TeamMessage, TeamState, WheelCommand, HELLO_TICK};
-use pegsim_transport::agent::{
-    lockstep, AgentExit, AgentInbox, AgentPorts, Decide, FrameRead, Patience,
-};
+use pegsim_interfaces::{AgentId, Observation, TeamMessage, TeamState, WheelCommand};
+use pegsim_transport::agent::{AgentExit, AgentOutbox, Decide, FrameRead, Lockstep, Patience};
 use pegsim_transport::clock::now_ns;
-use pegsim_transport::{launcher_pid, open_node, IpcNode, TransportError, WaitOutcome, WaitStats};
+use pegsim_transport::{launcher_pid, open_node, TransportError, WaitStats};
 use pegsim_zenoh::{
-    decode_frame, keys, subscribe_into, subscribe_raw_into, AliveToken, CallbackSubscriber,
-    MailStats, MailWait, Mailbox, Publisher, RefusedMessage, Sample, Step, Wake, ZenohArgs,
-    ZenohError,
+    decode_frame, keys, subscribe_messages, subscribe_samples, AliveToken, MailStats, Publisher,
+    RefusedMessage, Sample, ZenohArgs, ZenohError, SIGNAL_CHECK,
 };
 
-/// What reaches an agent's mailbox (with the time it came, for the benchmark's stamps).
-// Moved once through the channel and never stored: boxing would allocate per message.
+/// What arrives for the agent (an observation with the time it came, for the benchmark's
+/// stamps).
+// Handed straight to the lockstep, never stored: boxing would allocate per message.
 #[allow(clippy::large_enum_variant)]
-enum Event {
+enum Input {
     Observation(Result<Observation, RefusedMessage>, u64),
     Team(Result<TeamState, RefusedMessage>),
     /// A sensor frame, not read yet.
     Frame(Sample),
-}
-
-/// How an event wakes the agent's wait: its inputs (the observation, the team state, the sensor
-/// frame) are counted, so that a pursuer that expects two (or three) is woken once, by the last;
-/// the game's end, a coordinator's hello and a refused message wake it at once.
-fn wake(event: &Event) -> Wake {
-    match event {
-        Event::Observation(Ok(o), _) if o.game_over == 0 => Wake::Counted,
-        Event::Team(Ok(s)) if s.tick != HELLO_TICK => Wake::Counted,
-        Event::Frame(_) => Wake::Counted,
-        _ => Wake::AtOnce,
-    }
 }
 
 fn zenoh_error(agent: AgentId, e: ZenohError) -> TransportError {
@@ -51,76 +47,194 @@ fn zenoh_error(agent: AgentId, e: ZenohError) -> TransportError {
 }
 
 /// Run agent `agent` of run `run_id` over Zenoh (the session from `zenoh`) until the game
-/// ends; `idle` and `team_patience` as over iceoryx2.
+/// ends; `patience` as over iceoryx2. `decide` runs on whichever thread completes a tick's
+/// inputs (a Zenoh callback, or the process's own thread when a `stall` patience runs out).
 pub fn run(
     run_id: &str,
     agent: AgentId,
     zenoh: &ZenohArgs,
     patience: Patience,
     sensor_bytes: u64,
-    decide: &mut Decide,
+    decide: Box<Decide<'static>>,
 ) -> Result<AgentExit, TransportError> {
     // The role's iceoryx2 node first: a second process for the role on this host is refused
     // (and SIGINT/SIGTERM are seen through it).
     let node = open_node(run_id, &agent.name())?;
     let err = |e| zenoh_error(agent, e);
     let session = zenoh.open().map_err(err)?;
-    let mailbox = Mailbox::counting(launcher_pid(), wake);
+    let pursuer = matches!(agent, AgentId::Pursuer(_));
+    let frames = sensor_bytes > 0;
+    let outbox = ZenohOutbox {
+        agent,
+        commands: Publisher::declare(&session, &keys::command(run_id, agent).map_err(err)?)
+            .map_err(err)?,
+        team: match pursuer {
+            true => Some(
+                Publisher::declare(&session, &keys::team_up(run_id).map_err(err)?).map_err(err)?,
+            ),
+            false => None,
+        },
+    };
+    let shared = Arc::new(Shared {
+        agent: Mutex::new(AgentState {
+            lockstep: Lockstep::new(agent.index() as u8, pursuer, frames, true, patience),
+            outbox,
+            decide,
+            unread_frame: None,
+            waiting_since: Instant::now(),
+            end: None,
+        }),
+        ended: Condvar::new(),
+    });
     let obs = keys::observation(run_id, agent).map_err(err)?;
-    let mut subscribers = vec![subscribe_into(&session, &obs, mailbox.sender(), |o| {
-        Event::Observation(o, now_ns())
+    let to = shared.clone();
+    let mut subscribers = vec![subscribe_messages(&session, &obs, move |o| {
+        to.input(Input::Observation(o, now_ns()))
     })
     .map_err(err)?];
-    let frames = sensor_bytes > 0;
     if frames {
         let topic = keys::sensor(run_id, agent).map_err(err)?;
+        let to = shared.clone();
         subscribers.push(
-            subscribe_raw_into(&session, &topic, mailbox.sender(), Event::Frame).map_err(err)?,
+            subscribe_samples(&session, &topic, move |s| to.input(Input::Frame(s))).map_err(err)?,
         );
     }
-    let team = match agent {
-        AgentId::Pursuer(_) => {
-            let down = keys::team_down(run_id).map_err(err)?;
-            subscribers
-                .push(subscribe_into(&session, &down, mailbox.sender(), Event::Team).map_err(err)?);
-            let up = keys::team_up(run_id).map_err(err)?;
-            Some(Publisher::declare(&session, &up).map_err(err)?)
-        }
-        AgentId::Evader => None,
-    };
-    let cmd = keys::command(run_id, agent).map_err(err)?;
-    let commands = Publisher::declare(&session, &cmd).map_err(err)?;
+    if pursuer {
+        let down = keys::team_down(run_id).map_err(err)?;
+        let to = shared.clone();
+        subscribers.push(
+            subscribe_messages(&session, &down, move |s| to.input(Input::Team(s))).map_err(err)?,
+        );
+    }
     let _alive = AliveToken::declare(&session, run_id, ProcessRole::Agent(agent)).map_err(err)?;
-    let mut ports = ZenohAgentPorts {
-        agent,
-        node: &node,
-        mailbox,
-        commands,
-        team,
-        frames,
-        unread_frame: None,
-        expected_inputs: None,
-        _subscribers: subscribers,
+    let parent = launcher_pid();
+    let end = loop {
+        let mut state = shared.lock();
+        if let Some(end) = state.end.take() {
+            break end;
+        }
+        let AgentState {
+            lockstep, outbox, ..
+        } = &mut *state;
+        if let Err(e) = lockstep.hello_if_due(outbox) {
+            break Err(e);
+        }
+        // A pursuer whose patience for the team state ran out answers from here.
+        if state.answer_if_ready() {
+            continue;
+        }
+        let until = state.waiting_since + patience.idle;
+        let now = Instant::now();
+        if now >= until {
+            break Ok(AgentExit::Idle);
+        }
+        let look_by = state.lockstep.look_again_by(until).min(now + SIGNAL_CHECK);
+        let (state, _) = shared
+            .ended
+            .wait_timeout(state, look_by.saturating_duration_since(now))
+            .unwrap_or_else(PoisonError::into_inner);
+        drop(state);
+        if node.wait(Duration::ZERO).is_err() {
+            break Ok(AgentExit::Terminated);
+        }
+        if std::os::unix::process::parent_id() != parent {
+            break Ok(AgentExit::Orphaned);
+        }
     };
-    lockstep(&mut ports, agent.index() as u8, patience, decide)
+    // Undeclared before the end is reported: no callback answers after it.
+    drop(subscribers);
+    end
 }
 
-/// An agent's Zenoh ports.
-struct ZenohAgentPorts<'n> {
-    agent: AgentId,
-    node: &'n IpcNode,
-    mailbox: Mailbox<Event>,
-    commands: Publisher<WheelCommand>,
-    team: Option<Publisher<TeamMessage>>,
-    frames: bool,
+/// What the callbacks and the process's thread share.
+struct Shared {
+    agent: Mutex<AgentState>,
+    /// Signalled when the agent's run has ended (in a callback).
+    ended: Condvar,
+}
+
+impl Shared {
+    fn lock(&self) -> MutexGuard<'_, AgentState> {
+        self.agent.lock().unwrap_or_else(PoisonError::into_inner)
+    }
+
+    /// `input` came (on a Zenoh thread): hand it to the lockstep, and answer if the tick's
+    /// inputs are complete.
+    fn input(&self, input: Input) {
+        let mut state = self.lock();
+        if state.end.is_some() {
+            return;
+        }
+        state.take(input);
+        if state.answer_if_ready() {
+            self.ended.notify_one();
+        }
+    }
+}
+
+/// The agent between its answers.
+struct AgentState {
+    lockstep: Lockstep,
+    outbox: ZenohOutbox,
+    decide: Box<Decide<'static>>,
     /// The newest frame that came, until its observation is in.
     unread_frame: Option<Sample>,
-    /// The messages the next wait needs besides a frame ([`AgentPorts::expect_inputs`]).
-    expected_inputs: Option<u32>,
-    _subscribers: Vec<CallbackSubscriber>,
+    /// Since when the agent waits for its next observation (the idle timeout's start).
+    waiting_since: Instant,
+    /// How the run ended, once it has (where it happened), for the process's thread.
+    end: Option<Result<AgentExit, TransportError>>,
 }
 
-impl AgentPorts for ZenohAgentPorts<'_> {
+impl AgentState {
+    fn take(&mut self, input: Input) {
+        let inbox = self.lockstep.inbox();
+        match input {
+            Input::Observation(Ok(o), received_ns) => inbox.observation(o, received_ns),
+            Input::Team(Ok(s)) => inbox.team(s),
+            Input::Frame(sample) => self.unread_frame = Some(sample),
+            Input::Observation(Err(refused), _) | Input::Team(Err(refused)) => {
+                tracing::warn!(%refused, "message refused");
+            }
+        }
+        let inbox = self.lockstep.inbox();
+        if inbox.has_observation() {
+            if let Some(sample) = self.unread_frame.take() {
+                read_frame(&sample, inbox);
+            }
+        }
+    }
+
+    /// Answer if the lockstep has what it needs; whether the agent's run has ended.
+    fn answer_if_ready(&mut self) -> bool {
+        if !self.lockstep.ready() {
+            return false;
+        }
+        let answered = self
+            .lockstep
+            .answer(&mut self.outbox, &mut *self.decide, None);
+        self.waiting_since = Instant::now();
+        match answered {
+            Ok(None) => false,
+            Ok(Some(exit)) => {
+                self.end = Some(Ok(exit));
+                true
+            }
+            Err(e) => {
+                self.end = Some(Err(e));
+                true
+            }
+        }
+    }
+}
+
+/// An agent's Zenoh publishers.
+struct ZenohOutbox {
+    agent: AgentId,
+    commands: Publisher<WheelCommand>,
+    team: Option<Publisher<TeamMessage>>,
+}
+
+impl AgentOutbox for ZenohOutbox {
     fn send_command(&mut self, cmd: &WheelCommand) -> Result<(), TransportError> {
         let agent = self.agent;
         self.commands.put(cmd).map_err(|e| zenoh_error(agent, e))
@@ -132,74 +246,6 @@ impl AgentPorts for ZenohAgentPorts<'_> {
             Some(up) => up.put(msg).map_err(|e| zenoh_error(agent, e)),
             None => Ok(()),
         }
-    }
-
-    fn wait(
-        &mut self,
-        until: Instant,
-        inbox: &mut dyn AgentInbox,
-    ) -> Result<WaitOutcome, TransportError> {
-        let unread_frame = &mut self.unread_frame;
-        // The inputs still to come: the observation (and the team state when the lockstep
-        // said so), and the frame. Any input counts down, so an unexpected one can only make
-        // the wait look early.
-        let mut due = self.expected_inputs.take().unwrap_or(1) as usize + usize::from(self.frames);
-        let mut handle = |event: Option<Event>| -> Step {
-            if matches!(
-                event,
-                Some(Event::Observation(Ok(_), _) | Event::Team(Ok(_)) | Event::Frame(_))
-            ) {
-                due = due.saturating_sub(1);
-            }
-            match event {
-                None => {}
-                Some(Event::Observation(Ok(o), received_ns)) => inbox.observation(o, received_ns),
-                Some(Event::Team(Ok(s))) => inbox.team(s),
-                Some(Event::Frame(sample)) => *unread_frame = Some(sample),
-                Some(Event::Observation(Err(refused), _) | Event::Team(Err(refused))) => {
-                    tracing::warn!(%refused, "message refused");
-                }
-            }
-            if inbox.has_observation() {
-                if let Some(sample) = unread_frame.take() {
-                    read_frame(&sample, inbox);
-                }
-            }
-            // (Asked of `None`, after each batch; an answer to an event only says go on.)
-            if inbox.ready() {
-                Step::Ready
-            } else {
-                Step::WaitFor(due)
-            }
-        };
-        let node = self.node;
-        Ok(
-            match self
-                .mailbox
-                .wait(until, &mut handle, &|| node.wait(Duration::ZERO).is_err())
-            {
-                MailWait::Ready => WaitOutcome::Ready,
-                MailWait::TimedOut | MailWait::Interrupted => WaitOutcome::TimedOut,
-                MailWait::Terminated => WaitOutcome::Terminated,
-                MailWait::Orphaned => WaitOutcome::Orphaned,
-            },
-        )
-    }
-
-    fn has_team(&self) -> bool {
-        self.team.is_some()
-    }
-
-    fn has_frames(&self) -> bool {
-        self.frames
-    }
-
-    fn expect_inputs(&mut self, _tick: u64, inputs: u32) {
-        self.expected_inputs = Some(inputs);
-    }
-
-    fn wait_stats(&self) -> Option<WaitStats> {
-        Some(mail_wait_stats(self.mailbox.stats()))
     }
 }
 
@@ -220,7 +266,7 @@ pub fn mail_wait_stats(m: MailStats) -> WaitStats {
 
 /// Read a sensor frame that came as `sample` whole (its checksum) and hand it to `inbox`; a
 /// payload that is not a frame of this protocol is refused (logged), not read.
-fn read_frame(sample: &Sample, inbox: &mut dyn AgentInbox) {
+fn read_frame(sample: &Sample, inbox: &mut dyn pegsim_transport::agent::AgentInbox) {
     let bytes = sample.payload().to_bytes();
     match decode_frame(sample.key_expr().as_str(), &bytes) {
         Ok(frame) => inbox.frame(FrameRead::read(frame.tick, frame.words)),

@@ -26,7 +26,7 @@ fn main() -> ExitCode {
         "pegsim-pursuer",
         AgentId::Pursuer(args.id),
         &args.agent,
-        &mut |obs, team| {
+        |obs: &_, team: &_| {
             let (cmd, msg) = pegsim_pursuer::decide(obs, team);
             (cmd, Some(msg))
         },
