@@ -16,7 +16,9 @@
 //! [`Lockstep`] lives under a mutex that the callbacks share: the callback that completes a
 //! tick's inputs decides and sends the command itself. The process's own thread keeps what is
 //! not driven by a message: the hellos until the world answers, a pursuer's patience for the
-//! team state under `stall`, the idle timeout, SIGINT/SIGTERM and a dead launcher.
+//! team state under `stall`, the idle timeout, SIGINT/SIGTERM and a dead launcher — and, with
+//! sensor frames, reading the frame and answering (a large frame read on Zenoh's one worker
+//! held up everything else the worker does).
 
 use std::sync::{Arc, Condvar, Mutex, MutexGuard, PoisonError};
 use std::time::{Duration, Instant};
@@ -80,11 +82,12 @@ pub fn run(
             lockstep: Lockstep::new(agent.index() as u8, pursuer, frames, true, patience),
             outbox,
             decide,
+            frames,
             unread_frame: None,
             waiting_since: Instant::now(),
             end: None,
         }),
-        ended: Condvar::new(),
+        changed: Condvar::new(),
     });
     let obs = keys::observation(run_id, agent).map_err(err)?;
     let to = shared.clone();
@@ -119,7 +122,9 @@ pub fn run(
         if let Err(e) = lockstep.hello_if_due(outbox) {
             break Err(e);
         }
-        // A pursuer whose patience for the team state ran out answers from here.
+        // An agent with sensor frames reads them, and answers, here; so does a pursuer whose
+        // patience for the team state ran out.
+        state.read_frame_if_due();
         if state.answer_if_ready() {
             continue;
         }
@@ -130,7 +135,7 @@ pub fn run(
         }
         let look_by = state.lockstep.look_again_by(until).min(now + SIGNAL_CHECK);
         let (state, _) = shared
-            .ended
+            .changed
             .wait_timeout(state, look_by.saturating_duration_since(now))
             .unwrap_or_else(PoisonError::into_inner);
         drop(state);
@@ -149,8 +154,9 @@ pub fn run(
 /// What the callbacks and the process's thread share.
 struct Shared {
     agent: Mutex<AgentState>,
-    /// Signalled when the agent's run has ended (in a callback).
-    ended: Condvar,
+    /// Signalled when the agent's run has ended (in a callback), and, for an agent with
+    /// sensor frames, when an input came.
+    changed: Condvar,
 }
 
 impl Shared {
@@ -159,15 +165,19 @@ impl Shared {
     }
 
     /// `input` came (on a Zenoh thread): hand it to the lockstep, and answer if the tick's
-    /// inputs are complete.
+    /// inputs are complete — but an agent with sensor frames leaves reading the frame and
+    /// answering to its own thread: read on Zenoh's one worker, a 1 MiB frame held up that
+    /// worker's other work (A/B, 1 MiB frames: tick p50 4.9–5.2 → 6.4–7.7 ms, `sensor_read`
+    /// 170–190 µs → 0.9–1.2 ms).
     fn input(&self, input: Input) {
         let mut state = self.lock();
         if state.end.is_some() {
             return;
         }
         state.take(input);
-        if state.answer_if_ready() {
-            self.ended.notify_one();
+        // With frames, the process's thread is told of every input; without, only of the end.
+        if state.frames || state.answer_if_ready() {
+            self.changed.notify_one();
         }
     }
 }
@@ -177,7 +187,9 @@ struct AgentState {
     lockstep: Lockstep,
     outbox: ZenohOutbox,
     decide: Box<Decide<'static>>,
-    /// The newest frame that came, until its observation is in.
+    /// Whether the agent reads sensor frames (then on its own thread).
+    frames: bool,
+    /// The newest frame that came, until its observation is in and it is read.
     unread_frame: Option<Sample>,
     /// Since when the agent waits for its next observation (the idle timeout's start).
     waiting_since: Instant,
@@ -196,6 +208,11 @@ impl AgentState {
                 tracing::warn!(%refused, "message refused");
             }
         }
+    }
+
+    /// Read the frame that came, once its observation is in (so that reading it is never
+    /// counted in the observation's hop).
+    fn read_frame_if_due(&mut self) {
         let inbox = self.lockstep.inbox();
         if inbox.has_observation() {
             if let Some(sample) = self.unread_frame.take() {
