@@ -5,8 +5,9 @@
 //! defaults fill what the file does not set ([`PEGSIM_DEFAULTS`]: multicast scouting off, so
 //! that a run only meets the hosts it is told about; quick connection retries, so that a
 //! process started before its peer finds it within a second; a lease of [`LEASE_MS`], so that
-//! a host lost without a word is noticed before the tick deadline), then the endpoint flags
-//! replace the file's endpoint lists. Bad endpoints or files are errors naming the flag, never panics.
+//! a host lost without a word is noticed before the tick deadline; sending queues of 16
+//! batches a priority, so that a push on pegsim's one Zenoh worker does not wait for itself),
+//! then the endpoint flags replace the file's endpoint lists. Bad endpoints or files are errors naming the flag, never panics.
 
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};

@@ -382,6 +382,11 @@ impl Lockstep {
         self.state.ready()
     }
 
+    /// Whether the agent reads sensor frames.
+    pub fn reads_frames(&self) -> bool {
+        self.state.frames
+    }
+
     /// Say hello (again) if the world has not answered yet and the last hello is
     /// [`HELLO_EVERY`] old.
     pub fn hello_if_due<O: AgentOutbox + ?Sized>(

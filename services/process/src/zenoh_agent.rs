@@ -25,11 +25,13 @@ use std::time::{Duration, Instant};
 
 use pegsim_interfaces::names::ProcessRole;
 use pegsim_interfaces::{AgentId, Observation, TeamMessage, TeamState, WheelCommand};
-use pegsim_transport::agent::{AgentExit, AgentOutbox, Decide, FrameRead, Lockstep, Patience};
+use pegsim_transport::agent::{
+    AgentExit, AgentInbox, AgentOutbox, Decide, FrameRead, Lockstep, Patience,
+};
 use pegsim_transport::clock::now_ns;
-use pegsim_transport::{launcher_pid, open_node, TransportError, WaitStats};
+use pegsim_transport::{launcher_pid, open_node, TransportError};
 use pegsim_zenoh::{
-    decode_frame, keys, subscribe_messages, subscribe_samples, AliveToken, MailStats, Publisher,
+    decode_frame, keys, subscribe_messages, subscribe_samples, AliveToken, Publisher,
     RefusedMessage, Sample, ZenohArgs, ZenohError, SIGNAL_CHECK,
 };
 
@@ -82,7 +84,6 @@ pub fn run(
             lockstep: Lockstep::new(agent.index() as u8, pursuer, frames, true, patience),
             outbox,
             decide,
-            frames,
             unread_frame: None,
             waiting_since: Instant::now(),
             end: None,
@@ -176,7 +177,7 @@ impl Shared {
         }
         state.take(input);
         // With frames, the process's thread is told of every input; without, only of the end.
-        if state.frames || state.answer_if_ready() {
+        if state.lockstep.reads_frames() || state.answer_if_ready() {
             self.changed.notify_one();
         }
     }
@@ -187,8 +188,6 @@ struct AgentState {
     lockstep: Lockstep,
     outbox: ZenohOutbox,
     decide: Box<Decide<'static>>,
-    /// Whether the agent reads sensor frames (then on its own thread).
-    frames: bool,
     /// The newest frame that came, until its observation is in and it is read.
     unread_frame: Option<Sample>,
     /// Since when the agent waits for its next observation (the idle timeout's start).
@@ -266,24 +265,9 @@ impl AgentOutbox for ZenohOutbox {
     }
 }
 
-/// A Zenoh mailbox's wake-ups in the iceoryx2 waiter's terms, for the accounting every
-/// transport reports alike (nothing is ever found by a poll: a callback wakes a blocked wait
-/// whenever the queue holds what it asked for).
-pub fn mail_wait_stats(m: MailStats) -> WaitStats {
-    WaitStats {
-        waits: m.waits,
-        ready_at_once: m.ready_at_once,
-        blocked: m.blocked,
-        woken: m.woken,
-        woken_in_vain: m.woken_in_vain,
-        polled: m.polled,
-        ..WaitStats::default()
-    }
-}
-
 /// Read a sensor frame that came as `sample` whole (its checksum) and hand it to `inbox`; a
 /// payload that is not a frame of this protocol is refused (logged), not read.
-fn read_frame(sample: &Sample, inbox: &mut dyn pegsim_transport::agent::AgentInbox) {
+fn read_frame(sample: &Sample, inbox: &mut dyn AgentInbox) {
     let bytes = sample.payload().to_bytes();
     match decode_frame(sample.key_expr().as_str(), &bytes) {
         Ok(frame) => inbox.frame(FrameRead::read(frame.tick, frame.words)),

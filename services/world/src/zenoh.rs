@@ -24,8 +24,8 @@ use pegsim_interfaces::{
 use pegsim_transport::{launcher_pid, publisher, sensor, IpcNode, Sender, WaitStats};
 use pegsim_zenoh::keys::SensorFrame;
 use pegsim_zenoh::{
-    keys, subscribe_into, watch_into, AliveToken, CallbackSubscriber, MailWait, Mailbox, Presence,
-    PresenceChange, Publisher, RefusedMessage, Step, Wake, ZenohArgs, ZenohError,
+    keys, subscribe_into, watch_into, AliveToken, CallbackSubscriber, MailStats, MailWait, Mailbox,
+    Presence, PresenceChange, Publisher, RefusedMessage, Step, Wake, ZenohArgs, ZenohError,
 };
 
 use crate::lockstep::{who, Arrival, Inbox, LinkError, Waited, WorldPorts};
@@ -346,13 +346,26 @@ impl WorldPorts for ZenohWorldPorts<'_> {
 
     /// The mailbox's wake-ups, in the iceoryx2 waiter's terms.
     fn wait_stats(&self) -> Option<WaitStats> {
-        Some(pegsim_process::zenoh_agent::mail_wait_stats(
-            self.mailbox.stats(),
-        ))
+        Some(mail_wait_stats(self.mailbox.stats()))
     }
 
     /// Tell the coordinator the game is over (agents learn it from their last observation).
     fn announce_game_over(&mut self) -> Result<(), LinkError> {
         self.over.put(&self.last_truth).map_err(zenoh_error)
+    }
+}
+
+/// A Zenoh mailbox's wake-ups in the iceoryx2 waiter's terms, for the accounting every
+/// transport reports alike (nothing is ever found by a poll: a callback wakes a blocked wait
+/// whenever the queue holds what it asked for).
+fn mail_wait_stats(m: MailStats) -> WaitStats {
+    WaitStats {
+        waits: m.waits,
+        ready_at_once: m.ready_at_once,
+        blocked: m.blocked,
+        woken: m.woken,
+        woken_in_vain: m.woken_in_vain,
+        polled: m.polled,
+        ..WaitStats::default()
     }
 }
