@@ -14,18 +14,33 @@
 //! reaches the world (matching status) or its token appears: a restarted world's first
 //! observations, put before the agents' sessions had reconnected, would otherwise reach nobody.
 //! With `--sensor-bytes` each agent's frame goes on `pegsim/<run>/sensor/<agent>` first.
+//!
+//! **The pursuers' team messages, kept.** A pursuer sends its team message of tick k before
+//! its command of k, so that a pursuer killed before the command leaves the world at k and its
+//! replacement makes that message again. Over iceoryx2 and uds the message is in the
+//! coordinator's queue once the command is in the world's; over Zenoh the two go to two peers
+//! by two links, and a pursuer killed as it sent them may get its command to the world and
+//! its team message to nobody: the world moves on to k+1, the replacement can never make the
+//! message of k, and a coordinator under `pause` holds the team state of k for good (a CI
+//! drill hung so). So the world hears `team/up` too — on the pursuer's one link to the world
+//! its team message comes before its command — keeps each pursuer's last message, and puts
+//! them on `team/up` again whenever the coordinator says hello (it does so every 50 ms while a
+//! tick is incomplete); the coordinator drops what it has.
 
+use std::sync::{Arc, Mutex, PoisonError};
 use std::time::{Duration, Instant};
 
 use pegsim_interfaces::names::{self, ProcessRole};
 use pegsim_interfaces::{
-    AgentId, GroundTruth, Observation, TeamState, WheelCommand, HELLO_TICK, N_ROBOTS,
+    AgentId, GroundTruth, Observation, TeamMessage, TeamState, WheelCommand, HELLO_TICK,
+    N_PURSUERS, N_ROBOTS,
 };
 use pegsim_transport::{launcher_pid, publisher, sensor, IpcNode, Sender, WaitStats};
 use pegsim_zenoh::keys::SensorFrame;
 use pegsim_zenoh::{
-    keys, subscribe_into, watch_into, AliveToken, CallbackSubscriber, MailStats, MailWait, Mailbox,
-    Presence, PresenceChange, Publisher, RefusedMessage, Step, Wake, ZenohArgs, ZenohError,
+    keys, subscribe_into, subscribe_messages, watch_into, AliveToken, CallbackSubscriber,
+    MailStats, MailWait, Mailbox, Presence, PresenceChange, Publisher, RefusedMessage, Step, Wake,
+    ZenohArgs, ZenohError,
 };
 
 use crate::lockstep::{who, Arrival, Inbox, LinkError, Waited, WorldPorts};
@@ -95,6 +110,43 @@ pub struct ZenohWorldPorts<'n> {
     /// without the state of k−1.
     team_down: Publisher<TeamState>,
     last_team: Option<TeamState>,
+    /// The pursuers' last team messages (see the module doc), put on `team/up` again when the
+    /// coordinator says hello.
+    team_up: Publisher<TeamMessage>,
+    kept_messages: Arc<KeptMessages>,
+}
+
+/// Each pursuer's last team message as the world heard it, filled in by the `team/up`
+/// subscriber's callback (it never wakes the world).
+#[derive(Default)]
+struct KeptMessages(Mutex<[Option<TeamMessage>; N_PURSUERS]>);
+
+impl KeptMessages {
+    /// Keep `msg` if it is a pursuer's newest; a message of no pursuer of the run is not kept.
+    fn keep(&self, msg: TeamMessage) {
+        let Some(i) = (msg.from as usize)
+            .checked_sub(1)
+            .filter(|&i| i < N_PURSUERS)
+        else {
+            return;
+        };
+        if msg.tick == HELLO_TICK {
+            return;
+        }
+        let mut kept = self.0.lock().unwrap_or_else(PoisonError::into_inner);
+        if kept[i].is_none_or(|k| k.tick <= msg.tick) {
+            kept[i] = Some(msg);
+        }
+    }
+
+    /// Put every kept message on `team_up` again.
+    fn hand_on(&self, team_up: &Publisher<TeamMessage>) -> Result<(), LinkError> {
+        let kept = *self.0.lock().unwrap_or_else(PoisonError::into_inner);
+        for msg in kept.iter().flatten() {
+            team_up.put(msg).map_err(zenoh_error)?;
+        }
+        Ok(())
+    }
 }
 
 impl<'n> ZenohWorldPorts<'n> {
@@ -113,6 +165,21 @@ impl<'n> ZenohWorldPorts<'n> {
         let mut subscribers = Vec::new();
         let mut observations = Vec::new();
         let mut frames = Vec::new();
+        // Declared before the commands' subscriptions: a pursuer's session learns of it first,
+        // so no team message it puts before a command misses the world.
+        let topic = keys::team_up(run_id).map_err(zenoh_error)?;
+        let team_up = Publisher::declare(&session, &topic).map_err(zenoh_error)?;
+        let kept_messages = Arc::new(KeptMessages::default());
+        let kept = kept_messages.clone();
+        subscribers.push(
+            // A refused message is the coordinator's to report; the world only keeps.
+            subscribe_messages(&session, &topic, move |m| {
+                if let Ok(m) = m {
+                    kept.keep(m)
+                }
+            })
+            .map_err(zenoh_error)?,
+        );
         for agent in AgentId::ALL {
             let i = agent.index();
             if sensor_bytes > 0 {
@@ -166,6 +233,8 @@ impl<'n> ZenohWorldPorts<'n> {
             gone: [false; N_ROBOTS + 1],
             team_down,
             last_team: None,
+            team_up,
+            kept_messages,
         })
     }
 }
@@ -256,6 +325,7 @@ impl WorldPorts for ZenohWorldPorts<'_> {
         let mut vanished: Option<usize> = None;
         let gone = &mut self.gone;
         let (team_down, last_team) = (&self.team_down, &mut self.last_team);
+        let (team_up, kept_messages) = (&self.team_up, &self.kept_messages);
         let mut handle = |event: Option<Event>| -> Step {
             let Some(event) = event else {
                 if inbox.ready() {
@@ -283,8 +353,11 @@ impl WorldPorts for ZenohWorldPorts<'_> {
                         // it put its last state, which then reached some pursuers and not
                         // others; a pursuer without it could not answer, and the new
                         // coordinator would wait for that pursuer's next message.
+                        // It also says hello while a tick is incomplete: a pursuer's message that
+                        // reached the world but not the coordinator goes to it again.
                         if s.tick == HELLO_TICK {
                             hand_on(team_down, last_team)?;
+                            kept_messages.hand_on(team_up)?;
                         }
                         Arrival::Team(s)
                     }
@@ -367,5 +440,89 @@ fn mail_wait_stats(m: MailStats) -> WaitStats {
         woken_in_vain: m.woken_in_vain,
         polled: m.polled,
         ..WaitStats::default()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::lockstep::Resend;
+    use pegsim_zenoh::Subscriber;
+
+    /// An inbox that waits for nothing.
+    struct Idle;
+
+    impl Inbox for Idle {
+        fn arrived(&mut self, _: Arrival) -> Result<Resend, LinkError> {
+            Ok([false; N_ROBOTS])
+        }
+        fn ready(&self) -> bool {
+            false
+        }
+        fn waiting_for(&self, _: usize) -> bool {
+            false
+        }
+    }
+
+    /// A pursuer's team message that reached the world but no coordinator (here: put before
+    /// the coordinator existed) goes to the coordinator when it says hello — over Zenoh a
+    /// pursuer killed as it sent its team message and its command can get the command to the
+    /// world and the message to nobody (see the module doc).
+    #[test]
+    fn a_team_message_the_world_heard_goes_to_a_coordinator_that_says_hello() {
+        let domain = pegsim_transport::Domain::scratch("world-zenoh");
+        let run = format!("wz{}", std::process::id());
+        let node = domain.open_node(&run, "world").expect("node");
+        let port = std::net::TcpListener::bind("127.0.0.1:0")
+            .and_then(|l| l.local_addr())
+            .expect("a free port")
+            .port();
+        let endpoint = format!("tcp/127.0.0.1:{port}");
+        let listen = ZenohArgs::listening(&endpoint).expect("endpoint");
+        let mut world = ZenohWorldPorts::open(&node, &run, &listen, 0).expect("world ports");
+        let connect = ZenohArgs::connecting(&endpoint).expect("endpoint");
+        let up = keys::team_up(&run).expect("key");
+        let deadline = Instant::now() + Duration::from_secs(20);
+
+        let pursuer = connect.open().expect("pursuer session");
+        let pursuer_up = Publisher::declare(&pursuer, &up).expect("publisher");
+        let sent = TeamMessage {
+            from: 2,
+            tick: 7,
+            sent_ns: 12345,
+            ..TeamMessage::default()
+        };
+        // Until the world's subscription has reached the pursuer's session.
+        while world.kept_messages.0.lock().expect("lock")[1].is_none() {
+            assert!(
+                Instant::now() < deadline,
+                "the world never heard the message"
+            );
+            pursuer_up.put(&sent).expect("put");
+            world
+                .wait(Instant::now() + Duration::from_millis(10), &mut Idle)
+                .expect("wait");
+        }
+        drop(pursuer);
+
+        let coordinator = connect.open().expect("coordinator session");
+        let heard = Subscriber::declare(&coordinator, &up).expect("subscriber");
+        let down = Publisher::declare(&coordinator, &keys::team_down(&run).expect("key"))
+            .expect("publisher");
+        let hello = TeamState {
+            tick: HELLO_TICK,
+            ..TeamState::default()
+        };
+        let got = loop {
+            assert!(Instant::now() < deadline, "no team message handed on");
+            down.put(&hello).expect("hello");
+            world
+                .wait(Instant::now() + Duration::from_millis(20), &mut Idle)
+                .expect("wait");
+            if let Some(m) = heard.try_recv().expect("receive") {
+                break m;
+            }
+        };
+        assert_eq!(got, sent);
     }
 }
