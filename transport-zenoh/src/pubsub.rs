@@ -11,7 +11,7 @@ use std::time::Instant;
 
 use zenoh::handlers::FifoChannelHandler;
 use zenoh::qos::CongestionControl;
-use zenoh::sample::Sample;
+use zenoh::sample::{Locality, Sample};
 use zenoh::{Session, Wait};
 
 use crate::error::ZenohError;
@@ -28,11 +28,26 @@ pub struct Publisher<T> {
 impl<T> Publisher<T> {
     /// Declare a publisher on `topic`.
     pub fn declare(session: &Session, topic: &Topic<T>) -> Result<Publisher<T>, ZenohError> {
+        Publisher::declare_to(session, topic, Locality::Any)
+    }
+
+    /// Declare a publisher on `topic` whose messages go to other sessions only, never to this
+    /// session's own subscribers (a process that hands on what it heard on the same key).
+    pub fn declare_remote(session: &Session, topic: &Topic<T>) -> Result<Publisher<T>, ZenohError> {
+        Publisher::declare_to(session, topic, Locality::Remote)
+    }
+
+    fn declare_to(
+        session: &Session,
+        topic: &Topic<T>,
+        destination: Locality,
+    ) -> Result<Publisher<T>, ZenohError> {
         let key = topic.key().to_string();
         let inner = session
             .declare_publisher(key.clone())
             .congestion_control(CongestionControl::Block)
             .express(true)
+            .allowed_destination(destination)
             .wait()
             .map_err(|source| ZenohError::Declare {
                 what: "publisher",

@@ -122,7 +122,9 @@ pub struct ZenohWorldPorts<'n> {
 struct KeptMessages(Mutex<[Option<TeamMessage>; N_PURSUERS]>);
 
 impl KeptMessages {
-    /// Keep `msg` if it is a pursuer's newest; a message of no pursuer of the run is not kept.
+    /// Keep `msg`, the last its pursuer sent (a pursuer's messages come in the order it sent
+    /// them; kept by arrival, not by tick, a forged message of a far tick is gone with the
+    /// pursuer's next); a hello, or a message of no pursuer of the run, is not kept.
     fn keep(&self, msg: TeamMessage) {
         let Some(i) = (msg.from as usize)
             .checked_sub(1)
@@ -133,10 +135,7 @@ impl KeptMessages {
         if msg.tick == HELLO_TICK {
             return;
         }
-        let mut kept = self.0.lock().unwrap_or_else(PoisonError::into_inner);
-        if kept[i].is_none_or(|k| k.tick <= msg.tick) {
-            kept[i] = Some(msg);
-        }
+        self.0.lock().unwrap_or_else(PoisonError::into_inner)[i] = Some(msg);
     }
 
     /// Put every kept message on `team_up` again.
@@ -168,7 +167,8 @@ impl<'n> ZenohWorldPorts<'n> {
         // Declared before the commands' subscriptions: a pursuer's session learns of it first,
         // so no team message it puts before a command misses the world.
         let topic = keys::team_up(run_id).map_err(zenoh_error)?;
-        let team_up = Publisher::declare(&session, &topic).map_err(zenoh_error)?;
+        // Its own puts never reach its own subscriber, which keeps what the pursuers sent.
+        let team_up = Publisher::declare_remote(&session, &topic).map_err(zenoh_error)?;
         let kept_messages = Arc::new(KeptMessages::default());
         let kept = kept_messages.clone();
         subscribers.push(
