@@ -67,6 +67,25 @@ pub fn subscribe_messages<T: Message>(
     })
 }
 
+/// Subscribe to `topic`, whose samples may carry a message of type `A` as their attachment
+/// ([`crate::Publisher::put_attached`]): each sample, checked and decoded as
+/// [`subscribe_into`] does, goes to `on_message` on the Zenoh thread that received it, with its
+/// attachment checked the same way (`None` when it has none).
+pub fn subscribe_attached<T: Message, A: Message>(
+    session: &Session,
+    topic: &Topic<T>,
+    on_message: impl Fn(Result<T, RefusedMessage>, Option<Result<A, RefusedMessage>>)
+        + Send
+        + Sync
+        + 'static,
+) -> Result<CallbackSubscriber, ZenohError> {
+    subscribe_samples(session, topic, move |sample| {
+        let key = sample.key_expr().as_str();
+        let attached = sample.attachment().map(|a| decode(key, &a.to_bytes()));
+        on_message(decode(key, &sample.payload().to_bytes()), attached)
+    })
+}
+
 /// Subscribe to `topic`; each sample, as it came (for payloads that are read later, in the
 /// process's own thread: a sensor frame), is mapped by `to_event` and sent to `tx`.
 pub fn subscribe_raw_into<T, E: Send + 'static>(

@@ -11,7 +11,7 @@ use std::time::Instant;
 
 use zenoh::handlers::FifoChannelHandler;
 use zenoh::qos::CongestionControl;
-use zenoh::sample::{Locality, Sample};
+use zenoh::sample::Sample;
 use zenoh::{Session, Wait};
 
 use crate::error::ZenohError;
@@ -28,26 +28,11 @@ pub struct Publisher<T> {
 impl<T> Publisher<T> {
     /// Declare a publisher on `topic`.
     pub fn declare(session: &Session, topic: &Topic<T>) -> Result<Publisher<T>, ZenohError> {
-        Publisher::declare_to(session, topic, Locality::Any)
-    }
-
-    /// Declare a publisher on `topic` whose messages go to other sessions only, never to this
-    /// session's own subscribers (a process that hands on what it heard on the same key).
-    pub fn declare_remote(session: &Session, topic: &Topic<T>) -> Result<Publisher<T>, ZenohError> {
-        Publisher::declare_to(session, topic, Locality::Remote)
-    }
-
-    fn declare_to(
-        session: &Session,
-        topic: &Topic<T>,
-        destination: Locality,
-    ) -> Result<Publisher<T>, ZenohError> {
         let key = topic.key().to_string();
         let inner = session
             .declare_publisher(key.clone())
             .congestion_control(CongestionControl::Block)
             .express(true)
-            .allowed_destination(destination)
             .wait()
             .map_err(|source| ZenohError::Declare {
                 what: "publisher",
@@ -113,6 +98,20 @@ impl<T: Message> Publisher<T> {
     /// Send `msg` (its bytes, as docs/layouts.md tables them).
     pub fn put(&self, msg: &T) -> Result<(), ZenohError> {
         self.put_bytes(msg.to_wire())
+    }
+
+    /// Send `msg` with `attached`, another message, as the sample's Zenoh attachment (in the
+    /// same bytes' form): the two arrive together or not at all, which two puts on two keys
+    /// cannot promise (`subscribe_attached` reads it).
+    pub fn put_attached<A: Message>(&self, msg: &T, attached: &A) -> Result<(), ZenohError> {
+        self.inner
+            .put(msg.to_wire())
+            .attachment(attached.to_wire())
+            .wait()
+            .map_err(|source| ZenohError::Send {
+                key: self.key.clone(),
+                source,
+            })
     }
 }
 

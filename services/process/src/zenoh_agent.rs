@@ -78,6 +78,7 @@ pub fn run(
             ),
             false => None,
         },
+        attach: None,
     };
     let shared = Arc::new(Shared {
         agent: Mutex::new(AgentState {
@@ -248,12 +249,27 @@ struct ZenohOutbox {
     agent: AgentId,
     commands: Publisher<WheelCommand>,
     team: Option<Publisher<TeamMessage>>,
+    /// The team message just sent before the tick's command, which that command carries as
+    /// its attachment: the world keeps it for a coordinator the message itself never reached
+    /// (the command and the message go to two peers by two links; see services/world's
+    /// `zenoh` module doc).
+    attach: Option<TeamMessage>,
 }
 
 impl AgentOutbox for ZenohOutbox {
     fn send_command(&mut self, cmd: &WheelCommand) -> Result<(), TransportError> {
         let agent = self.agent;
-        self.commands.put(cmd).map_err(|e| zenoh_error(agent, e))
+        match self.attach.take() {
+            Some(m) => self.commands.put_attached(cmd, &m),
+            None => self.commands.put(cmd),
+        }
+        .map_err(|e| zenoh_error(agent, e))
+    }
+
+    fn send_team_before_command(&mut self, msg: &TeamMessage) -> Result<(), TransportError> {
+        self.send_team(msg)?;
+        self.attach = Some(*msg);
+        Ok(())
     }
 
     fn send_team(&mut self, msg: &TeamMessage) -> Result<(), TransportError> {

@@ -22,10 +22,14 @@
 //! by two links, and a pursuer killed as it sent them may get its command to the world and
 //! its team message to nobody: the world moves on to k+1, the replacement can never make the
 //! message of k, and a coordinator under `pause` holds the team state of k for good (a CI
-//! drill hung so). So the world hears `team/up` too — on the pursuer's one link to the world
-//! its team message comes before its command — keeps each pursuer's last message, and puts
-//! them on `team/up` again whenever the coordinator says hello (it does so every 50 ms while a
-//! tick is incomplete); the coordinator drops what it has.
+//! drill hung so). So a pegsim pursuer's command of k carries its team message of k as the
+//! sample's Zenoh attachment (one sample: if the command reached the world, the message did),
+//! the world keeps each pursuer's last message, and puts them on `team/up` again whenever the
+//! coordinator says hello (it does so every 50 ms while a tick is incomplete); the coordinator
+//! drops what it has. (The world subscribing to `team/up` did the same at three more
+//! messages a tick: loopback tick p50 and CPU a tick +10 % against the build before, where the
+//! attachment costs nothing measurable; docs/bench-notes.md.) A command without an attachment
+//! (a user's own pursuer) is a command all the same; that pursuer's message is then not kept.
 
 use std::sync::{Arc, Mutex, PoisonError};
 use std::time::{Duration, Instant};
@@ -38,7 +42,7 @@ use pegsim_interfaces::{
 use pegsim_transport::{launcher_pid, publisher, sensor, IpcNode, Sender, WaitStats};
 use pegsim_zenoh::keys::SensorFrame;
 use pegsim_zenoh::{
-    keys, subscribe_into, subscribe_messages, watch_into, AliveToken, CallbackSubscriber,
+    keys, subscribe_attached, subscribe_into, watch_into, AliveToken, CallbackSubscriber,
     MailStats, MailWait, Mailbox, Presence, PresenceChange, Publisher, RefusedMessage, Step, Wake,
     ZenohArgs, ZenohError,
 };
@@ -116,26 +120,32 @@ pub struct ZenohWorldPorts<'n> {
     kept_messages: Arc<KeptMessages>,
 }
 
-/// Each pursuer's last team message as the world heard it, filled in by the `team/up`
-/// subscriber's callback (it never wakes the world).
+/// Each pursuer's last team message as its commands carried it, filled in by the commands'
+/// subscriber callbacks before they hand the command on.
 #[derive(Default)]
 struct KeptMessages(Mutex<[Option<TeamMessage>; N_PURSUERS]>);
 
 impl KeptMessages {
-    /// Keep `msg`, the last its pursuer sent (a pursuer's messages come in the order it sent
-    /// them; kept by arrival, not by tick, a forged message of a far tick is gone with the
-    /// pursuer's next); a hello, or a message of no pursuer of the run, is not kept.
-    fn keep(&self, msg: TeamMessage) {
-        let Some(i) = (msg.from as usize)
-            .checked_sub(1)
-            .filter(|&i| i < N_PURSUERS)
-        else {
+    /// Keep `msg`, which came attached to a command of `agent`, as that pursuer's last (its
+    /// commands come in the order it sent them; kept by arrival, not by tick, a forged message
+    /// of a far tick is gone with the pursuer's next). A hello, or a message that is not
+    /// `agent`'s own, is not kept.
+    fn keep(&self, agent: AgentId, msg: TeamMessage) {
+        let AgentId::Pursuer(n) = agent else {
             return;
         };
-        if msg.tick == HELLO_TICK {
+        if msg.from != n || msg.tick == HELLO_TICK {
             return;
         }
-        self.0.lock().unwrap_or_else(PoisonError::into_inner)[i] = Some(msg);
+        let i = usize::from(n) - 1;
+        if let Some(slot) = self
+            .0
+            .lock()
+            .unwrap_or_else(PoisonError::into_inner)
+            .get_mut(i)
+        {
+            *slot = Some(msg);
+        }
     }
 
     /// Put every kept message on `team_up` again.
@@ -164,22 +174,9 @@ impl<'n> ZenohWorldPorts<'n> {
         let mut subscribers = Vec::new();
         let mut observations = Vec::new();
         let mut frames = Vec::new();
-        // Declared before the commands' subscriptions: a pursuer's session learns of it first,
-        // so no team message it puts before a command misses the world.
         let topic = keys::team_up(run_id).map_err(zenoh_error)?;
-        // Its own puts never reach its own subscriber, which keeps what the pursuers sent.
-        let team_up = Publisher::declare_remote(&session, &topic).map_err(zenoh_error)?;
+        let team_up = Publisher::declare(&session, &topic).map_err(zenoh_error)?;
         let kept_messages = Arc::new(KeptMessages::default());
-        let kept = kept_messages.clone();
-        subscribers.push(
-            // A refused message is the coordinator's to report; the world only keeps.
-            subscribe_messages(&session, &topic, move |m| {
-                if let Ok(m) = m {
-                    kept.keep(m)
-                }
-            })
-            .map_err(zenoh_error)?,
-        );
         for agent in AgentId::ALL {
             let i = agent.index();
             if sensor_bytes > 0 {
@@ -193,9 +190,16 @@ impl<'n> ZenohWorldPorts<'n> {
                 .map_err(zenoh_error)?;
             observations.push(observation);
             let topic = keys::command(run_id, agent).map_err(zenoh_error)?;
+            let (tx, kept) = (mailbox.sender(), kept_messages.clone());
             subscribers.push(
-                subscribe_into(&session, &topic, mailbox.sender(), move |c| {
-                    Event::Command(i, c)
+                // Kept before the command goes on, so that the world has the message before
+                // the command can move it past the tick. A refused attachment is the
+                // coordinator's to report (it hears the message itself); the world only keeps.
+                subscribe_attached(&session, &topic, move |c, team| {
+                    if let Some(Ok(m)) = team {
+                        kept.keep(agent, m);
+                    }
+                    tx.send(Event::Command(i, c));
                 })
                 .map_err(zenoh_error)?,
             );
@@ -464,12 +468,13 @@ mod tests {
         }
     }
 
-    /// A pursuer's team message that reached the world but no coordinator (here: put before
-    /// the coordinator existed) goes to the coordinator when it says hello — over Zenoh a
-    /// pursuer killed as it sent its team message and its command can get the command to the
-    /// world and the message to nobody (see the module doc).
+    /// A pursuer's team message that came to the world attached to its command, but to no
+    /// coordinator (here: there was none yet), goes to the coordinator when it says hello —
+    /// over Zenoh a pursuer killed as it sent its team message and its command can get the
+    /// command to the world and the message to nobody (see the module doc). A message that
+    /// is not the commanding pursuer's own is not kept.
     #[test]
-    fn a_team_message_the_world_heard_goes_to_a_coordinator_that_says_hello() {
+    fn a_team_message_attached_to_a_command_goes_to_a_coordinator_that_says_hello() {
         let domain = pegsim_transport::Domain::scratch("world-zenoh");
         let run = format!("wz{}", std::process::id());
         let node = domain.open_node(&run, "world").expect("node");
@@ -481,31 +486,41 @@ mod tests {
         let listen = ZenohArgs::listening(&endpoint).expect("endpoint");
         let mut world = ZenohWorldPorts::open(&node, &run, &listen, 0).expect("world ports");
         let connect = ZenohArgs::connecting(&endpoint).expect("endpoint");
-        let up = keys::team_up(&run).expect("key");
         let deadline = Instant::now() + Duration::from_secs(20);
 
         let pursuer = connect.open().expect("pursuer session");
-        let pursuer_up = Publisher::declare(&pursuer, &up).expect("publisher");
+        let p2 = AgentId::Pursuer(2);
+        let command = Publisher::declare(&pursuer, &keys::command(&run, p2).expect("key"))
+            .expect("publisher");
+        let cmd = WheelCommand {
+            agent: 2,
+            tick: 7,
+            ..WheelCommand::default()
+        };
         let sent = TeamMessage {
             from: 2,
             tick: 7,
             sent_ns: 12345,
             ..TeamMessage::default()
         };
+        let not_its_own = TeamMessage { from: 3, ..sent };
         // Until the world's subscription has reached the pursuer's session.
         while world.kept_messages.0.lock().expect("lock")[1].is_none() {
             assert!(
                 Instant::now() < deadline,
-                "the world never heard the message"
+                "the world never kept the message"
             );
-            pursuer_up.put(&sent).expect("put");
+            command.put_attached(&cmd, &not_its_own).expect("put");
+            command.put_attached(&cmd, &sent).expect("put");
             world
                 .wait(Instant::now() + Duration::from_millis(10), &mut Idle)
                 .expect("wait");
         }
+        assert_eq!(world.kept_messages.0.lock().expect("lock")[2], None);
         drop(pursuer);
 
         let coordinator = connect.open().expect("coordinator session");
+        let up = keys::team_up(&run).expect("key");
         let heard = Subscriber::declare(&coordinator, &up).expect("subscriber");
         let down = Publisher::declare(&coordinator, &keys::team_down(&run).expect("key"))
             .expect("publisher");
