@@ -40,7 +40,7 @@ pub use mailbox::{
 };
 pub use pubsub::{Publisher, Subscriber};
 pub use session::ZenohArgs;
-pub use wire::{decode_frame, FrameOnWire, Message, RefusedMessage};
+pub use wire::{decode_frame, Attachment, FrameOnWire, Message, Pair, RefusedMessage};
 /// A received sample (its payload read later: a sensor frame).
 pub use zenoh::sample::Sample;
 /// The Zenoh session type, for the processes that hold one.

@@ -24,7 +24,7 @@ use zenoh::{Session, Wait};
 use crate::error::ZenohError;
 use crate::keys::{self, Topic};
 use crate::liveliness::{Presence, PresenceChange};
-use crate::wire::{decode, Message, RefusedMessage};
+use crate::wire::{decode, Attachment, Message, RefusedMessage};
 
 /// How often a wait looks at signals and the parent process at the latest.
 pub const SIGNAL_CHECK: Duration = Duration::from_millis(100);
@@ -67,11 +67,11 @@ pub fn subscribe_messages<T: Message>(
     })
 }
 
-/// Subscribe to `topic`, whose samples may carry a message of type `A` as their attachment
-/// ([`crate::Publisher::put_attached`]): each sample, checked and decoded as
+/// Subscribe to `topic`, whose samples may carry an `A` (a message, or a [`crate::Pair`]) as
+/// their attachment ([`crate::Publisher::put_attached`]): each sample, checked and decoded as
 /// [`subscribe_into`] does, goes to `on_message` on the Zenoh thread that received it, with its
 /// attachment checked the same way (`None` when it has none).
-pub fn subscribe_attached<T: Message, A: Message>(
+pub fn subscribe_attached<T: Message, A: Attachment>(
     session: &Session,
     topic: &Topic<T>,
     on_message: impl Fn(Result<T, RefusedMessage>, Option<Result<A, RefusedMessage>>)
@@ -81,7 +81,9 @@ pub fn subscribe_attached<T: Message, A: Message>(
 ) -> Result<CallbackSubscriber, ZenohError> {
     subscribe_samples(session, topic, move |sample| {
         let key = sample.key_expr().as_str();
-        let attached = sample.attachment().map(|a| decode(key, &a.to_bytes()));
+        let attached = sample
+            .attachment()
+            .map(|a| A::from_attachment(key, &a.to_bytes()));
         on_message(decode(key, &sample.payload().to_bytes()), attached)
     })
 }

@@ -16,7 +16,7 @@ use zenoh::{Session, Wait};
 
 use crate::error::ZenohError;
 use crate::keys::{SensorFrame, Topic};
-use crate::wire::{decode, encode_frame, Message};
+use crate::wire::{decode, encode_frame, Attachment, Message};
 
 /// Publishes messages of type `T` on one key expression.
 pub struct Publisher<T> {
@@ -100,13 +100,13 @@ impl<T: Message> Publisher<T> {
         self.put_bytes(msg.to_wire())
     }
 
-    /// Send `msg` with `attached`, another message, as the sample's Zenoh attachment (in the
-    /// same bytes' form): the two arrive together or not at all, which two puts on two keys
-    /// cannot promise (`subscribe_attached` reads it).
-    pub fn put_attached<A: Message>(&self, msg: &T, attached: &A) -> Result<(), ZenohError> {
+    /// Send `msg` with `attached` (another message, or a [`crate::Pair`] of them) as the
+    /// sample's Zenoh attachment, in the same bytes' form: the two arrive together or not at
+    /// all, which two puts on two keys cannot promise (`subscribe_attached` reads it).
+    pub fn put_attached<A: Attachment>(&self, msg: &T, attached: &A) -> Result<(), ZenohError> {
         self.inner
             .put(msg.to_wire())
-            .attachment(attached.to_wire())
+            .attachment(attached.attachment_bytes())
             .wait()
             .map_err(|source| ZenohError::Send {
                 key: self.key.clone(),

@@ -119,6 +119,50 @@ pub fn decode<T: Message>(key: &str, bytes: &[u8]) -> Result<T, RefusedMessage> 
     Ok(T::from_wire(bytes))
 }
 
+/// What a sample may carry as its Zenoh attachment ([`crate::Publisher::put_attached`]): one
+/// message, or a [`Pair`] of them, in their bytes' form, checked as [`decode`] checks a payload.
+pub trait Attachment: Sized + Send + 'static {
+    /// Its bytes.
+    fn attachment_bytes(&self) -> Vec<u8>;
+    /// It, from the attachment's `bytes` of a sample received on `key`, or why it was refused.
+    fn from_attachment(key: &str, bytes: &[u8]) -> Result<Self, RefusedMessage>;
+}
+
+impl<M: Message> Attachment for M {
+    fn attachment_bytes(&self) -> Vec<u8> {
+        self.to_wire()
+    }
+    fn from_attachment(key: &str, bytes: &[u8]) -> Result<Self, RefusedMessage> {
+        decode(key, bytes)
+    }
+}
+
+/// A message and, if there is one, a second after it: `A`'s bytes, then `B`'s or nothing (a
+/// pursuer's command carries its team message and the team state it decided on, which it does
+/// not have at the first tick).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Pair<A, B>(pub A, pub Option<B>);
+
+impl<A: Message, B: Message> Attachment for Pair<A, B> {
+    fn attachment_bytes(&self) -> Vec<u8> {
+        let mut bytes = self.0.to_wire();
+        if let Some(b) = &self.1 {
+            bytes.extend_from_slice(&b.to_wire());
+        }
+        bytes
+    }
+    fn from_attachment(key: &str, bytes: &[u8]) -> Result<Self, RefusedMessage> {
+        let Some(rest) = bytes.get(A::SIZE..) else {
+            return decode::<A>(key, bytes).map(|a| Pair(a, None));
+        };
+        let a = decode::<A>(key, &bytes[..A::SIZE])?;
+        match rest.is_empty() {
+            true => Ok(Pair(a, None)),
+            false => Ok(Pair(a, Some(decode::<B>(key, rest)?))),
+        }
+    }
+}
+
 /// A sensor frame's header size: `version` (u32), `agent` (u8), 3 zero bytes, `tick` (u64).
 pub const FRAME_HEADER: usize = 16;
 
@@ -439,5 +483,43 @@ mod tests {
         let e = decode::<TeamState>("k", &[1, 2]).expect_err("tiny");
         assert_eq!((e.why, e.version), (Refusal::Size, None));
         assert!(e.to_string().contains("version unreadable"), "{e}");
+    }
+
+    #[test]
+    fn a_pair_is_its_parts_bytes_and_each_part_is_checked() {
+        let msg = TeamMessage {
+            from: 1,
+            tick: 9,
+            ..TeamMessage::default()
+        };
+        let state = TeamState {
+            tick: 8,
+            valid: 1,
+            ..TeamState::default()
+        };
+        let both = Pair(msg, Some(state));
+        let bytes = both.attachment_bytes();
+        assert_eq!(bytes.len(), TeamMessage::SIZE + TeamState::SIZE);
+        assert_eq!(bytes[..TeamMessage::SIZE], msg.to_wire()[..]);
+        type P = Pair<TeamMessage, TeamState>;
+        assert_eq!(P::from_attachment("k", &bytes).expect("reads"), both);
+        let alone = Pair(msg, None);
+        assert_eq!(
+            P::from_attachment("k", &alone.attachment_bytes()).expect("reads"),
+            alone
+        );
+        // A second part of another size is refused as the second message.
+        let e = P::from_attachment("k", &bytes[..bytes.len() - 8]).expect_err("short state");
+        assert_eq!((e.why, e.message), (Refusal::Size, "pegsim::TeamState"));
+        // A first part of another version, as the first.
+        let mut foreign = bytes.clone();
+        foreign[0..4].copy_from_slice(&(PROTOCOL_VERSION + 1).to_le_bytes());
+        let e = P::from_attachment("k", &foreign).expect_err("version");
+        assert_eq!(
+            (e.why, e.message),
+            (Refusal::Version, "pegsim::TeamMessage")
+        );
+        let e = P::from_attachment("k", &bytes[..10]).expect_err("tiny");
+        assert_eq!((e.why, e.message), (Refusal::Size, "pegsim::TeamMessage"));
     }
 }

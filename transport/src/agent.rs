@@ -189,12 +189,18 @@ pub trait AgentOutbox {
     /// Send the pursuer's team message and wake the coordinator.
     fn send_team(&mut self, msg: &TeamMessage) -> Result<(), TransportError>;
 
-    /// Send the pursuer's team message of the tick, which goes out before its command (see
+    /// Send the pursuer's team message of the tick, decided on the team state `decided_on`
+    /// (an empty one, `valid` 0, when it had none), which goes out before its command (see
     /// [`Lockstep::answer`]); a transport whose wake-up is apart from its data may wake the
     /// coordinator only after the command ([`AgentOutbox::send_command`] next), so that the
     /// world is woken first — the message is in the coordinator's queue either way. By
-    /// default [`AgentOutbox::send_team`].
-    fn send_team_before_command(&mut self, msg: &TeamMessage) -> Result<(), TransportError> {
+    /// default [`AgentOutbox::send_team`]. (Over Zenoh the command also carries both to the
+    /// world, which hands them on when a coordinator restarts: services/world's `zenoh`.)
+    fn send_team_before_command(
+        &mut self,
+        msg: &TeamMessage,
+        _decided_on: &TeamState,
+    ) -> Result<(), TransportError> {
         self.send_team(msg)
     }
 
@@ -462,7 +468,7 @@ impl Lockstep {
         }
         if let Some(mut m) = msg.filter(|_| state.pursuer) {
             m.sent_ns = now_ns();
-            ports.send_team_before_command(&m)?;
+            ports.send_team_before_command(&m, &team_in)?;
             self.last_team = Some(m);
         }
         stamp_command(

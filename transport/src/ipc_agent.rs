@@ -104,7 +104,11 @@ impl AgentOutbox for IpcAgentPorts<'_, '_> {
     /// this order against the old one showed no cost (docs/protocol.md, "One tick"). A
     /// pursuer killed between the two leaves the message there unannounced, which the
     /// coordinator takes at its next look (its hello while a tick is incomplete, 50 ms).
-    fn send_team_before_command(&mut self, msg: &TeamMessage) -> Result<(), TransportError> {
+    fn send_team_before_command(
+        &mut self,
+        msg: &TeamMessage,
+        _decided_on: &TeamState,
+    ) -> Result<(), TransportError> {
         if let Some(t) = &self.team {
             t.up.send(*msg)?;
             self.wake_coordinator = true;

@@ -31,7 +31,7 @@ use pegsim_transport::agent::{
 use pegsim_transport::clock::now_ns;
 use pegsim_transport::{launcher_pid, open_node, TransportError};
 use pegsim_zenoh::{
-    decode_frame, keys, subscribe_messages, subscribe_samples, AliveToken, Publisher,
+    decode_frame, keys, subscribe_messages, subscribe_samples, AliveToken, Pair, Publisher,
     RefusedMessage, Sample, ZenohArgs, ZenohError, SIGNAL_CHECK,
 };
 
@@ -249,26 +249,32 @@ struct ZenohOutbox {
     agent: AgentId,
     commands: Publisher<WheelCommand>,
     team: Option<Publisher<TeamMessage>>,
-    /// The team message just sent before the tick's command, which that command carries as
-    /// its attachment: the world keeps it for a coordinator the message itself never reached
-    /// (the command and the message go to two peers by two links; see services/world's
-    /// `zenoh` module doc).
-    attach: Option<TeamMessage>,
+    /// What the tick's command carries as its attachment: the team message just sent before
+    /// it, and the team state it was decided on. The world keeps them for a restarted
+    /// coordinator: the message for a coordinator it never reached, the state for pursuers a
+    /// dying coordinator's last state never reached (the command and the message go to two
+    /// peers by two links, and a state to several; see services/world's `zenoh` module doc).
+    attach: Option<Pair<TeamMessage, TeamState>>,
 }
 
 impl AgentOutbox for ZenohOutbox {
     fn send_command(&mut self, cmd: &WheelCommand) -> Result<(), TransportError> {
         let agent = self.agent;
         match self.attach.take() {
-            Some(m) => self.commands.put_attached(cmd, &m),
+            Some(kept) => self.commands.put_attached(cmd, &kept),
             None => self.commands.put(cmd),
         }
         .map_err(|e| zenoh_error(agent, e))
     }
 
-    fn send_team_before_command(&mut self, msg: &TeamMessage) -> Result<(), TransportError> {
+    fn send_team_before_command(
+        &mut self,
+        msg: &TeamMessage,
+        decided_on: &TeamState,
+    ) -> Result<(), TransportError> {
         self.send_team(msg)?;
-        self.attach = Some(*msg);
+        let state = Some(*decided_on).filter(|s| s.valid == 1);
+        self.attach = Some(Pair(*msg, state));
         Ok(())
     }
 

@@ -30,6 +30,14 @@
 //! messages a tick: loopback tick p50 and CPU a tick +10 % against the build before, where the
 //! attachment costs nothing measurable; docs/bench-notes.md.) A command without an attachment
 //! (a user's own pursuer) is a command all the same; that pursuer's message is then not kept.
+//!
+//! **The team state, kept too.** A coordinator killed while its state of k went out over its
+//! links may get it to one pursuer and not to the others nor the world: that pursuer moves on
+//! to k+1, so its message of k is gone, and its successor can never make the state of k the
+//! others wait for (`pause` held for good; reproduced by dropping the state in the world and
+//! two pursuers). So the attachment also carries the team state the pursuer decided on (a
+//! [`Pair`]), and on a coordinator's hello the world hands on the newest state it has, its own
+//! or one a command brought.
 
 use std::sync::{Arc, Mutex, PoisonError};
 use std::time::{Duration, Instant};
@@ -43,8 +51,8 @@ use pegsim_transport::{launcher_pid, publisher, sensor, IpcNode, Sender, WaitSta
 use pegsim_zenoh::keys::SensorFrame;
 use pegsim_zenoh::{
     keys, subscribe_attached, subscribe_into, watch_into, AliveToken, CallbackSubscriber,
-    MailStats, MailWait, Mailbox, Presence, PresenceChange, Publisher, RefusedMessage, Step, Wake,
-    ZenohArgs, ZenohError,
+    MailStats, MailWait, Mailbox, Pair, Presence, PresenceChange, Publisher, RefusedMessage, Step,
+    Wake, ZenohArgs, ZenohError,
 };
 
 use crate::lockstep::{who, Arrival, Inbox, LinkError, Waited, WorldPorts};
@@ -114,47 +122,57 @@ pub struct ZenohWorldPorts<'n> {
     /// without the state of k−1.
     team_down: Publisher<TeamState>,
     last_team: Option<TeamState>,
-    /// The pursuers' last team messages (see the module doc), put on `team/up` again when the
-    /// coordinator says hello.
+    /// What the pursuers' commands carried (see the module doc): their last team messages, put
+    /// on `team/up` again when the coordinator says hello, and the newest state they decided
+    /// on, which goes on `team/down` then if the world has none as new.
     team_up: Publisher<TeamMessage>,
-    kept_messages: Arc<KeptMessages>,
+    carried: Arc<Carried>,
 }
 
-/// Each pursuer's last team message as its commands carried it, filled in by the commands'
+/// What the pursuers' commands carried (see the module doc), filled in by the commands'
 /// subscriber callbacks before they hand the command on.
 #[derive(Default)]
-struct KeptMessages(Mutex<[Option<TeamMessage>; N_PURSUERS]>);
+struct Carried(Mutex<CarriedSoFar>);
 
-impl KeptMessages {
-    /// Keep `msg`, which came attached to a command of `agent`, as that pursuer's last (its
-    /// commands come in the order it sent them; kept by arrival, not by tick, a forged message
-    /// of a far tick is gone with the pursuer's next). A hello, or a message that is not
-    /// `agent`'s own, is not kept.
-    fn keep(&self, agent: AgentId, msg: TeamMessage) {
+#[derive(Default, Clone, Copy)]
+struct CarriedSoFar {
+    /// Each pursuer's last team message.
+    messages: [Option<TeamMessage>; N_PURSUERS],
+    /// The newest team state a pursuer decided on.
+    state: Option<TeamState>,
+}
+
+impl Carried {
+    /// Keep what came attached to a command of `agent`: `msg` as that pursuer's last message
+    /// (its commands come in the order it sent them; kept by arrival, not by tick, a forged
+    /// message of a far tick is gone with the pursuer's next), and `decided_on` if it is newer
+    /// than the state kept. A hello, or a message that is not `agent`'s own, is not kept.
+    fn keep(&self, agent: AgentId, Pair(msg, decided_on): Pair<TeamMessage, TeamState>) {
         let AgentId::Pursuer(n) = agent else {
             return;
         };
         if msg.from != n || msg.tick == HELLO_TICK {
             return;
         }
-        let i = usize::from(n) - 1;
-        if let Some(slot) = self
-            .0
-            .lock()
-            .unwrap_or_else(PoisonError::into_inner)
-            .get_mut(i)
-        {
+        let mut kept = self.0.lock().unwrap_or_else(PoisonError::into_inner);
+        if let Some(slot) = kept.messages.get_mut(usize::from(n) - 1) {
             *slot = Some(msg);
+        }
+        if let Some(state) = decided_on {
+            keep_newer(&mut kept.state, state);
         }
     }
 
-    /// Put every kept message on `team_up` again.
-    fn hand_on(&self, team_up: &Publisher<TeamMessage>) -> Result<(), LinkError> {
-        let kept = *self.0.lock().unwrap_or_else(PoisonError::into_inner);
-        for msg in kept.iter().flatten() {
-            team_up.put(msg).map_err(zenoh_error)?;
-        }
-        Ok(())
+    /// What was carried so far.
+    fn snapshot(&self) -> CarriedSoFar {
+        *self.0.lock().unwrap_or_else(PoisonError::into_inner)
+    }
+}
+
+/// Make `state` the `last` if it is a relayed state of a newer tick.
+fn keep_newer(last: &mut Option<TeamState>, state: TeamState) {
+    if state.valid == 1 && state.tick != HELLO_TICK && last.is_none_or(|l| l.tick < state.tick) {
+        *last = Some(state);
     }
 }
 
@@ -176,7 +194,7 @@ impl<'n> ZenohWorldPorts<'n> {
         let mut frames = Vec::new();
         let topic = keys::team_up(run_id).map_err(zenoh_error)?;
         let team_up = Publisher::declare(&session, &topic).map_err(zenoh_error)?;
-        let kept_messages = Arc::new(KeptMessages::default());
+        let carried = Arc::new(Carried::default());
         for agent in AgentId::ALL {
             let i = agent.index();
             if sensor_bytes > 0 {
@@ -190,7 +208,7 @@ impl<'n> ZenohWorldPorts<'n> {
                 .map_err(zenoh_error)?;
             observations.push(observation);
             let topic = keys::command(run_id, agent).map_err(zenoh_error)?;
-            let (tx, kept) = (mailbox.sender(), kept_messages.clone());
+            let (tx, kept) = (mailbox.sender(), carried.clone());
             subscribers.push(
                 // Kept before the command goes on, so that the world has the message before
                 // the command can move it past the tick. A refused attachment is the
@@ -238,7 +256,7 @@ impl<'n> ZenohWorldPorts<'n> {
             team_down,
             last_team: None,
             team_up,
-            kept_messages,
+            carried,
         })
     }
 }
@@ -329,7 +347,7 @@ impl WorldPorts for ZenohWorldPorts<'_> {
         let mut vanished: Option<usize> = None;
         let gone = &mut self.gone;
         let (team_down, last_team) = (&self.team_down, &mut self.last_team);
-        let (team_up, kept_messages) = (&self.team_up, &self.kept_messages);
+        let (team_up, carried) = (&self.team_up, &self.carried);
         let mut handle = |event: Option<Event>| -> Step {
             let Some(event) = event else {
                 if inbox.ready() {
@@ -350,18 +368,24 @@ impl WorldPorts for ZenohWorldPorts<'_> {
                 let arrival = match event {
                     Event::Command(i, Ok(c)) => Arrival::Command(i, c),
                     Event::Team(Ok(s)) => {
-                        if s.valid == 1 && last_team.is_none_or(|l| l.tick < s.tick) {
-                            *last_team = Some(s);
-                        }
+                        keep_newer(last_team, s);
                         // A restarted coordinator's hello: its predecessor may have died while
                         // it put its last state, which then reached some pursuers and not
                         // others; a pursuer without it could not answer, and the new
                         // coordinator would wait for that pursuer's next message.
                         // It also says hello while a tick is incomplete: a pursuer's message that
                         // reached the world but not the coordinator goes to it again.
+                        // And a pursuer's command may have brought a state newer than the
+                        // world's: the dying coordinator's last reached that pursuer only.
                         if s.tick == HELLO_TICK {
+                            let kept = carried.snapshot();
+                            if let Some(state) = kept.state {
+                                keep_newer(last_team, state);
+                            }
                             hand_on(team_down, last_team)?;
-                            kept_messages.hand_on(team_up)?;
+                            for msg in kept.messages.iter().flatten() {
+                                team_up.put(msg).map_err(zenoh_error)?;
+                            }
                         }
                         Arrival::Team(s)
                     }
@@ -468,13 +492,14 @@ mod tests {
         }
     }
 
-    /// A pursuer's team message that came to the world attached to its command, but to no
-    /// coordinator (here: there was none yet), goes to the coordinator when it says hello —
-    /// over Zenoh a pursuer killed as it sent its team message and its command can get the
-    /// command to the world and the message to nobody (see the module doc). A message that
-    /// is not the commanding pursuer's own is not kept.
+    /// What a pursuer's command carries, its team message and the team state it decided on,
+    /// goes to a coordinator that says hello (the message on `team/up`, the state on
+    /// `team/down`) although neither reached it: over Zenoh a pursuer killed as it sent its
+    /// message and command can get the command to the world and the message to nobody, and
+    /// a coordinator killed as it sent its state can get it to one pursuer only (see the
+    /// module doc). A message that is not the commanding pursuer's own is not kept.
     #[test]
-    fn a_team_message_attached_to_a_command_goes_to_a_coordinator_that_says_hello() {
+    fn what_a_command_carries_goes_to_a_coordinator_that_says_hello() {
         let domain = pegsim_transport::Domain::scratch("world-zenoh");
         let run = format!("wz{}", std::process::id());
         let node = domain.open_node(&run, "world").expect("node");
@@ -503,41 +528,63 @@ mod tests {
             sent_ns: 12345,
             ..TeamMessage::default()
         };
+        let decided_on = TeamState {
+            tick: 6,
+            valid: 1,
+            gathered_ns: 678,
+            ..TeamState::default()
+        };
         let not_its_own = TeamMessage { from: 3, ..sent };
         // Until the world's subscription has reached the pursuer's session.
-        while world.kept_messages.0.lock().expect("lock")[1].is_none() {
+        while world.carried.snapshot().messages[1].is_none() {
             assert!(
                 Instant::now() < deadline,
                 "the world never kept the message"
             );
-            command.put_attached(&cmd, &not_its_own).expect("put");
-            command.put_attached(&cmd, &sent).expect("put");
+            command
+                .put_attached(&cmd, &Pair(not_its_own, None::<TeamState>))
+                .expect("put");
+            command
+                .put_attached(&cmd, &Pair(sent, Some(decided_on)))
+                .expect("put");
             world
                 .wait(Instant::now() + Duration::from_millis(10), &mut Idle)
                 .expect("wait");
         }
-        assert_eq!(world.kept_messages.0.lock().expect("lock")[2], None);
+        assert_eq!(world.carried.snapshot().messages[2], None);
         drop(pursuer);
 
         let coordinator = connect.open().expect("coordinator session");
-        let up = keys::team_up(&run).expect("key");
-        let heard = Subscriber::declare(&coordinator, &up).expect("subscriber");
-        let down = Publisher::declare(&coordinator, &keys::team_down(&run).expect("key"))
-            .expect("publisher");
+        let heard = Subscriber::declare(&coordinator, &keys::team_up(&run).expect("key"))
+            .expect("subscriber");
+        let down_key = keys::team_down(&run).expect("key");
+        let states = Subscriber::<TeamState>::declare(&coordinator, &down_key).expect("subscriber");
+        let down = Publisher::declare(&coordinator, &down_key).expect("publisher");
         let hello = TeamState {
             tick: HELLO_TICK,
             ..TeamState::default()
         };
-        let got = loop {
-            assert!(Instant::now() < deadline, "no team message handed on");
+        let (mut got, mut state): (Option<TeamMessage>, Option<TeamState>) = (None, None);
+        while got.is_none() || state.is_none() {
+            assert!(
+                Instant::now() < deadline,
+                "not handed on: message of tick {:?}, state of tick {:?}",
+                got.map(|m| m.tick),
+                state.map(|s| s.tick)
+            );
             down.put(&hello).expect("hello");
             world
                 .wait(Instant::now() + Duration::from_millis(20), &mut Idle)
                 .expect("wait");
-            if let Some(m) = heard.try_recv().expect("receive") {
-                break m;
+            got = got.or(heard.try_recv().expect("receive"));
+            // The coordinator's own hellos come back on its subscriber too.
+            while let Some(s) = states.try_recv().expect("receive") {
+                if s.tick != HELLO_TICK {
+                    state = Some(s);
+                }
             }
-        };
-        assert_eq!(got, sent);
+        }
+        assert_eq!(got, Some(sent));
+        assert_eq!(state, Some(decided_on));
     }
 }
