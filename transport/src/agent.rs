@@ -195,7 +195,7 @@ pub trait AgentOutbox {
     /// coordinator only after the command ([`AgentOutbox::send_command`] next), so that the
     /// world is woken first — the message is in the coordinator's queue either way. By
     /// default [`AgentOutbox::send_team`]. (Over Zenoh the command also carries both to the
-    /// world, which hands them on when a coordinator restarts: services/world's `zenoh`.)
+    /// world, which hands them on when a coordinator says hello: services/world's `zenoh`.)
     fn send_team_before_command(
         &mut self,
         msg: &TeamMessage,
