@@ -34,9 +34,8 @@ pub use error::ZenohError;
 pub use keys::Topic;
 pub use liveliness::{AliveToken, AliveWatcher, Presence, PresenceChange};
 pub use mailbox::{
-    subscribe_attached, subscribe_into, subscribe_messages, subscribe_raw_into, subscribe_samples,
-    watch_into, CallbackSubscriber, MailSender, MailStats, MailWait, Mailbox, Step, Wake,
-    SIGNAL_CHECK,
+    subscribe_attached, subscribe_into, subscribe_messages, subscribe_samples, watch_into,
+    CallbackSubscriber, MailSender, MailStats, MailWait, Mailbox, Step, Wake, SIGNAL_CHECK,
 };
 pub use pubsub::{Publisher, Subscriber};
 pub use session::ZenohArgs;

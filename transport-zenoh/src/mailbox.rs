@@ -88,17 +88,6 @@ pub fn subscribe_attached<T: Message, A: Attachment>(
     })
 }
 
-/// Subscribe to `topic`; each sample, as it came (for payloads that are read later, in the
-/// process's own thread: a sensor frame), is mapped by `to_event` and sent to `tx`.
-pub fn subscribe_raw_into<T, E: Send + 'static>(
-    session: &Session,
-    topic: &Topic<T>,
-    tx: MailSender<E>,
-    to_event: impl Fn(Sample) -> E + Send + Sync + 'static,
-) -> Result<CallbackSubscriber, ZenohError> {
-    subscribe_samples(session, topic, move |sample| tx.send(to_event(sample)))
-}
-
 /// Subscribe to `topic`; each sample, as it came, goes to `on_sample` on the Zenoh thread that
 /// received it.
 pub fn subscribe_samples<T>(

@@ -49,8 +49,14 @@ impl<T> Publisher<T> {
     /// Send raw bytes on this key: for tests of the receivers' checks, and for relaying a
     /// payload untouched.
     pub fn put_bytes(&self, bytes: Vec<u8>) -> Result<(), ZenohError> {
+        self.put_sample(bytes, None)
+    }
+
+    /// Send one sample: `bytes`, with `attachment` if there is one.
+    fn put_sample(&self, bytes: Vec<u8>, attachment: Option<Vec<u8>>) -> Result<(), ZenohError> {
         self.inner
             .put(bytes)
+            .attachment(attachment)
             .wait()
             .map_err(|source| ZenohError::Send {
                 key: self.key.clone(),
@@ -104,14 +110,7 @@ impl<T: Message> Publisher<T> {
     /// sample's Zenoh attachment, in the same bytes' form: the two arrive together or not at
     /// all, which two puts on two keys cannot promise (`subscribe_attached` reads it).
     pub fn put_attached<A: Attachment>(&self, msg: &T, attached: &A) -> Result<(), ZenohError> {
-        self.inner
-            .put(msg.to_wire())
-            .attachment(attached.attachment_bytes())
-            .wait()
-            .map_err(|source| ZenohError::Send {
-                key: self.key.clone(),
-                source,
-            })
+        self.put_sample(msg.to_wire(), Some(attached.attachment_bytes()))
     }
 }
 

@@ -23,6 +23,6 @@ fn main() -> ExitCode {
         "pegsim-evader",
         AgentId::Evader,
         &args.agent,
-        |obs: &_, _team: &_| (pegsim_evader::decide(obs), None),
+        Box::new(|obs, _team| (pegsim_evader::decide(obs), None)),
     )
 }

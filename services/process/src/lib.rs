@@ -5,7 +5,8 @@ use std::time::Duration;
 
 use pegsim_interfaces::AgentId;
 
-use pegsim_transport::agent::{AgentExit, Patience};
+use pegsim_interfaces::{Observation, TeamState};
+use pegsim_transport::agent::{AgentExit, Decide, Patience};
 
 pub mod zenoh_agent;
 use pegsim_transport::WaitStrategy;
@@ -121,28 +122,20 @@ pub fn agent_main(
     program: &str,
     agent: AgentId,
     args: &AgentArgs,
-    mut decide: impl FnMut(
-            &pegsim_interfaces::Observation,
-            &pegsim_interfaces::TeamState,
-        ) -> (
-            pegsim_interfaces::WheelCommand,
-            Option<pegsim_interfaces::TeamMessage>,
-        ) + Send
-        + 'static,
+    mut decide: Box<Decide<'static>>,
 ) -> ExitCode {
     init_tracing();
     if let Err(code) = args.run.check(program) {
         return code;
     }
     let corrupt = args.corrupt;
-    let mut decide_and_corrupt =
-        move |obs: &pegsim_interfaces::Observation, team: &pegsim_interfaces::TeamState| {
-            let (mut cmd, msg) = decide(obs, team);
-            if let Some(c) = corrupt {
-                c.apply(&mut cmd);
-            }
-            (cmd, msg)
-        };
+    let mut decide_and_corrupt = move |obs: &Observation, team: &TeamState| {
+        let (mut cmd, msg) = decide(obs, team);
+        if let Some(c) = corrupt {
+            c.apply(&mut cmd);
+        }
+        (cmd, msg)
+    };
     let run = &args.run;
     let idle = Duration::from_millis(run.idle_ms);
     let patience = Patience {

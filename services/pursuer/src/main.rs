@@ -26,9 +26,9 @@ fn main() -> ExitCode {
         "pegsim-pursuer",
         AgentId::Pursuer(args.id),
         &args.agent,
-        |obs: &_, team: &_| {
+        Box::new(|obs, team| {
             let (cmd, msg) = pegsim_pursuer::decide(obs, team);
             (cmd, Some(msg))
-        },
+        }),
     )
 }

@@ -211,8 +211,8 @@ impl<'n> ZenohWorldPorts<'n> {
             let (tx, kept) = (mailbox.sender(), carried.clone());
             subscribers.push(
                 // Kept before the command goes on, so that the world has the message before
-                // the command can move it past the tick. A refused attachment is the
-                // coordinator's to report (it hears the message itself); the world only keeps.
+                // the command can move it past the tick. A refused attachment is not read and
+                // not reported (the coordinator reports the bad team messages it receives).
                 subscribe_attached(&session, &topic, move |c, team| {
                     if let Some(Ok(m)) = team {
                         kept.keep(agent, m);
