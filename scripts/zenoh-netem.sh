@@ -16,17 +16,18 @@
 # - netem: `tc qdisc … netem delay d` on both ends of the veth; the processes talk directly (the
 #   world listens on 10.77.9.1:7447, the others connect to it and, through Zenoh's gossip, to
 #   each other).
-# - relay (kernels without sch_netem, such as this machine's Firecracker 6.18): the delay is a
+# - relay (kernels without sch_netem, such as this machine's Firecracker guest kernel): the delay is a
 #   USER-SPACE RELAY's, not the kernel's. `pegsim-delay` (bench/src/delay.rs) runs in the
 #   world's namespace, one per listening process: 10.77.9.1:7447 → the world's 127.0.0.1:7447
-#   and 10.77.9.1:7448 → the coordinator's 127.0.0.1:7448, each chunk it reads released d later,
+#   and 10.77.9.1:7448 → the coordinator's 127.0.0.1:7448, each chunk released d after the
+#   kernel received it (its receive stamp, as netem counts from a packet's entering the link),
 #   both ways. The world and the coordinator listen on 127.0.0.1 only, and the agents on their
 #   own 127.0.0.1 only, so the locators Zenoh's gossip hands across are loopback addresses the
 #   other namespace cannot reach: nothing crosses but through a relay. The script checks it per
 #   game: the bytes the relays forwarded must account for the agents' veth counters (`ip -s
 #   link`) each way, up to the packets' headers (at most 128 bytes a packet on average); a
 #   direct Zenoh link (kilobytes of observations a tick) would break that. The relay costs a
-#   thread wake-up and a copy per message on top of d (measured: d = 0 is played both direct and
+#   timer wake-up and a copy per message on top of d (measured: d = 0 is played both direct and
 #   through the relay, and the difference is printed). netem delays in the kernel, where the
 #   machine's other work cannot hold a packet back; the relay is a user-space process, so it
 #   runs at real-time priority (`chrt $RELAY_CHRT`, default `-f 10`: SCHED_FIFO 10; it sleeps

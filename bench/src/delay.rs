@@ -4,15 +4,17 @@
 //! `pegsim-delay --listen ADDR:PORT --to ADDR:PORT --delay-ms D` accepts TCP connections on
 //! `--listen`; for each it opens one connection to `--to` and forwards both directions. Each
 //! direction has a reader thread, which stamps every chunk it reads (up to [`CHUNK`] bytes) with
-//! the time it was read and queues it, and a writer thread, which sleeps until the chunk is due
-//! (read + D) and writes it whole: order is kept, and no byte leaves before D has passed since
-//! the relay read it. A clean end of one direction (FIN) is passed on after D too, as a
+//! the time the kernel received it (`SO_TIMESTAMPNS`, as netem's delay runs from when a packet
+//! enters the link; where the kernel will not stamp, the time it was read) and queues it, and a
+//! writer thread, which sleeps until the chunk is due (received + D) and writes it whole: order
+//! is kept, and no byte leaves before D has passed since it reached the relay's host. A clean end of one direction (FIN) is passed on after D too, as a
 //! half-close; a reset or a failed write closes the whole pair. `TCP_NODELAY` is set on both
 //! sockets, so that a chunk is not held back again by Nagle's algorithm after its delay.
 //!
 //! What is *not* delayed: connection set-up (the client's connect completes when the relay
-//! accepts; the relay then connects to `--to` at once), and the relay's own cost (a thread
-//! wake-up and a copy per chunk, which a run with `--delay-ms 0` measures). With two legs per
+//! accepts; the relay then connects to `--to` at once), and the relay's own cost beyond the
+//! delay (the writer's timer wake-up and the write; with `--delay-ms 0` also the reader's
+//! wake-up and the hand-over, which a run with `--delay-ms 0` measures). With two legs per
 //! round trip, a request and its answer cost 2·D plus twice the relay's cost. The queue of a
 //! direction holds at most [`QUEUE`] chunks; a sender faster than that waits (TCP back
 //! pressure), as on a link of limited bandwidth.
@@ -55,8 +57,8 @@ pub const MAX_DELAY_MS: f64 = 60_000.0;
 #[derive(Debug, Parser)]
 #[command(
     name = "pegsim-delay",
-    about = "Forward TCP connections from --listen to --to, each chunk D ms after it was read (a user-space netem delay)",
-    long_about = "Forward TCP connections from --listen to --to, each chunk D ms after it was read (a user-space netem delay). \
+    about = "Forward TCP connections from --listen to --to, each chunk D ms after it arrived (a user-space netem delay)",
+    long_about = "Forward TCP connections from --listen to --to, each chunk D ms after it arrived (a user-space netem delay). \
                   Runs until SIGTERM/SIGINT, then prints one JSON line on stdout: connections, refused, open, \
                   bytes_to_target, bytes_to_client, chunks, late_us_p50/p99/max."
 )]
@@ -116,7 +118,7 @@ pub struct Counts {
     pub to_target: AtomicU64,
     /// Bytes written back to the clients (from `--to`).
     pub to_client: AtomicU64,
-    /// How late each chunk was written, ns: from its due time (read + D) to the end of its
+    /// How late each chunk was written, ns: from its due time (received + D) to the end of its
     /// write; the relay's own cost on top of D (thread wake-ups, the copy, the write call).
     pub late: Mutex<Histogram<u64>>,
 }
@@ -156,7 +158,7 @@ pub struct Summary {
     pub bytes_to_client: u64,
     /// Chunks written (both ways).
     pub chunks: u64,
-    /// How late a chunk was written beyond its delay (read → written, minus D), µs: median,
+    /// How late a chunk was written beyond its delay (received → written, minus D), µs: median,
     /// 99th percentile, largest. The relay's own cost per pass.
     pub late_us_p50: f64,
     /// See `late_us_p50`.
@@ -184,6 +186,9 @@ impl Relay {
             addr: listen,
             source,
         })?;
+        // Turn the kernel's receive stamps on now (accepted sockets inherit the option), so
+        // that its work queue has done so before the first connection's first bytes.
+        kernel_stamps_on_listener(&listener);
         Ok(Relay {
             listener,
             to,
@@ -376,12 +381,19 @@ enum Chunk {
     Failed(Instant),
 }
 
-/// Read `src` into the queue, each chunk stamped due `delay` after it was read, until it ends.
+/// Read `src` into the queue, each chunk stamped due `delay` after it arrived, until it ends.
 fn read_chunks(mut src: TcpStream, delay: Duration, queue: &SyncSender<Chunk>) {
     let mut buf = vec![0u8; CHUNK];
+    // Without the kernel's stamps (a kernel that refuses the option) a chunk counts from when
+    // it was read, as before: the reader's own wake-up then adds itself to the delay.
+    let stamped = kernel_stamps_on(&src);
     loop {
-        let read = src.read(&mut buf);
-        let due = Instant::now() + delay;
+        let (read, arrived) = if stamped {
+            read_stamped(&src, &mut buf)
+        } else {
+            (src.read(&mut buf), None)
+        };
+        let due = arrived.unwrap_or_else(Instant::now) + delay;
         let chunk = match read {
             Ok(0) => Chunk::End(due),
             Ok(n) => Chunk::Data(due, buf[..n].to_vec()),
@@ -393,6 +405,68 @@ fn read_chunks(mut src: TcpStream, delay: Duration, queue: &SyncSender<Chunk>) {
         if queue.send(chunk).is_err() || last {
             return;
         }
+    }
+}
+
+/// The longest a chunk's kernel stamp is believed to lie in the past: an older one (a clock
+/// stepped back) counts from when the chunk was read instead.
+const STAMP_AGE_LIMIT: Duration = Duration::from_secs(10);
+
+/// Ask the kernel to stamp what `socket` receives (`SO_TIMESTAMPNS`); whether it will.
+fn kernel_stamps_on(socket: &TcpStream) -> bool {
+    use nix::sys::socket::{setsockopt, sockopt::ReceiveTimestampns};
+    setsockopt(socket, ReceiveTimestampns, &true).is_ok()
+}
+
+/// [`kernel_stamps_on`] for the listener (a refusal shows again, and counts, per connection).
+fn kernel_stamps_on_listener(listener: &TcpListener) {
+    use nix::sys::socket::{setsockopt, sockopt::ReceiveTimestampns};
+    let _ = setsockopt(listener, ReceiveTimestampns, &true);
+}
+
+/// Read what `src` holds (as `read` does) and when the kernel received it, as an [`Instant`]:
+/// netem's delay runs from when a packet enters the link, not from when a process gets round
+/// to it, so the relay's reader must not add its wake-up to the delay. TCP reports the stamp
+/// of the last segment read. `None` for a read without a stamp: the end, an error, or bytes
+/// that came before the kernel turned stamping on (it does so a moment after the first socket
+/// asks, from a work queue).
+fn read_stamped(src: &TcpStream, buf: &mut [u8]) -> (io::Result<usize>, Option<Instant>) {
+    use nix::sys::socket::{recvmsg, ControlMessageOwned, MsgFlags};
+    use std::os::fd::AsRawFd;
+    use std::time::{SystemTime, UNIX_EPOCH};
+    let mut space = nix::cmsg_space!(nix::sys::time::TimeSpec);
+    let mut iov = [io::IoSliceMut::new(buf)];
+    let received = recvmsg::<()>(
+        src.as_raw_fd(),
+        &mut iov,
+        Some(&mut space),
+        MsgFlags::empty(),
+    );
+    let (now, wall) = (Instant::now(), SystemTime::now());
+    match received {
+        Ok(msg) => {
+            let stamp = msg
+                .cmsgs()
+                .ok()
+                .into_iter()
+                .flatten()
+                .find_map(|c| match c {
+                    ControlMessageOwned::ScmTimestampns(ts) => Some(
+                        UNIX_EPOCH
+                            + Duration::new(
+                                u64::try_from(ts.tv_sec()).ok()?,
+                                u32::try_from(ts.tv_nsec()).ok()?,
+                            ),
+                    ),
+                    _ => None,
+                });
+            let arrived = stamp
+                .and_then(|s| wall.duration_since(s).ok())
+                .filter(|age| *age <= STAMP_AGE_LIMIT)
+                .and_then(|age| now.checked_sub(age));
+            (Ok(msg.bytes), arrived)
+        }
+        Err(errno) => (Err(io::Error::from(errno)), None),
     }
 }
 
@@ -515,6 +589,46 @@ mod tests {
             let e = parse_delay(text).expect_err(text);
             assert!(e.contains(why), "{text}: {e}");
         }
+    }
+
+    #[test]
+    fn a_chunk_counts_from_when_the_kernel_received_it_not_from_when_it_was_read() {
+        let listener = TcpListener::bind("127.0.0.1:0").expect("bind");
+        let mut client = TcpStream::connect(listener.local_addr().expect("addr")).expect("connect");
+        let (server, _) = listener.accept().expect("accept");
+        assert!(kernel_stamps_on(&server), "SO_TIMESTAMPNS refused");
+        let mut buf = [0u8; 64];
+        // The kernel turns stamping on from a work queue: probe until a read is stamped.
+        let deadline = Instant::now() + Duration::from_secs(5);
+        loop {
+            client.write_all(b"p").expect("probe");
+            let (read, arrived) = read_stamped(&server, &mut buf);
+            assert_eq!(read.expect("probe read"), 1);
+            if arrived.is_some() {
+                break;
+            }
+            assert!(Instant::now() < deadline, "no read stamped within 5 s");
+            thread::yield_now();
+        }
+        let before = Instant::now();
+        client.write_all(b"stamped").expect("write");
+        let written = Instant::now();
+        // The bytes wait in the socket for a while before they are read: their age is what
+        // the stamp must show (not a synchronisation: the read takes them whenever it runs).
+        thread::sleep(Duration::from_millis(30));
+        let (read, arrived) = read_stamped(&server, &mut buf);
+        assert_eq!(read.expect("read"), 7);
+        assert_eq!(&buf[..7], b"stamped");
+        let arrived = arrived.expect("a stamp, stamping being on");
+        // Within a millisecond of the write (loopback delivers in the write call), not 30 ms
+        // later when it was read.
+        assert!(
+            arrived + Duration::from_millis(1) >= before
+                && arrived <= written + Duration::from_millis(1),
+            "arrived {:?} after the write began, which took {:?}",
+            arrived.saturating_duration_since(before),
+            written - before
+        );
     }
 
     #[test]
