@@ -248,7 +248,7 @@ struct Tick {
     last_tick: Option<u64>,
     observed_at: Instant,
     team_patience: Option<Duration>,
-    /// A (restarted) coordinator said hello: it needs this pursuer's last team message again.
+    /// A (restarted) coordinator said hello: it needs this pursuer's last team messages again.
     coordinator_hello: bool,
 }
 
@@ -329,8 +329,9 @@ pub struct Lockstep {
     state: Tick,
     hello: WheelCommand,
     team_hello: Option<TeamMessage>,
-    /// The last team message sent, for a coordinator that restarts before relaying it.
-    last_team: Option<TeamMessage>,
+    /// The last two team messages sent, older first, for a coordinator that restarts before
+    /// relaying them (see [`Lockstep::answer`]).
+    last_teams: [Option<TeamMessage>; 2],
     slow_wakes_reported: u64,
     /// Whether the world has answered (over a transport whose connection is the hello, from
     /// the start).
@@ -371,7 +372,7 @@ impl Lockstep {
                 tick: HELLO_TICK,
                 ..TeamMessage::default()
             }),
-            last_team: None,
+            last_teams: [None, None],
             slow_wakes_reported: crate::slow_wakes(),
             greeted: !says_hello,
             last_hello: None,
@@ -433,9 +434,14 @@ impl Lockstep {
         let state = &mut self.state;
         // The world does not wait for the team state (the pursuers do), so a coordinator that
         // died before relaying tick k−1 would hold the game for good: when its successor says
-        // hello, each pursuer sends it its last team message again.
+        // hello, each pursuer sends it its last team messages again — the last two, older
+        // first. One would do for a coordinator that died between relays; but one killed while
+        // its state of k went out may have got it to some pursuers only, and one of those may
+        // have gone on to k+1 (its last message k+1) while the others wait for the state of k,
+        // which needs that pursuer's message of k: with one message the successor could never
+        // make it, and `pause` held for good.
         if std::mem::take(&mut state.coordinator_hello) {
-            if let Some(m) = &self.last_team {
+            for m in self.last_teams.iter().flatten() {
                 ports.send_team(m)?;
             }
             return Ok(None);
@@ -469,7 +475,7 @@ impl Lockstep {
         if let Some(mut m) = msg.filter(|_| state.pursuer) {
             m.sent_ns = now_ns();
             ports.send_team_before_command(&m, &team_in)?;
-            self.last_team = Some(m);
+            keep_last_two(&mut self.last_teams, m);
         }
         stamp_command(
             &mut cmd,
@@ -495,6 +501,20 @@ impl Lockstep {
         ports.send_command(&cmd)?;
         state.last_tick = Some(obs.tick);
         Ok(None)
+    }
+}
+
+/// Keep team message `m` among the two of the newest ticks sent, older first: a tick answered
+/// again (a restarted world's) replaces its own copy, a newer one pushes the oldest out.
+fn keep_last_two(last: &mut [Option<TeamMessage>; 2], m: TeamMessage) {
+    let tick = |slot: Option<TeamMessage>| slot.map(|kept| kept.tick);
+    match (tick(last[0]), tick(last[1])) {
+        (_, Some(newer)) if m.tick == newer => last[1] = Some(m),
+        (Some(older), _) if m.tick == older => last[0] = Some(m),
+        (_, Some(newer)) if m.tick > newer => *last = [last[1], Some(m)],
+        (_, None) => *last = [last[0], Some(m)],
+        (older, Some(_)) if older.is_none_or(|older| m.tick > older) => last[0] = Some(m),
+        _ => {}
     }
 }
 
@@ -590,6 +610,104 @@ mod tests {
         fn has_frames(&self) -> bool {
             false
         }
+    }
+
+    fn team_message(tick: u64, sent_ns: u64) -> TeamMessage {
+        TeamMessage {
+            version: PROTOCOL_VERSION,
+            from: 1,
+            tick,
+            sent_ns,
+            ..TeamMessage::default()
+        }
+    }
+
+    /// The two newest ticks' messages are kept, older first; a tick answered again replaces
+    /// its own copy; an older tick than both is not kept.
+    #[test]
+    fn a_pursuer_keeps_its_team_messages_of_the_two_newest_ticks() {
+        let mut last = [None, None];
+        let kept = |last: &[Option<TeamMessage>; 2]| last.map(|m| m.map(|m| (m.tick, m.sent_ns)));
+        keep_last_two(&mut last, team_message(4, 1));
+        assert_eq!(kept(&last), [None, Some((4, 1))]);
+        keep_last_two(&mut last, team_message(5, 2));
+        assert_eq!(kept(&last), [Some((4, 1)), Some((5, 2))]);
+        keep_last_two(&mut last, team_message(5, 3));
+        assert_eq!(kept(&last), [Some((4, 1)), Some((5, 3))]);
+        keep_last_two(&mut last, team_message(6, 4));
+        assert_eq!(kept(&last), [Some((5, 3)), Some((6, 4))]);
+        keep_last_two(&mut last, team_message(5, 5));
+        assert_eq!(kept(&last), [Some((5, 5)), Some((6, 4))]);
+        keep_last_two(&mut last, team_message(3, 6));
+        assert_eq!(kept(&last), [Some((5, 5)), Some((6, 4))]);
+    }
+
+    /// Ports that record the ticks of the team messages sent.
+    #[derive(Default)]
+    struct TeamLog(Vec<u64>);
+
+    impl AgentOutbox for TeamLog {
+        fn send_command(&mut self, _cmd: &WheelCommand) -> Result<(), TransportError> {
+            Ok(())
+        }
+
+        fn send_team(&mut self, msg: &TeamMessage) -> Result<(), TransportError> {
+            self.0.push(msg.tick);
+            Ok(())
+        }
+    }
+
+    /// A coordinator's hello is answered with the pursuer's last two team messages, older
+    /// first: a pursuer that went on to k+1 (its predecessor's state of k reached it and not
+    /// the others) must give the successor its message of k too, or the state of k the others
+    /// wait for can never be made.
+    #[test]
+    fn a_coordinators_hello_is_answered_with_the_last_two_team_messages_older_first() {
+        let patience = Patience {
+            idle: Duration::from_secs(1),
+            team: None,
+        };
+        let mut step = Lockstep::new(1, true, false, false, patience);
+        let mut log = TeamLog::default();
+        let mut decide = |o: &Observation, _: &TeamState| {
+            let cmd = WheelCommand {
+                version: PROTOCOL_VERSION,
+                agent: 1,
+                tick: o.tick,
+                ..WheelCommand::default()
+            };
+            (cmd, Some(team_message(o.tick, 0)))
+        };
+        let observation = |tick| Observation {
+            version: PROTOCOL_VERSION,
+            agent: 1,
+            tick,
+            ..Observation::default()
+        };
+        let team_state = |tick| TeamState {
+            version: PROTOCOL_VERSION,
+            tick,
+            valid: 1,
+            ..TeamState::default()
+        };
+        for tick in 0..3 {
+            if tick > 0 {
+                step.inbox().team(team_state(tick - 1));
+            }
+            step.inbox().observation(observation(tick), 0);
+            assert!(step.ready(), "tick {tick}");
+            step.answer(&mut log, &mut decide, None).expect("answers");
+        }
+        assert_eq!(log.0, [0, 1, 2]);
+        step.inbox().team(TeamState {
+            version: PROTOCOL_VERSION,
+            tick: HELLO_TICK,
+            ..TeamState::default()
+        });
+        assert!(step.ready());
+        step.answer(&mut log, &mut decide, None)
+            .expect("answers the hello");
+        assert_eq!(log.0, [0, 1, 2, 1, 2]);
     }
 
     /// A pursuer's team message of tick k goes out before its command of k: the command lets

@@ -88,10 +88,12 @@ pub trait CoordinatorPorts {
 enum Phase {
     /// The first message of a new tick.
     First,
-    /// Every live pursuer's message of `tick`; `resent`: it was relayed before.
+    /// Every live pursuer's message of `tick`; `resent`: it was relayed before, or this is a
+    /// restarted coordinator's first tick (`fresh`, see [`relay`]).
     Tick {
         tick: u64,
         resent: bool,
+        fresh: bool,
         alive: [bool; N_PURSUERS],
     },
 }
@@ -174,9 +176,16 @@ impl Inbox for Gather {
             Phase::Tick {
                 tick,
                 resent,
+                fresh,
                 alive,
             } => {
-                let moved_on = resent && self.pending.iter().any(|m| m.tick > tick);
+                // A tick relayed before is given up once a later one begins (the world and the
+                // pursuers have its state). A restarted coordinator's first tick k only once
+                // some pursuer has sent k+2: pursuers answer its hello with their last two
+                // messages, so one at k+1 still gives it k, and k may be the state the others
+                // wait for; a pursuer at k+2 had the state of k+1, so everyone had k.
+                let later = tick + 1 + u64::from(fresh);
+                let moved_on = resent && self.pending.iter().any(|m| m.tick >= later);
                 self.complete(tick, &alive) || moved_on
             }
         }
@@ -253,11 +262,12 @@ pub fn relay<P: CoordinatorPorts>(
         // relayed again if it is whole by then, or once a later tick begins, else dropped
         // (the world already has its team state).
         // A restarted coordinator (nothing relayed yet, the game past tick 0) treats its first
-        // tick like a resent one: pursuers answer its hello with their last messages, which
-        // need not be of one tick (its predecessor died while it put a state that reached
-        // some of them only), and a tick some pursuer has already moved on from never
-        // completes.
-        let resent = gather.last == Some(tick) || (gather.last.is_none() && tick > 0);
+        // tick like a resent one: pursuers answer its hello with their last two messages,
+        // which need not be of the same ticks (its predecessor died while it put a state that
+        // reached some of them only), and a tick some pursuer has already left two behind
+        // never completes.
+        let fresh = gather.last.is_none() && tick > 0;
+        let resent = gather.last == Some(tick) || fresh;
         let mut alive = core.alive();
         if policy == LossPolicy::Stall {
             // A pursuer known to be gone is not waited for: its tick would only time out.
@@ -268,6 +278,7 @@ pub fn relay<P: CoordinatorPorts>(
         gather.phase = Phase::Tick {
             tick,
             resent,
+            fresh,
             alive,
         };
         // Under stall the world waits `deadline` for this tick's team state too: give up on
@@ -414,24 +425,69 @@ mod tests {
         }
     }
 
-    /// A restarted coordinator whose predecessor died while it put the state of tick 9,
-    /// which reached pursuers 1 and 3 only: its hello is answered with their messages of 10
-    /// and pursuer 2's of 9. It must not wait for the 9s of the others (they moved on): it
-    /// drops 9 and relays 10 once pursuer 2, handed the state of 9 by the world, sends its 10.
-    #[test]
-    fn a_restarted_coordinator_moves_past_a_tick_some_pursuers_left() {
+    fn relayed(script: Vec<Vec<TeamMessage>>) -> Vec<u64> {
         let mut ports = Scripted {
-            script: VecDeque::from([
-                vec![message(1, 10), message(3, 10), message(2, 9)],
-                vec![message(2, 10)],
-            ]),
+            script: VecDeque::from(script),
             relayed: Vec::new(),
             over: false,
         };
         let second = Duration::from_secs(1);
         let exit = relay(&mut ports, LossPolicy::Pause, second, second).expect("relays");
         assert_eq!(exit, CoordinatorExit::GameOver);
-        assert_eq!(ports.relayed, [10]);
+        ports.relayed
+    }
+
+    /// A restarted coordinator whose predecessor died while it put the state of tick 9,
+    /// which reached pursuers 1 and 3 only: 1 and 3 went on to 10, and answer its hello with
+    /// their messages of 9 and 10, pursuer 2 with its 8 and 9. It drops 8 (left two behind)
+    /// and relays 9, which pursuer 2 waits for, then 10 once pursuer 2 sends it — whatever
+    /// the order in which the pursuers' answers come (with 1's 10 before 2's 9, giving 9 up
+    /// on a later message held the game for good).
+    #[test]
+    fn a_restarted_coordinator_makes_the_state_some_pursuers_missed() {
+        let (m, last) = (message, vec![message(2, 10)]);
+        for answers in [
+            vec![
+                vec![m(2, 8), m(2, 9)],
+                vec![m(1, 9), m(1, 10)],
+                vec![m(3, 9), m(3, 10)],
+            ],
+            vec![
+                vec![m(1, 9), m(1, 10)],
+                vec![m(3, 9), m(3, 10)],
+                vec![m(2, 8), m(2, 9)],
+            ],
+            vec![
+                vec![m(1, 9), m(1, 10), m(2, 8)],
+                vec![m(2, 9), m(3, 9), m(3, 10)],
+            ],
+        ] {
+            let script = answers.into_iter().chain([last.clone()]).collect();
+            assert_eq!(relayed(script), [9, 10]);
+        }
+    }
+
+    /// A restarted coordinator whose predecessor died between relays: every pursuer answers
+    /// its hello with its messages of 8 and 9; 8 is relayed again (the pursuers have it and
+    /// take it as before), then 9.
+    #[test]
+    fn a_restarted_coordinator_after_a_whole_relay_relays_the_tick_in_flight() {
+        let m = message;
+        let script = vec![vec![m(1, 8), m(1, 9), m(2, 8), m(2, 9), m(3, 8), m(3, 9)]];
+        assert_eq!(relayed(script), [8, 9]);
+    }
+
+    /// A tick relayed before (a restarted world's, or a restarted pursuer's answer) is given up
+    /// as soon as a later tick begins.
+    #[test]
+    fn a_tick_relayed_before_is_given_up_for_a_later_one() {
+        let m = message;
+        let script = vec![
+            vec![m(1, 5), m(2, 5), m(3, 5)],
+            vec![m(1, 5)],
+            vec![m(1, 6), m(2, 6), m(3, 6)],
+        ];
+        assert_eq!(relayed(script), [5, 6]);
     }
 
     fn state(tick: u64) -> TeamState {
