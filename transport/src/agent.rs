@@ -612,6 +612,17 @@ mod tests {
         }
     }
 
+    /// Pursuer 1's command of `tick`.
+    fn command(tick: u64) -> WheelCommand {
+        WheelCommand {
+            version: PROTOCOL_VERSION,
+            agent: 1,
+            tick,
+            ..WheelCommand::default()
+        }
+    }
+
+    /// Pursuer 1's team message of `tick`, told apart by `sent_ns`.
     fn team_message(tick: u64, sent_ns: u64) -> TeamMessage {
         TeamMessage {
             version: PROTOCOL_VERSION,
@@ -669,15 +680,8 @@ mod tests {
         };
         let mut step = Lockstep::new(1, true, false, false, patience);
         let mut log = TeamLog::default();
-        let mut decide = |o: &Observation, _: &TeamState| {
-            let cmd = WheelCommand {
-                version: PROTOCOL_VERSION,
-                agent: 1,
-                tick: o.tick,
-                ..WheelCommand::default()
-            };
-            (cmd, Some(team_message(o.tick, 0)))
-        };
+        let mut decide =
+            |o: &Observation, _: &TeamState| (command(o.tick), Some(team_message(o.tick, 0)));
         let observation = |tick| Observation {
             version: PROTOCOL_VERSION,
             agent: 1,
@@ -716,21 +720,8 @@ mod tests {
     #[test]
     fn a_pursuer_sends_its_team_message_before_its_command() {
         let mut ports = Scripted::default();
-        let mut decide = |o: &Observation, _: &TeamState| {
-            let cmd = WheelCommand {
-                version: PROTOCOL_VERSION,
-                agent: 1,
-                tick: o.tick,
-                ..WheelCommand::default()
-            };
-            let msg = TeamMessage {
-                version: PROTOCOL_VERSION,
-                from: 1,
-                tick: o.tick,
-                ..TeamMessage::default()
-            };
-            (cmd, Some(msg))
-        };
+        let mut decide =
+            |o: &Observation, _: &TeamState| (command(o.tick), Some(team_message(o.tick, 0)));
         let patience = Patience {
             idle: Duration::from_secs(1),
             team: None,
