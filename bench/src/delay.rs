@@ -7,14 +7,15 @@
 //! the time the kernel received it (`SO_TIMESTAMPNS`, as netem's delay runs from when a packet
 //! enters the link; where the kernel will not stamp, the time it was read) and queues it, and a
 //! writer thread, which sleeps until the chunk is due (received + D) and writes it whole: order
-//! is kept, and no byte leaves before D has passed since it reached the relay's host. A clean end of one direction (FIN) is passed on after D too, as a
-//! half-close; a reset or a failed write closes the whole pair. `TCP_NODELAY` is set on both
-//! sockets, so that a chunk is not held back again by Nagle's algorithm after its delay.
+//! is kept, and no byte leaves before D has passed since it reached the relay's host. A clean
+//! end of one direction (FIN) is passed on after D too, as a half-close; a reset or a failed
+//! write closes the whole pair. `TCP_NODELAY` is set on both sockets, so that a chunk is not
+//! held back again by Nagle's algorithm after its delay.
 //!
 //! What is *not* delayed: connection set-up (the client's connect completes when the relay
 //! accepts; the relay then connects to `--to` at once), and the relay's own cost beyond the
-//! delay (the writer's timer wake-up and the write; with `--delay-ms 0` also the reader's
-//! wake-up and the hand-over, which a run with `--delay-ms 0` measures). With two legs per
+//! delay (the writer's timer wake-up and the write; at D = 0 also the reader's wake-up and the
+//! hand-over: a run with `--delay-ms 0` measures it). With two legs per
 //! round trip, a request and its answer cost 2·D plus twice the relay's cost. The queue of a
 //! direction holds at most [`QUEUE`] chunks; a sender faster than that waits (TCP back
 //! pressure), as on a link of limited bandwidth.
@@ -187,8 +188,9 @@ impl Relay {
             source,
         })?;
         // Turn the kernel's receive stamps on now (accepted sockets inherit the option), so
-        // that its work queue has done so before the first connection's first bytes.
-        kernel_stamps_on_listener(&listener);
+        // that its work queue has done so before the first connection's first bytes; a refusal
+        // shows again, and counts, per connection.
+        let _ = kernel_stamps_on(&listener);
         Ok(Relay {
             listener,
             to,
@@ -413,15 +415,9 @@ fn read_chunks(mut src: TcpStream, delay: Duration, queue: &SyncSender<Chunk>) {
 const STAMP_AGE_LIMIT: Duration = Duration::from_secs(10);
 
 /// Ask the kernel to stamp what `socket` receives (`SO_TIMESTAMPNS`); whether it will.
-fn kernel_stamps_on(socket: &TcpStream) -> bool {
+fn kernel_stamps_on(socket: &impl std::os::fd::AsFd) -> bool {
     use nix::sys::socket::{setsockopt, sockopt::ReceiveTimestampns};
     setsockopt(socket, ReceiveTimestampns, &true).is_ok()
-}
-
-/// [`kernel_stamps_on`] for the listener (a refusal shows again, and counts, per connection).
-fn kernel_stamps_on_listener(listener: &TcpListener) {
-    use nix::sys::socket::{setsockopt, sockopt::ReceiveTimestampns};
-    let _ = setsockopt(listener, ReceiveTimestampns, &true);
 }
 
 /// Read what `src` holds (as `read` does) and when the kernel received it, as an [`Instant`]:

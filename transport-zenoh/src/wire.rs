@@ -152,14 +152,13 @@ impl<A: Message, B: Message> Attachment for Pair<A, B> {
         bytes
     }
     fn from_attachment(key: &str, bytes: &[u8]) -> Result<Self, RefusedMessage> {
-        let Some(rest) = bytes.get(A::SIZE..) else {
-            return decode::<A>(key, bytes).map(|a| Pair(a, None));
-        };
-        let a = decode::<A>(key, &bytes[..A::SIZE])?;
-        match rest.is_empty() {
-            true => Ok(Pair(a, None)),
-            false => Ok(Pair(a, Some(decode::<B>(key, rest)?))),
-        }
+        // Fewer bytes than an `A`: all of them go to `A`'s check, which names the size.
+        let (first, rest) = bytes.split_at(A::SIZE.min(bytes.len()));
+        let a = decode::<A>(key, first)?;
+        let b = (!rest.is_empty())
+            .then(|| decode::<B>(key, rest))
+            .transpose()?;
+        Ok(Pair(a, b))
     }
 }
 

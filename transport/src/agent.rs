@@ -507,15 +507,15 @@ impl Lockstep {
 /// Keep team message `m` among the two of the newest ticks sent, older first: a tick answered
 /// again (a restarted world's) replaces its own copy, a newer one pushes the oldest out.
 fn keep_last_two(last: &mut [Option<TeamMessage>; 2], m: TeamMessage) {
-    let tick = |slot: Option<TeamMessage>| slot.map(|kept| kept.tick);
-    match (tick(last[0]), tick(last[1])) {
-        (_, Some(newer)) if m.tick == newer => last[1] = Some(m),
-        (Some(older), _) if m.tick == older => last[0] = Some(m),
-        (_, Some(newer)) if m.tick > newer => *last = [last[1], Some(m)],
-        (_, None) => *last = [last[0], Some(m)],
-        (older, Some(_)) if older.is_none_or(|older| m.tick > older) => last[0] = Some(m),
-        _ => {}
+    let mut all = [last[0], last[1], Some(m)];
+    for kept in &mut all[..2] {
+        if kept.is_some_and(|k| k.tick == m.tick) {
+            *kept = None;
+        }
     }
+    // Nothing sorts first: the two newest ticks are the last two.
+    all.sort_by_key(|slot| slot.map(|k| k.tick));
+    *last = [all[1], all[2]];
 }
 
 /// Play agent `index`'s side of the lockstep over `ports` until the game ends, waiting as
