@@ -9,7 +9,7 @@ use pegsim_interfaces::names;
 use pegsim_interfaces::{AgentId, Observation, TeamMessage, TeamState, WheelCommand};
 
 use crate::agent::{
-    lockstep, AgentExit, AgentInbox, AgentOutbox, AgentPorts, Decide, FrameRead, Patience,
+    lockstep, read_frame, AgentExit, AgentInbox, AgentOutbox, AgentPorts, Decide, Patience,
 };
 use crate::clock::now_ns;
 use crate::{
@@ -144,7 +144,7 @@ impl AgentPorts for IpcAgentPorts<'_, '_> {
             // The frame is read once its observation is in, so that the frame's read time is
             // never counted in the observation's hop.
             if let (Some(rx), true) = (frames_in, inbox.has_observation()) {
-                rx.drain(|tick, bytes| inbox.frame(FrameRead::read(tick, bytes)))?;
+                rx.drain(|tick, bytes| inbox.frame(read_frame(tick, bytes)))?;
             }
             if let Some(t) = team.as_mut() {
                 t.down

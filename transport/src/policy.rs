@@ -111,32 +111,5 @@ impl std::fmt::Display for WakeKind {
     }
 }
 
-/// What a run does when a process misses its deadline (ARCHITECTURE.md, crash-only agents).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub enum LossPolicy {
-    /// Hold the clock until the missing process is back: the game is the fault-free one.
-    #[default]
-    Pause,
-    /// Let the clock run on: a missing agent's robot stops, the team is told.
-    Stall,
-}
-
-impl std::str::FromStr for LossPolicy {
-    type Err = String;
-    fn from_str(s: &str) -> Result<LossPolicy, String> {
-        match s {
-            "pause" => Ok(LossPolicy::Pause),
-            "stall" => Ok(LossPolicy::Stall),
-            other => Err(format!("loss policy must be pause or stall, got {other:?}")),
-        }
-    }
-}
-
-impl std::fmt::Display for LossPolicy {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(match self {
-            LossPolicy::Pause => "pause",
-            LossPolicy::Stall => "stall",
-        })
-    }
-}
+/// What a run does when a process misses its deadline: the protocol's.
+pub use pegsim_protocol::LossPolicy;

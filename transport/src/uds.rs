@@ -32,7 +32,9 @@ use nix::poll::{poll, PollFd, PollFlags, PollTimeout};
 use pegsim_interfaces::{AgentId, Observation, TeamMessage, TeamState, WheelCommand, N_PURSUERS};
 use zerocopy::{FromBytes, Immutable, IntoBytes};
 
-use crate::agent::{lockstep, AgentExit, AgentInbox, AgentOutbox, AgentPorts, Decide, FrameRead};
+use crate::agent::{
+    lockstep, read_frame, AgentExit, AgentInbox, AgentOutbox, AgentPorts, Decide, FrameRead,
+};
 use crate::clock::now_ns;
 use crate::{sensor, TransportError, WaitOutcome, WaitStrategy};
 
@@ -397,7 +399,7 @@ fn read_observation(
                 "closed before the sensor frame",
             ));
         }
-        frame = Some(FrameRead::read(obs.tick, frame_buf));
+        frame = Some(read_frame(obs.tick, frame_buf));
     }
     Ok(Some((obs, received, frame)))
 }

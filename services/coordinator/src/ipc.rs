@@ -91,22 +91,22 @@ impl CoordinatorPorts for IpcCoordinatorPorts<'_, '_, '_> {
         }
     }
 
+    /// A restarted pursuer asked for the team states it missed.
+    fn send_reply(&mut self, states: &[TeamState]) -> Result<(), TransportError> {
+        for state in states {
+            self.down.send(*state)?;
+        }
+        wake_pursuers(&self.wakes)
+    }
+
     fn wait(
         &mut self,
         until: Instant,
         inbox: &mut dyn Inbox,
     ) -> Result<WaitOutcome, TransportError> {
-        let (up, pursuers, down, wakes) = (self.up, &mut *self.pursuers, &self.down, &self.wakes);
+        let (up, pursuers) = (self.up, &mut *self.pursuers);
         self.waiter.wait_until(until, &mut || {
             up.drain_from(pursuers, |m| inbox.arrived(m))?;
-            // A restarted pursuer asks for the team state it missed.
-            let reply = inbox.take_reply();
-            for state in reply.iter().flatten() {
-                down.send(*state)?;
-            }
-            if reply.iter().any(Option::is_some) {
-                wake_pursuers(wakes)?;
-            }
             Ok(inbox.ready())
         })
     }

@@ -90,6 +90,16 @@ impl CoordinatorPorts for UdsCoordinatorPorts {
         Ok(())
     }
 
+    /// A restarted pursuer's request goes to the pursuers only.
+    fn send_reply(&mut self, states: &[TeamState]) -> Result<(), TransportError> {
+        for state in states {
+            for p in self.pursuers.iter_mut().flatten() {
+                p.send(state)?;
+            }
+        }
+        Ok(())
+    }
+
     /// Ends as timed out, with [`Self::game_over`] true, once the world closed its socket.
     fn wait(
         &mut self,
@@ -129,11 +139,6 @@ impl CoordinatorPorts for UdsCoordinatorPorts {
                     Ok(None) => self.pursuers[slot] = None,
                     Err(e) if peer_closed(&e) => self.pursuers[slot] = None,
                     Err(e) => return Err(e),
-                }
-            }
-            for state in inbox.take_reply().iter().flatten() {
-                for p in self.pursuers.iter_mut().flatten() {
-                    p.send(state)?;
                 }
             }
         }

@@ -100,10 +100,8 @@ impl CoordinatorPorts for ZenohCoordinatorPorts<'_> {
         until: Instant,
         inbox: &mut dyn Inbox,
     ) -> Result<WaitOutcome, TransportError> {
-        let down = &self.down;
         let game_over = &mut self.game_over;
         let gone = &mut self.gone;
-        let mut failed: Option<TransportError> = None;
         let mut handle = |event: Option<Event>| -> Step {
             match event {
                 None => {
@@ -129,22 +127,12 @@ impl CoordinatorPorts for ZenohCoordinatorPorts<'_> {
                     tracing::warn!(%refused, "message refused");
                 }
             }
-            // A restarted pursuer asks for the team state it missed.
-            for state in inbox.take_reply().iter().flatten() {
-                if let Err(e) = down.put(state) {
-                    failed = Some(zenoh_error(e));
-                    return Step::Interrupt;
-                }
-            }
             Step::Wait
         };
         let node = self.node;
         let outcome = self
             .mailbox
             .wait(until, &mut handle, &|| node.wait(Duration::ZERO).is_err());
-        if let Some(e) = failed {
-            return Err(e);
-        }
         Ok(match outcome {
             MailWait::Ready => WaitOutcome::Ready,
             // The game is over: ends as timed out, with game_over() true.

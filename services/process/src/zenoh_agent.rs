@@ -26,7 +26,7 @@ use std::time::{Duration, Instant};
 use pegsim_interfaces::names::ProcessRole;
 use pegsim_interfaces::{AgentId, Observation, TeamMessage, TeamState, WheelCommand};
 use pegsim_transport::agent::{
-    AgentExit, AgentInbox, AgentOutbox, Decide, FrameRead, Lockstep, Patience,
+    self as agent, AgentExit, AgentInbox, AgentOutbox, Decide, Lockstep, Patience, Stepped,
 };
 use pegsim_transport::clock::now_ns;
 use pegsim_transport::{launcher_pid, open_node, TransportError};
@@ -86,7 +86,6 @@ pub fn run(
             outbox,
             decide,
             unread_frame: None,
-            waiting_since: Instant::now(),
             end: None,
         }),
         changed: Condvar::new(),
@@ -118,24 +117,16 @@ pub fn run(
         if let Some(end) = state.end.take() {
             break end;
         }
-        let AgentState {
-            lockstep, outbox, ..
-        } = &mut *state;
-        if let Err(e) = lockstep.hello_if_due(outbox) {
-            break Err(e);
-        }
         // An agent with sensor frames reads them, and answers, here; so does a pursuer whose
-        // patience for the team state ran out.
+        // patience for the team state ran out, and the hellos and the idle limit are judged
+        // here.
         state.read_frame_if_due();
-        if state.answer_if_ready() {
-            continue;
-        }
-        let until = state.waiting_since + patience.idle;
+        let look_by = match state.step() {
+            Some(until) => until,
+            None => continue,
+        };
         let now = Instant::now();
-        if now >= until {
-            break Ok(AgentExit::Idle);
-        }
-        let look_by = state.lockstep.look_again_by(until).min(now + SIGNAL_CHECK);
+        let look_by = look_by.min(now + SIGNAL_CHECK);
         let (state, _) = shared
             .changed
             .wait_timeout(state, look_by.saturating_duration_since(now))
@@ -178,8 +169,15 @@ impl Shared {
         }
         state.take(input);
         // With frames, the process's thread is told of every input; without, only of the end.
-        if state.lockstep.reads_frames() || state.answer_if_ready() {
+        if state.lockstep.reads_frames() {
             self.changed.notify_one();
+            return;
+        }
+        while state.step().is_none() {
+            if state.end.is_some() {
+                self.changed.notify_one();
+                return;
+            }
         }
     }
 }
@@ -191,8 +189,6 @@ struct AgentState {
     decide: Box<Decide<'static>>,
     /// The newest frame that came, until its observation is in and it is read.
     unread_frame: Option<Sample>,
-    /// Since when the agent waits for its next observation (the idle timeout's start).
-    waiting_since: Instant,
     /// How the run ended, once it has (where it happened), for the process's thread.
     end: Option<Result<AgentExit, TransportError>>,
 }
@@ -221,24 +217,22 @@ impl AgentState {
         }
     }
 
-    /// Answer if the lockstep has what it needs; whether the agent's run has ended.
-    fn answer_if_ready(&mut self) -> bool {
-        if !self.lockstep.ready() {
-            return false;
-        }
-        let answered = self
+    /// One step of the lockstep: `Some(until)` when it waits (until then), `None` when it
+    /// sent something or the run ended (then `end` says how).
+    fn step(&mut self) -> Option<Instant> {
+        match self
             .lockstep
-            .answer(&mut self.outbox, &mut *self.decide, None);
-        self.waiting_since = Instant::now();
-        match answered {
-            Ok(None) => false,
-            Ok(Some(exit)) => {
+            .step(&mut self.outbox, &mut *self.decide, None)
+        {
+            Ok(Stepped::Wait(until)) => Some(until),
+            Ok(Stepped::Acted) => None,
+            Ok(Stepped::Exit(exit)) => {
                 self.end = Some(Ok(exit));
-                true
+                None
             }
             Err(e) => {
                 self.end = Some(Err(e));
-                true
+                None
             }
         }
     }
@@ -292,7 +286,7 @@ impl AgentOutbox for ZenohOutbox {
 fn read_frame(sample: &Sample, inbox: &mut dyn AgentInbox) {
     let bytes = sample.payload().to_bytes();
     match decode_frame(sample.key_expr().as_str(), &bytes) {
-        Ok(frame) => inbox.frame(FrameRead::read(frame.tick, frame.words)),
+        Ok(frame) => inbox.frame(agent::read_frame(frame.tick, frame.words)),
         Err(refused) => tracing::warn!(%refused, "sensor frame refused"),
     }
 }

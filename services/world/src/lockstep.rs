@@ -1,23 +1,19 @@
-//! The world's side of the lockstep, written once for every transport: [`Lockstep`] is the
-//! [`WorldLink`] that paces the ticks, stamps each observation, records the per-hop latencies,
-//! waits (with the deadline and the loss policy) for every command of the tick — not for the
-//! coordinator's team state, which the pursuers wait for themselves ([`TickInbox`]) — answers a
-//! restarted process's hello with its observation again, and names who missed the deadline. What a transport must give it is small ([`WorldPorts`]):
-//! send ground truth, a sensor frame and an observation, and a blocking wait with a deadline
-//! that hands over what arrived. The iceoryx2 ports are [`crate::ipc`], the Unix-socket ports
-//! [`crate::uds`].
-//!
-//! A transport without fault tolerance (uds) says so through [`WorldPorts::tolerates_faults`]:
-//! its peers are connected once at start-up (the connection is the hello, so their first
-//! message is checked instead), a closed connection is an error ([`Waited::Closed`]), and a
-//! missed deadline ends the game with [`LinkError::Deadline`] whatever the loss policy.
+//! The world's side of the lockstep over a transport: a thin driver of the protocol's
+//! [`WorldMachine`] (`pegsim-protocol`), which holds every rule — the start-up hellos, what a
+//! tick waits for, the deadline and the loss policy, who is not waited for under `stall`, who
+//! is named for a miss. [`Lockstep`] is the [`WorldLink`] that paces the ticks, stamps each
+//! observation, records the per-hop latencies, and waits where the machine says. What a
+//! transport must give it is small ([`WorldPorts`]): send ground truth, a sensor frame and an
+//! observation, and a blocking wait with a deadline that hands over what arrived. The iceoryx2
+//! ports are [`crate::ipc`], the Unix-socket ports [`crate::uds`], Zenoh's [`crate::zenoh`].
 
 use std::time::{Duration, Instant};
 
-use pegsim_interfaces::{
-    AgentId, GroundTruth, Observation, TeamState, WheelCommand, HELLO_TICK, N_ROBOTS,
-    PROTOCOL_VERSION,
-};
+use pegsim_interfaces::{GroundTruth, Observation, TeamState, WheelCommand, N_ROBOTS};
+pub use pegsim_protocol::who;
+pub use pegsim_protocol::world::hello_fault;
+use pegsim_protocol::world::{Took, WorldConfig, WorldFault, WorldMachine, WorldStep};
+use pegsim_transport::agent::{instant_at, nanos};
 use pegsim_transport::clock::now_ns;
 use pegsim_transport::{LossPolicy, TransportError, WaitStats};
 
@@ -134,7 +130,7 @@ pub enum Waited {
     Vanished(usize),
 }
 
-/// What the lockstep makes of the messages that arrive during a wait.
+/// Where the messages that arrive during a wait go.
 pub trait Inbox {
     /// Take one message; say which agents to hand their last observation again.
     fn arrived(&mut self, arrival: Arrival) -> Result<Resend, LinkError>;
@@ -190,30 +186,6 @@ pub trait WorldPorts {
     }
 }
 
-/// The name of slot `i`: a robot by index, else the coordinator.
-pub fn who(i: usize) -> String {
-    AgentId::from_index(i).map_or_else(|| "coordinator".to_string(), |a| a.name())
-}
-
-/// Why the world cannot play with a process whose message (for slot `slot`: a robot index, or
-/// [`N_ROBOTS`] for the coordinator) carries `version` and robot index `agent`; `None` if it
-/// can. (For the coordinator's team state, `agent` is passed as its slot.)
-pub fn hello_fault(version: u32, agent: u8, slot: usize) -> Option<String> {
-    if version != PROTOCOL_VERSION {
-        return Some(format!(
-            "it speaks protocol version {version}, this world speaks version {PROTOCOL_VERSION} (docs/protocol.md, \"Versions and sizes\")"
-        ));
-    }
-    if agent as usize != slot {
-        return Some(format!(
-            "its hello on {}'s command service names robot {agent} ({}); each role says hello with its own robot index",
-            who(slot),
-            AgentId::from_index(agent as usize).map_or_else(|| "no robot".to_string(), |a| a.name())
-        ));
-    }
-    None
-}
-
 /// How the world plays a game whatever the transport.
 #[derive(Debug, Clone, Copy)]
 pub struct Settings {
@@ -230,44 +202,85 @@ pub struct Settings {
 /// The world's lockstep over some transport's ports.
 pub struct Lockstep<P: WorldPorts> {
     ports: P,
-    deadline: Duration,
+    machine: WorldMachine,
     pacing: Option<(Pacing, Instant)>,
-    policy: LossPolicy,
     sensor_bytes: u64,
-    tick_started: Option<Instant>,
+    tick_started: Option<(Instant, u64)>,
     /// Wall time of each tick, publish to the last command (µs).
     pub tick_micros: Vec<u64>,
     /// Every tick at which some command or the team state missed the deadline.
     pub missed: Vec<MissedDeadline>,
     /// The per-hop latencies of every tick.
     pub hops: HopRecorder,
-    /// The newest tick whose team state has reached the world.
-    team_seen: Option<u64>,
-    /// Under `stall`, the robots that missed a deadline or vanished and have not been heard
-    /// from since: the lockstep does not wait for them, so a process lost for good (a host
-    /// gone) costs one deadline, not one per tick. Any message of theirs (a late command, a
-    /// restarted process's hello) makes them waited for again.
-    absent: [bool; N_ROBOTS],
-    /// Ticks played without each robot's command because it was [`Lockstep::absent`].
-    pub played_without: [u64; N_ROBOTS],
+}
+
+/// The machine and the latency record as the ports see them during a wait.
+struct WaitInbox<'a> {
+    machine: &'a mut WorldMachine,
+    hops: &'a mut HopRecorder,
+}
+
+impl Inbox for WaitInbox<'_> {
+    fn arrived(&mut self, arrival: Arrival) -> Result<Resend, LinkError> {
+        let mut resend = [false; N_ROBOTS];
+        let received = now_ns();
+        match arrival {
+            Arrival::Command(i, c) => match self.machine.command(i, c) {
+                Took::First => self.hops.command(i, &c, received),
+                Took::Resend => resend[i] = true,
+                Took::Again | Took::Dropped => {}
+            },
+            Arrival::Team(s) => {
+                if self.machine.team(s) {
+                    self.hops.team(&s, received);
+                }
+            }
+        }
+        Ok(resend)
+    }
+
+    fn ready(&self) -> bool {
+        self.machine.ready()
+    }
+
+    fn waiting_for(&self, slot: usize) -> bool {
+        self.machine.waiting_for(slot)
+    }
+}
+
+impl From<WorldFault> for LinkError {
+    fn from(fault: WorldFault) -> LinkError {
+        match fault {
+            WorldFault::Refused { role, reason } => LinkError::Refused { role, reason },
+            WorldFault::Startup { missing } => LinkError::Startup {
+                waited_ms: 0,
+                missing: missing.join(", "),
+            },
+            WorldFault::Deadline { tick, missing } => LinkError::Deadline {
+                tick,
+                missing: missing.join(", "),
+            },
+        }
+    }
 }
 
 impl<P: WorldPorts> Lockstep<P> {
     /// The lockstep over `ports` (pacing counts from now).
     pub fn new(ports: P, settings: Settings) -> Self {
+        let config = WorldConfig {
+            policy: settings.policy,
+            deadline: nanos(settings.deadline),
+            tolerant: ports.tolerates_faults(),
+        };
         Lockstep {
             ports,
-            deadline: settings.deadline,
+            machine: WorldMachine::new(config),
             pacing: settings.pacing.map(|p| (p, Instant::now())),
-            policy: settings.policy,
             sensor_bytes: settings.sensor_bytes,
             tick_started: None,
             tick_micros: Vec::new(),
             missed: Vec::new(),
             hops: HopRecorder::new(settings.sensor_bytes),
-            team_seen: None,
-            absent: [false; N_ROBOTS],
-            played_without: [0; N_ROBOTS],
         }
     }
 
@@ -276,39 +289,53 @@ impl<P: WorldPorts> Lockstep<P> {
         &self.ports
     }
 
+    /// Ticks played without each robot's command because it was not waited for (`stall`).
+    pub fn played_without(&self) -> [u64; N_ROBOTS] {
+        self.machine.played_without
+    }
+
+    /// Wait for what the machine waits for, until `until` (a clock reading); `Ok(None)` when
+    /// the wait ended on its own (something came, or the time), else how the process must end.
+    fn wait(&mut self, until: u64) -> Result<(), LinkError> {
+        let mut inbox = WaitInbox {
+            machine: &mut self.machine,
+            hops: &mut self.hops,
+        };
+        match self.ports.wait(instant_at(until), &mut inbox)? {
+            Waited::Ready | Waited::TimedOut => Ok(()),
+            Waited::Terminated => Err(LinkError::Terminated),
+            Waited::Orphaned => Err(LinkError::Orphaned),
+            Waited::Closed(who) => Err(LinkError::Closed(who)),
+            Waited::Vanished(slot) => {
+                if self.machine.vanished(slot) {
+                    tracing::warn!(who = %who(slot), "vanished while the world waited for it");
+                }
+                Ok(())
+            }
+        }
+    }
+
     /// Wait until every agent and the coordinator have said hello (transports whose hellos
     /// are messages). A hello (or any message before the game) of another protocol version,
     /// or an agent's of another robot index, ends the wait at once with
     /// [`LinkError::Refused`]: waiting on could only time out.
     pub fn await_hellos(&mut self, timeout: Duration) -> Result<(), LinkError> {
         let start = Instant::now();
-        let mut hellos = Hellos::default();
-        // A process that vanishes before its hello is waited for on: a replacement may come.
-        let outcome = loop {
-            match self.ports.wait(start + timeout, &mut hellos)? {
-                Waited::Vanished(_) => continue,
-                outcome => break outcome,
+        self.machine
+            .startup(now_ns().saturating_add(nanos(timeout)));
+        loop {
+            match self.machine.poll(now_ns()) {
+                WorldStep::Started => return Ok(()),
+                WorldStep::Wait(until) => self.wait(until)?,
+                WorldStep::Fault(WorldFault::Startup { missing }) => {
+                    return Err(LinkError::Startup {
+                        waited_ms: start.elapsed().as_millis() as u64,
+                        missing: missing.join(", "),
+                    })
+                }
+                WorldStep::Fault(fault) => return Err(fault.into()),
+                WorldStep::Missed(_) | WorldStep::Collected(_) => {}
             }
-        };
-        if let Some((slot, reason)) = hellos.refused {
-            return Err(LinkError::Refused {
-                role: who(slot),
-                reason,
-            });
-        }
-        match outcome {
-            Waited::Ready => Ok(()),
-            Waited::Terminated => Err(LinkError::Terminated),
-            Waited::Orphaned => Err(LinkError::Orphaned),
-            Waited::Closed(who) => Err(LinkError::Closed(who)),
-            Waited::TimedOut | Waited::Vanished(_) => Err(LinkError::Startup {
-                waited_ms: start.elapsed().as_millis() as u64,
-                missing: (0..=N_ROBOTS)
-                    .filter(|&i| !hellos.here[i])
-                    .map(who)
-                    .collect::<Vec<_>>()
-                    .join(", "),
-            }),
         }
     }
 
@@ -333,151 +360,6 @@ impl<P: WorldPorts> Lockstep<P> {
     }
 }
 
-/// The start-up wait: who said hello, and the first hello the world cannot play with.
-#[derive(Default)]
-struct Hellos {
-    here: [bool; N_ROBOTS + 1],
-    /// (slot, why).
-    refused: Option<(usize, String)>,
-}
-
-impl Hellos {
-    fn greet(&mut self, slot: usize, version: u32, agent: u8, tick: u64) {
-        match hello_fault(version, agent, slot) {
-            Some(reason) => drop(self.refused.get_or_insert((slot, reason))),
-            None => self.here[slot] |= tick == HELLO_TICK,
-        }
-    }
-}
-
-impl Inbox for Hellos {
-    fn arrived(&mut self, arrival: Arrival) -> Result<Resend, LinkError> {
-        match arrival {
-            Arrival::Command(i, c) => self.greet(i, c.version, c.agent, c.tick),
-            // The coordinator's hello names no robot: only its version is checked.
-            Arrival::Team(s) => self.greet(N_ROBOTS, s.version, N_ROBOTS as u8, s.tick),
-        }
-        Ok([false; N_ROBOTS])
-    }
-
-    fn ready(&self) -> bool {
-        self.refused.is_some() || self.here.iter().all(|&h| h)
-    }
-
-    fn waiting_for(&self, slot: usize) -> bool {
-        !self.here.get(slot).copied().unwrap_or(true)
-    }
-}
-
-/// One tick's wait: the commands of `tick` as they come, and the team states on their way.
-///
-/// The team hop is off the critical path: the world steps once every command of the tick is in
-/// and does not wait for the team state. Pursuers decide tick k on the team state of k−1, which
-/// they wait for themselves, so the game is the same; the team state of k reaches the world
-/// during tick k or k+1, for the latency record and to name a coordinator that holds the game
-/// (the pursuers cannot answer tick k without the state of k−1).
-struct TickInbox<'h> {
-    tick: u64,
-    pending: [Option<WheelCommand>; N_ROBOTS],
-    /// The newest tick whose team state has come (carried from tick to tick).
-    team_seen: Option<u64>,
-    /// Robots not waited for (see [`Lockstep::absent`]; carried from tick to tick); a message
-    /// of theirs clears the mark.
-    absent: [bool; N_ROBOTS],
-    /// Transports whose connection is the hello check the first messages instead.
-    check_first: bool,
-    hops: &'h mut HopRecorder,
-}
-
-impl Inbox for TickInbox<'_> {
-    fn arrived(&mut self, arrival: Arrival) -> Result<Resend, LinkError> {
-        let mut resend = [false; N_ROBOTS];
-        match arrival {
-            Arrival::Command(i, c) => {
-                let received = now_ns();
-                // Over uds the hello is the connection; the command of tick 0 is the first
-                // message that says which protocol the peer speaks.
-                if self.check_first && self.tick == 0 {
-                    if let Some(reason) = hello_fault(c.version, c.agent, i) {
-                        return Err(LinkError::Refused {
-                            role: who(i),
-                            reason,
-                        });
-                    }
-                }
-                if c.version != PROTOCOL_VERSION || c.agent as usize != i {
-                    return Ok(resend);
-                }
-                // Heard from: waited for again from now on (a late command of an earlier
-                // tick, or a hello, means the process is there and answers this tick next).
-                self.absent[i] = false;
-                if c.tick == self.tick {
-                    if self.pending[i].is_none() {
-                        self.hops.command(i, &c, received);
-                    }
-                    self.pending[i] = Some(c);
-                } else if c.tick == HELLO_TICK {
-                    // A hello during a tick is a restarted process: hand it the observation
-                    // of this tick again.
-                    resend[i] = true;
-                }
-            }
-            Arrival::Team(s) => {
-                let received = now_ns();
-                // Over uds, the coordinator's first team state says which protocol it speaks.
-                if self.check_first && self.team_seen.is_none() {
-                    if let Some(reason) = hello_fault(s.version, N_ROBOTS as u8, N_ROBOTS) {
-                        return Err(LinkError::Refused {
-                            role: who(N_ROBOTS),
-                            reason,
-                        });
-                    }
-                }
-                // A restarted coordinator's hello needs nothing from the world: the pursuers
-                // send it their last team message again.
-                let newer = self.team_seen.is_none_or(|t| s.tick > t);
-                if s.version == PROTOCOL_VERSION && s.tick != HELLO_TICK && s.valid == 1 && newer {
-                    self.hops.team(&s, received);
-                    self.team_seen = Some(s.tick);
-                }
-            }
-        }
-        Ok(resend)
-    }
-
-    fn ready(&self) -> bool {
-        self.pending
-            .iter()
-            .zip(&self.absent)
-            .all(|(command, &absent)| command.is_some() || absent)
-    }
-
-    fn waiting_for(&self, slot: usize) -> bool {
-        match self.pending.get(slot) {
-            Some(command) => command.is_none() && !self.absent[slot],
-            None => slot == N_ROBOTS && self.coordinator_holds(),
-        }
-    }
-}
-
-impl TickInbox<'_> {
-    /// Whether the team state the pursuers need for this tick (k−1) has not come.
-    fn coordinator_holds(&self) -> bool {
-        self.tick >= 1 && self.team_seen.is_none_or(|t| t + 1 < self.tick)
-    }
-
-    /// Who has not answered yet (robots not waited for, [`Lockstep::absent`], are not
-    /// named again): agents by name, then `coordinator` if the team state the pursuers need
-    /// for this tick has not come either.
-    fn missing(&self) -> Vec<String> {
-        (0..N_ROBOTS)
-            .filter(|&i| self.pending[i].is_none() && !self.absent[i])
-            .map(who)
-            .chain(self.coordinator_holds().then(|| "coordinator".to_string()))
-            .collect()
-    }
-}
-
 impl<P: WorldPorts> WorldLink for Lockstep<P> {
     type Error = LinkError;
 
@@ -489,19 +371,17 @@ impl<P: WorldPorts> WorldLink for Lockstep<P> {
         if let Some((p, start)) = self.pacing {
             p.wait_for(start, truth.tick);
         }
-        self.tick_started = Some(Instant::now());
+        self.tick_started = Some((Instant::now(), truth.tick));
         self.hops.tick_started(truth.tick);
         // Ground truth first: the supervisor must know the game is over before an agent that
         // has its game-over observation exits (else the exit looks like a fault).
         self.ports.send_truth(truth)?;
-        // The commands this tick waits for: every robot that is not absent and is to answer
-        // (nobody answers the game-over observation).
-        let answering = observations
-            .iter()
-            .zip(&self.absent)
-            .filter(|(o, &absent)| o.game_over == 0 && !absent)
-            .count();
-        self.ports.expect_commands(truth.tick, answering as u32);
+        // The commands this tick waits for (nobody answers the game-over observation).
+        let answering = match observations.iter().all(|o| o.game_over == 0) {
+            true => self.machine.begin_tick(truth.tick, now_ns()),
+            false => 0,
+        };
+        self.ports.expect_commands(truth.tick, answering);
         for (i, obs) in observations.iter().enumerate() {
             let mut obs = *obs;
             // The frame is made ready first, so that it is there when the agent has the
@@ -519,89 +399,29 @@ impl<P: WorldPorts> WorldLink for Lockstep<P> {
     }
 
     fn collect(&mut self, tick: u64) -> Result<[Option<WheelCommand>; N_ROBOTS], LinkError> {
-        let started = self.tick_started.unwrap_or_else(Instant::now);
         let before = self.ports.wait_stats();
-        let tolerant = self.ports.tolerates_faults();
-        let mut inbox = TickInbox {
-            tick,
-            pending: [None; N_ROBOTS],
-            team_seen: self.team_seen,
-            absent: self.absent,
-            check_first: !tolerant,
-            hops: &mut self.hops,
+        let commands = loop {
+            match self.machine.poll(now_ns()) {
+                WorldStep::Collected(commands) => break commands,
+                WorldStep::Wait(until) => self.wait(until)?,
+                WorldStep::Missed(m) => {
+                    tracing::warn!(
+                        tick = m.tick,
+                        missing = %m.missing.join(", "),
+                        detected_after_ms = m.waited / 1_000_000,
+                        "missed the deadline"
+                    );
+                    self.missed.push(MissedDeadline {
+                        tick: m.tick,
+                        missing: m.missing,
+                        waited_ms: m.waited as f64 / 1e6,
+                    });
+                }
+                WorldStep::Fault(fault) => return Err(fault.into()),
+                WorldStep::Started => {}
+            }
         };
-        let mut reported = false;
-        loop {
-            match self
-                .ports
-                .wait(Instant::now() + self.deadline, &mut inbox)?
-            {
-                Waited::Ready => break,
-                Waited::Terminated => return Err(LinkError::Terminated),
-                Waited::Orphaned => return Err(LinkError::Orphaned),
-                Waited::Closed(who) => return Err(LinkError::Closed(who)),
-                Waited::TimedOut | Waited::Vanished(_) if !tolerant => {
-                    return Err(LinkError::Deadline {
-                        tick,
-                        missing: inbox.missing().join(", "),
-                    })
-                }
-                outcome @ (Waited::TimedOut | Waited::Vanished(_)) => {
-                    let missing = inbox.missing();
-                    if let Waited::Vanished(slot) = outcome {
-                        tracing::warn!(tick, who = %who(slot), "vanished while the tick waited for it");
-                    }
-                    if !reported {
-                        reported = true;
-                        self.missed.push(MissedDeadline {
-                            tick,
-                            missing: missing.clone(),
-                            waited_ms: started.elapsed().as_secs_f64() * 1e3,
-                        });
-                        tracing::warn!(
-                            tick,
-                            missing = %missing.join(", "),
-                            detected_after_ms = started.elapsed().as_millis() as u64,
-                            policy = %self.policy,
-                            "missed the deadline"
-                        );
-                    }
-                    if self.policy == LossPolicy::Stall {
-                        // Run on without them, and stop waiting for them: a robot that
-                        // vanished is absent at once (the others still get their deadline), one
-                        // that let the deadline pass is absent with every robot still missing.
-                        match outcome {
-                            Waited::Vanished(slot) => {
-                                if let Some(absent) = inbox.absent.get_mut(slot) {
-                                    *absent = true;
-                                }
-                                // A vanished coordinator holds no robot: its pursuers act
-                                // alone and answer within their deadline.
-                                if !inbox.ready() {
-                                    continue;
-                                }
-                            }
-                            _ => {
-                                for (absent, command) in inbox.absent.iter_mut().zip(&inbox.pending)
-                                {
-                                    *absent |= command.is_none();
-                                }
-                            }
-                        }
-                        break;
-                    }
-                }
-            }
-        }
-        let pending = inbox.pending;
-        self.team_seen = inbox.team_seen;
-        self.absent = inbox.absent;
-        for (i, command) in pending.iter().enumerate() {
-            if command.is_none() && self.absent[i] {
-                self.played_without[i] += 1;
-            }
-        }
-        if let Some(t) = self.tick_started.take() {
+        if let Some((t, _)) = self.tick_started.take() {
             self.tick_micros.push(t.elapsed().as_micros() as u64);
         }
         if let (Some(after), Some(before)) = (self.ports.wait_stats(), before) {
@@ -611,13 +431,15 @@ impl<P: WorldPorts> WorldLink for Lockstep<P> {
             self.hops.world_waits(after);
         }
         self.hops.collected();
-        Ok(pending)
+        debug_assert!(self.tick_started.is_none_or(|(_, t)| t == tick));
+        Ok(commands)
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use pegsim_interfaces::HELLO_TICK;
 
     /// Ports whose robots answer (or not) as the test says, at once: a wait hands the inbox
     /// the current tick's command of every robot in `answering`, plus whatever the test
@@ -656,7 +478,7 @@ mod tests {
         fn send_observation(&mut self, _: usize, _: &Observation) -> Result<(), LinkError> {
             Ok(())
         }
-        fn wait(&mut self, _: Instant, inbox: &mut dyn Inbox) -> Result<Waited, LinkError> {
+        fn wait(&mut self, until: Instant, inbox: &mut dyn Inbox) -> Result<Waited, LinkError> {
             self.waits += 1;
             if let Some((robot, from)) = self.late {
                 self.answering[robot] |= self.waits >= from;
@@ -669,15 +491,23 @@ mod tests {
             for c in arrivals {
                 inbox.arrived(Arrival::Command(c.agent as usize, c))?;
             }
-            Ok(if inbox.ready() {
-                Waited::Ready
-            } else {
-                self.then.clone()
-            })
+            if inbox.ready() {
+                return Ok(Waited::Ready);
+            }
+            // A wait that times out ends at its deadline, as a real port's does (the machine,
+            // not the port, judges the deadline).
+            if self.then == Waited::TimedOut {
+                std::thread::sleep(until.saturating_duration_since(Instant::now()));
+            }
+            Ok(self.then.clone())
         }
     }
 
     fn stalling(silent: usize, then: Waited) -> Lockstep<Scripted> {
+        lockstep(silent, then, LossPolicy::Stall)
+    }
+
+    fn lockstep(silent: usize, then: Waited, policy: LossPolicy) -> Lockstep<Scripted> {
         let mut answering = [true; N_ROBOTS];
         answering[silent] = false;
         let ports = Scripted {
@@ -691,7 +521,7 @@ mod tests {
         let settings = Settings {
             deadline: Duration::from_millis(1),
             pacing: None,
-            policy: LossPolicy::Stall,
+            policy,
             sensor_bytes: 0,
         };
         Lockstep::new(ports, settings)
@@ -721,12 +551,12 @@ mod tests {
         // One wait ran into the deadline; the four ticks after it did not wait for robot 1.
         assert_eq!(link.missed.len(), 1, "{:?}", link.missed);
         assert_eq!(link.missed[0].missing, ["p1"]);
-        assert_eq!(link.played_without, [0, 5, 0, 0]);
+        assert_eq!(link.played_without(), [0, 5, 0, 0]);
         // Its late command of tick 4 arrives: from then on it is waited for again.
         link.ports.queued.push(Scripted::command(1, 4));
         link.ports.answering[1] = true;
         assert_eq!(play(&mut link, 5), [true; N_ROBOTS]);
-        assert_eq!(link.played_without, [0, 5, 0, 0]);
+        assert_eq!(link.played_without(), [0, 5, 0, 0]);
         link.ports.answering[1] = false;
         assert_eq!(play(&mut link, 6), [true, false, true, true]);
         assert_eq!(link.missed.len(), 2, "waited for again, and missed again");
@@ -743,25 +573,24 @@ mod tests {
             );
         }
         assert_eq!(link.missed.len(), 1);
-        assert_eq!(link.played_without, [3, 0, 0, 0]);
+        assert_eq!(link.played_without(), [3, 0, 0, 0]);
         // Each tick after the first is one wait, ready at once.
         assert_eq!(link.ports.waits, 3);
         // A replacement's hello: waited for from the next arrival on.
         link.ports.queued.push(Scripted::command(0, HELLO_TICK));
         link.ports.answering[0] = true;
         assert_eq!(play(&mut link, 3), [true; N_ROBOTS]);
-        assert_eq!(link.played_without, [3, 0, 0, 0]);
+        assert_eq!(link.played_without(), [3, 0, 0, 0]);
     }
 
     #[test]
     fn under_pause_a_robot_that_missed_its_deadline_is_still_waited_for() {
-        let mut link = stalling(2, Waited::TimedOut);
-        link.policy = LossPolicy::Pause;
+        let mut link = lockstep(2, Waited::TimedOut, LossPolicy::Pause);
         // It answers on the third wait: the tick holds for it through two missed deadlines.
         link.ports.late = Some((2, 3));
         assert_eq!(play(&mut link, 0), [true; N_ROBOTS]);
         assert_eq!(link.ports.waits, 3);
         assert_eq!(link.missed.len(), 1, "one missed tick, reported once");
-        assert_eq!(link.played_without, [0; N_ROBOTS]);
+        assert_eq!(link.played_without(), [0; N_ROBOTS]);
     }
 }

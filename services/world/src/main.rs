@@ -267,7 +267,7 @@ fn play<P: WorldPorts>(
     Ok(Played {
         micros: std::mem::take(&mut link.tick_micros),
         missed: std::mem::take(&mut link.missed),
-        played_without: played_without(&link.played_without),
+        played_without: played_without(&link.played_without()),
         latency: link.hops.report(),
         foreign_samples: link.foreign_samples(),
     })
