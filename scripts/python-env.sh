@@ -33,9 +33,9 @@ flock 9
 # sources are part of what the stamp covers.
 agent_pkg="$root/python/pegsim-agent"
 want="$(cat "$requirements" "$agent_pkg/pyproject.toml" | sha256sum | cut -d' ' -f1)"
-# The pegsim_env wheel. Its stamp covers what the wheel is built from: the sources of every
-# workspace crate (a crate missing from its dependency tree only costs a needless rebuild),
-# Cargo.lock, the workspace manifest and the profile.
+# The pegsim_env wheel. Its stamp covers what the wheel is built from: every Rust source and
+# manifest of the repository (a file the wheel does not link only costs a rebuild that cargo
+# finds has nothing to do), its Python sources, Cargo.lock and the profile.
 profile="${PEGSIM_WHEEL_PROFILE:-dev}"
 env_pkg="$root/python/pegsim-env"
 wheel_stamp="$env_dir/.pegsim-env.sha256"
@@ -43,10 +43,9 @@ wheel_want="$(
     cd "$root"
     {
         echo "$profile"
-        find interfaces math geometry transport transport-zenoh services lab bench python/pegsim-env \
-            -type f \( -name '*.rs' -o -name Cargo.toml -o -name '*.py' -o -name pyproject.toml \) \
-            -not -path '*/target/*' -print0 | sort -z | xargs -0 sha256sum
-        sha256sum Cargo.toml Cargo.lock
+        find . \( -path ./target -o -path ./.git -o -name __pycache__ \) -prune -o -type f \( -name '*.rs' \
+            -o -name Cargo.toml -o -path './python/pegsim-env/*' \) -print0 | sort -z | xargs -0 sha256sum
+        sha256sum Cargo.lock
     } | sha256sum | cut -d' ' -f1
 )"
 fresh() { [[ -f "$1" && "$(cat "$1")" == "$2" ]]; }
