@@ -68,8 +68,8 @@ class PegsimParallelEnv(ParallelEnv):
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode {render_mode!r}: only 'rgb_array'")
         self.scenario = scenario
-        self.roles = tuple(a for a in AGENTS if a in roles)
         self._controlled = controlled_mask(roles)
+        self.roles = tuple(a for a, mine in zip(AGENTS, self._controlled) if mine)
         self._rewards = dict(DEFAULT_REWARDS if rewards is None else rewards)
         self._flat = observation == "flat"
         self.render_mode = render_mode

@@ -23,8 +23,8 @@ AGENTS = ("evader", "p1", "p2", "p3")
 
 
 def controlled_mask(roles):
-    """The four booleans (by robot index) of the roles a caller plays."""
-    roles = list(roles)
+    """The four booleans (by robot index) of the roles a caller plays (a list, or one name)."""
+    roles = [roles] if isinstance(roles, str) else list(roles)
     unknown = [r for r in roles if r not in AGENTS]
     if unknown:
         raise ValueError(f"unknown roles {unknown}: the roles are {list(AGENTS)}")
