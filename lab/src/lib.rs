@@ -8,6 +8,7 @@
 
 pub mod batch;
 pub mod bench_throughput;
+pub mod dst;
 pub mod inproc;
 pub mod plot;
 pub mod stats;

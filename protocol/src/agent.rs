@@ -47,11 +47,15 @@ pub struct FrameRead {
     pub done_ns: u64,
 }
 
-/// Whether an agent (`pursuer`: one that reads team states) can answer `obs`, having the team
-/// state of tick `team_tick`: pursuers decide on the team state of k−1 (none exists before
-/// tick 1), and nobody answers the game-over observation.
-pub fn team_ready(pursuer: bool, obs: &Observation, team_tick: Option<u64>) -> bool {
-    !pursuer || obs.tick == 0 || obs.game_over == 1 || team_tick.is_some_and(|t| t + 1 >= obs.tick)
+/// Whether an agent (`pursuer`: one that reads team states) can answer `obs`, holding the team
+/// states `team`: pursuers decide tick k on the team state of k−1 — that one, not a newer one
+/// (none exists before tick 1) — and nobody answers the game-over observation.
+///
+/// A newer state alone is not enough: a restarted pursuer asks the coordinator for the last
+/// two states and may get the relay of k before the reply's k−1 arrives; deciding then on no
+/// state at all would be another game.
+pub fn team_ready(pursuer: bool, obs: &Observation, team: &TeamHistory) -> bool {
+    !pursuer || obs.tick == 0 || obs.game_over == 1 || team.holds(obs.tick - 1)
 }
 
 /// The latest team states a pursuer received, by tick. A restarted world publishes the tick in
@@ -78,6 +82,11 @@ impl TeamHistory {
     /// The newest tick held.
     pub fn latest_tick(&self) -> Option<u64> {
         self.states.iter().map(|s| s.tick).max()
+    }
+
+    /// Whether the state of `tick` is held.
+    pub fn holds(&self, tick: u64) -> bool {
+        self.states.iter().any(|s| s.tick == tick)
     }
 
     /// The team state a pursuer decides observation tick `tick` on: the one of tick k−1, else
@@ -262,8 +271,7 @@ impl AgentMachine {
         let Some((o, _)) = &self.latest else {
             return false;
         };
-        let team_ready =
-            team_ready(self.reads_team, o, self.team.latest_tick()) || self.given_up_on_team(now);
+        let team_ready = team_ready(self.reads_team, o, &self.team) || self.given_up_on_team(now);
         let frame_ready = o.sensor_bytes == 0
             || !self.config.frames
             || o.game_over == 1
@@ -514,6 +522,26 @@ mod tests {
         m.team(team_state(0));
         match m.poll(3, &mut d) {
             AgentStep::Answer(a) => assert_eq!(a.team.map(|(_, s)| s.tick), Some(0)),
+            other => panic!("expected an answer, got {other:?}"),
+        }
+    }
+
+    /// A restarted pursuer handed observation k may get the relay of k before the reply's
+    /// k−1: it waits for k−1 and decides on it.
+    #[test]
+    fn a_pursuer_waits_for_the_state_of_k_minus_1_even_with_a_newer_one() {
+        let mut m = AgentMachine::new(config(true), 0);
+        let mut d = decide;
+        m.observation(observation(7), 1);
+        m.team(team_state(7));
+        assert!(matches!(
+            m.poll(2, &mut d),
+            AgentStep::Hello(..) | AgentStep::Wait(_)
+        ));
+        assert!(!m.ready(), "the state of 6 has not come");
+        m.team(team_state(6));
+        match m.poll(3, &mut d) {
+            AgentStep::Answer(a) => assert_eq!(a.team.map(|(_, s)| s.tick), Some(6)),
             other => panic!("expected an answer, got {other:?}"),
         }
     }

@@ -156,7 +156,8 @@ impl RelayMachine {
         }
         let keep = match self.stage {
             Stage::First { .. } => self.last.is_none_or(|t| m.tick >= t),
-            Stage::Tick { tick, .. } => m.tick >= tick,
+            // A restarted coordinator keeps older ticks too: see `poll`.
+            Stage::Tick { tick, fresh, .. } => m.tick >= tick || fresh,
         };
         if keep {
             self.pending.push(m);
@@ -287,11 +288,28 @@ impl RelayMachine {
             Stage::Tick {
                 tick,
                 resent,
+                fresh,
                 alive,
                 patience_ends,
                 hello_by,
                 ..
             } => {
+                // A restarted coordinator's first tick is the oldest any pursuer answered its
+                // hello with, not the first to come: a pursuer that had its predecessor's last
+                // state may answer with k+1 before the others' k arrives, and the others wait
+                // for the state of k, which only a relay of k gives them.
+                if let Some(older) = self
+                    .pending
+                    .iter()
+                    .map(|m| m.tick)
+                    .filter(|&t| t < tick)
+                    .min()
+                {
+                    if fresh {
+                        self.begin(older, now);
+                        return self.poll(now, make);
+                    }
+                }
                 if self.tick_done() {
                     return self.finish(tick, resent, alive, now, make);
                 }
@@ -485,6 +503,14 @@ mod tests {
             let relayed = feed(&mut r, 1, &order);
             assert_eq!(relayed, [5], "{order:?}");
         }
+        // The predecessor's state of 5 reached p2 only, which answered 6 at once: p2's 6 comes
+        // first, then the hello's answers (p2: 5, 6; p1 and p3: 4, 5). 4 is given up (p2 is
+        // two on), 5 is relayed, then 6 once p1 and p3 have answered it.
+        let mut r = RelayMachine::new(config(LossPolicy::Pause), 0);
+        assert_eq!(feed(&mut r, 1, &[(2, 6)]), Vec::<u64>::new());
+        let answers = [(2, 5), (2, 6), (1, 4), (1, 5), (3, 4), (3, 5)];
+        assert_eq!(feed(&mut r, 2, &answers), [5]);
+        assert_eq!(feed(&mut r, 3, &[(1, 6), (3, 6)]), [6]);
         let mut r = RelayMachine::new(config(LossPolicy::Pause), 0);
         assert_eq!(feed(&mut r, 1, &[(1, 5), (2, 5)]), Vec::<u64>::new());
         // p1 is at 7: everyone had 5; the relay gives 5 up and waits for 7.

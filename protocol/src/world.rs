@@ -13,7 +13,10 @@
 //! peers once at start-up (the connection is the hello, so their first message is checked
 //! instead), and a missed deadline ends the game whatever the loss policy.
 
-use pegsim_interfaces::{AgentId, TeamState, WheelCommand, HELLO_TICK, N_ROBOTS, PROTOCOL_VERSION};
+use pegsim_interfaces::{
+    AgentId, TeamMessage, TeamState, WheelCommand, HELLO_TICK, N_PURSUERS, N_ROBOTS,
+    PROTOCOL_VERSION,
+};
 
 use crate::{who, LossPolicy, Nanos, COORDINATOR_SLOT};
 
@@ -111,6 +114,10 @@ pub enum WorldStep {
     Missed(Missed),
     /// The tick is whole (or, under `stall`, given up on the missing): step with these.
     Collected([Option<WheelCommand>; N_ROBOTS]),
+    /// A (restarted) coordinator said hello: hand it each pursuer's last two team messages
+    /// the world has seen (by pursuer, 0-based; older first), as if the pursuer had sent them
+    /// again.
+    HandOn([[Option<TeamMessage>; 2]; N_PURSUERS]),
     /// The run cannot go on.
     Fault(WorldFault),
 }
@@ -155,6 +162,17 @@ pub struct WorldMachine {
     absent: [bool; N_ROBOTS],
     /// Ticks played without each robot's command because it was absent.
     pub played_without: [u64; N_ROBOTS],
+    /// Each pursuer's last team message the world has seen (the pursuers send them to the
+    /// world too). A pursuer and the coordinator killed within a tick can take the only
+    /// copies of a message with them otherwise: the pursuer's message of k−1 reached the
+    /// dying coordinator and nobody else, the restarted pursuer waits for the state of k−1,
+    /// and no successor can make it. The world outlives both (and is the one process whose
+    /// state is recorded), so it hands them on when a coordinator says hello.
+    /// Two per pursuer, as a pursuer keeps its own: a coordinator killed as its state of k
+    /// went out may have got it to that pursuer only, which then sent k+1 and died.
+    kept: [[Option<TeamMessage>; 2]; N_PURSUERS],
+    /// A coordinator said hello since the last hand-on.
+    hand_on_due: bool,
 }
 
 impl WorldMachine {
@@ -168,6 +186,22 @@ impl WorldMachine {
             team_seen: None,
             absent: [false; N_ROBOTS],
             played_without: [0; N_ROBOTS],
+            kept: [[None; 2]; N_PURSUERS],
+            hand_on_due: false,
+        }
+    }
+
+    /// A pursuer's team message arrived (from that pursuer's own writer): kept, the two
+    /// newest ticks per pursuer, for a coordinator that says hello.
+    pub fn team_message(&mut self, pursuer: usize, m: TeamMessage) {
+        if m.version != PROTOCOL_VERSION
+            || m.tick == HELLO_TICK
+            || usize::from(m.from) != pursuer + 1
+        {
+            return;
+        }
+        if let Some(kept) = self.kept.get_mut(pursuer) {
+            crate::agent::keep_last_two(kept, m);
         }
     }
 
@@ -285,6 +319,9 @@ impl WorldMachine {
     }
 
     fn take_team(&mut self, s: TeamState) -> bool {
+        if s.version == PROTOCOL_VERSION && s.tick == HELLO_TICK {
+            self.hand_on_due = true;
+        }
         // A restarted coordinator's hello needs nothing from the world: the pursuers send it
         // their last team messages again.
         let newer = self.team_seen.is_none_or(|t| s.tick > t);
@@ -365,6 +402,10 @@ impl WorldMachine {
 
     /// What to do next at `now`.
     pub fn poll(&mut self, now: Nanos) -> WorldStep {
+        if std::mem::take(&mut self.hand_on_due) && self.kept.iter().flatten().any(Option::is_some)
+        {
+            return WorldStep::HandOn(self.kept);
+        }
         let tolerant = self.config.tolerant;
         match &mut self.stage {
             Stage::Between => WorldStep::Wait(Nanos::MAX),

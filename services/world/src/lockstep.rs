@@ -175,6 +175,16 @@ pub trait WorldPorts {
         true
     }
 
+    /// Hand a (restarted) coordinator each pursuer's last team message the world has seen
+    /// ([`WorldStep::HandOn`]). Only a transport that hands the world the pursuers' team
+    /// messages is asked; by default nothing is sent.
+    fn hand_on(
+        &mut self,
+        _messages: &[[Option<pegsim_interfaces::TeamMessage>; 2]; pegsim_interfaces::N_PURSUERS],
+    ) -> Result<(), LinkError> {
+        Ok(())
+    }
+
     /// Tell every process of the run that the game is over (after the last observations).
     fn announce_game_over(&mut self) -> Result<(), LinkError> {
         Ok(())
@@ -334,6 +344,7 @@ impl<P: WorldPorts> Lockstep<P> {
                     })
                 }
                 WorldStep::Fault(fault) => return Err(fault.into()),
+                WorldStep::HandOn(messages) => self.ports.hand_on(&messages)?,
                 WorldStep::Missed(_) | WorldStep::Collected(_) => {}
             }
         }
@@ -417,6 +428,7 @@ impl<P: WorldPorts> WorldLink for Lockstep<P> {
                         waited_ms: m.waited as f64 / 1e6,
                     });
                 }
+                WorldStep::HandOn(messages) => self.ports.hand_on(&messages)?,
                 WorldStep::Fault(fault) => return Err(fault.into()),
                 WorldStep::Started => {}
             }
