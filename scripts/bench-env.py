@@ -19,12 +19,15 @@ every figure. Cases:
 - `vector N`: VectorGames of N games, all four agents learners, numpy arrays in and out.
 - `vector N evader`: the same with only the evader a learner.
 - `x2` cases: two threads, each with its own VectorGames of N (the step releases the GIL).
+- with `--pegsim target/release/pegsim`: `pegsim bench throughput`'s in-process tick beside
+  them (its batch at --jobs 1 and 2, as ticks/s, and its tick taken apart).
 """
 
 import argparse
 import json
 import os
 import statistics
+import subprocess
 import threading
 import time
 
@@ -90,6 +93,20 @@ def time_parallel_env(roles, seconds):
     return steps / (time.perf_counter() - t0)
 
 
+def pegsim_throughput(pegsim):
+    """`pegsim bench throughput`'s batch ticks/s at 1 and 2 jobs, and its tick in ns."""
+    out = subprocess.run(
+        [pegsim, "bench", "throughput", "--games", "200", "--jobs", "1,2", "--json"],
+        check=True, capture_output=True, text=True,
+    ).stdout
+    report = json.loads(out)
+    per_game = report["breakdown"]["ticks_per_game"]
+    rows = {}
+    for b in report["batch"]:
+        rows[f"pegsim bench throughput, {b['jobs']} job(s)"] = {"ticks_per_s": b["games_per_s"] * per_game}
+    return rows, report["breakdown"]["tick_ns"]
+
+
 def load():
     return [round(x, 2) for x in os.getloadavg()]
 
@@ -100,6 +117,7 @@ def main():
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--sizes", default="64,256")
     ap.add_argument("--json", action="store_true")
+    ap.add_argument("--pegsim", help="a pegsim binary, to put `pegsim bench throughput` beside")
     args = ap.parse_args()
     sizes = [int(s) for s in args.sizes.split(",")]
 
@@ -123,14 +141,22 @@ def main():
             rows[f"vector {n}{suffix} x2"] = {
                 "ticks_per_s": median(lambda: time_vector(n, roles, args.seconds, threads=2))
             }
+    tick_ns = None
+    if args.pegsim:
+        more, tick_ns = pegsim_throughput(args.pegsim)
+        rows.update(more)
     for row in rows.values():
         row["agent_steps_per_s"] = 4 * row["ticks_per_s"]
         row["us_per_tick"] = 1e6 / row["ticks_per_s"]
     report = {"load_before": load_before, "load_after": load(), "cpus": os.cpu_count(), "results": rows}
+    if tick_ns is not None:
+        report["pegsim_tick_ns"] = tick_ns
     if args.json:
         print(json.dumps(report, indent=1))
         return
     print(f"load average before {load_before}, after {report['load_after']} ({os.cpu_count()} CPUs)")
+    if tick_ns is not None:
+        print(f"pegsim bench throughput's in-process tick: {tick_ns / 1000:.2f} us")
     print(f"{'case':<24} {'agent-steps/s':>14} {'ticks/s':>10} {'us/tick':>8}  notes")
     for name, row in rows.items():
         note = ""

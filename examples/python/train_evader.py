@@ -14,7 +14,8 @@ releases the GIL, so two threads use two cores).
 
 The evader's return is the env's reward with `capture`, `escape` and `time` terms: -1 when
 caught, +1 on escape, plus 0.5 over a whole 120 s game survived, so escaping beats holding out,
-which beats being caught.
+which beats being caught; `--distance W` adds the distance shaping term (W per metre the
+nearest pursuer falls back).
 
 `--eval-games` held-out seeds (from 1,000,000) measure the capture rate with its 95 % Wilson
 interval, against each pursuer strategy in `--against`, beside pegsim's own evader on the same
@@ -41,12 +42,12 @@ HELD_OUT_SEEDS = 1_000_000
 STRATEGIES = ["paper", "improved", "voronoi", "gate-guard", "greedy", "paper-matched", "paper-matched-capture"]
 
 
-def play_batch(mlp, thetas, seeds, scenario):
+def play_batch(mlp, thetas, seeds, scenario, rewards=REWARDS):
     """Play every parameter vector of `thetas` [P, size] on every seed: returns (evader returns
     [P, G], outcomes [P, G], ticks [P, G])."""
     p, g = len(thetas), len(seeds)
     games = pegsim_env.VectorGames(
-        p * g, roles=["evader"], scenario=scenario, rewards=REWARDS, autoreset=False, seeds=list(seeds) * p
+        p * g, roles=["evader"], scenario=scenario, rewards=rewards, autoreset=False, seeds=list(seeds) * p
     )
     # Slot k plays seed k % G for candidate k // G.
     obs = games.reset()
@@ -57,8 +58,8 @@ def play_batch(mlp, thetas, seeds, scenario):
     running = np.ones(p * g, dtype=bool)
     while running.any():
         actions[:, 0] = mlp.act_population(thetas, obs[:, 0].reshape(p, g, -1)).reshape(p * g, 2)
-        obs, rewards, _, _, now = games.step(actions)
-        total += np.where(running, rewards[:, 0], 0.0)
+        obs, got, _, _, now = games.step(actions)
+        total += np.where(running, got[:, 0], 0.0)
         ticks += running
         ended = running & (now != 0)
         outcome[ended] = now[ended]
@@ -66,13 +67,13 @@ def play_batch(mlp, thetas, seeds, scenario):
     return total.reshape(p, g), outcome.reshape(p, g), ticks.reshape(p, g)
 
 
-def play_split(mlp, thetas, seeds, scenario, threads):
+def play_split(mlp, thetas, seeds, scenario, threads, rewards=REWARDS):
     """play_batch over `threads` threads, the population split between them."""
     parts = [t for t in np.array_split(np.arange(len(thetas)), threads) if len(t)]
     if len(parts) == 1:
-        return play_batch(mlp, thetas, seeds, scenario)
+        return play_batch(mlp, thetas, seeds, scenario, rewards)
     with ThreadPoolExecutor(len(parts)) as pool:
-        results = list(pool.map(lambda idx: play_batch(mlp, thetas[idx], seeds, scenario), parts))
+        results = list(pool.map(lambda idx: play_batch(mlp, thetas[idx], seeds, scenario, rewards), parts))
     return tuple(np.concatenate([r[i] for r in results]) for i in range(3))
 
 
@@ -116,13 +117,14 @@ def train(args, log):
     mean = np.zeros(mlp.size)
     std = np.full(mlp.size, args.init_std)
     n_elite = max(1, int(round(args.population * args.elite)))
+    rewards = dict(REWARDS, distance=args.distance)
     history = []
     for gen in range(args.generations):
         start = time.perf_counter()
         thetas = mean + std * rng.standard_normal((args.population, mlp.size))
         thetas[0] = mean  # the current mean is always a candidate
         seeds = [TRAIN_SEEDS + gen * args.games + i for i in range(args.games)]
-        returns, outcomes, ticks = play_split(mlp, thetas, seeds, "paper", args.threads)
+        returns, outcomes, ticks = play_split(mlp, thetas, seeds, "paper", args.threads, rewards)
         score = returns.mean(axis=1)
         elite = thetas[np.argsort(-score)[:n_elite]]
         mean = elite.mean(axis=0)
@@ -178,6 +180,7 @@ def main():
     ap.add_argument("--elite", type=float, default=0.25)
     ap.add_argument("--hidden", type=int, default=16)
     ap.add_argument("--init-std", type=float, default=0.5)
+    ap.add_argument("--distance", type=float, default=0.0, help="weight of the distance shaping term")
     ap.add_argument("--seed", type=int, default=0, help="the search's own random seed")
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--eval-games", type=int, default=200)
@@ -198,7 +201,7 @@ def main():
     start = time.perf_counter()
     mlp, theta, history = train(args, log)
     trained_s = time.perf_counter() - start
-    policy.save(args.out, theta, args.hidden, rewards=json.dumps(REWARDS), generations=args.generations)
+    policy.save(args.out, theta, args.hidden, rewards=json.dumps(dict(REWARDS, distance=args.distance)), generations=args.generations)
     log(f"saved {args.out} ({mlp.size} parameters) after {trained_s:.0f} s")
     strategies = STRATEGIES if args.against == "all" else args.against.split(",")
     report = evaluate(mlp, theta, args.eval_games, strategies, args.threads, log)
