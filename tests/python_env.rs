@@ -3,7 +3,7 @@
 //! tests and Gymnasium's env checker pass on it; with every role pegsim's it plays the game of
 //! `pegsim sim` (trajectory hash) and writes its MCAP file byte for byte; its observations are
 //! the ones `pegsim_agent` decodes from shared memory; the vectorised API plays the plain
-//! env's games; and a policy trained in it plays, as a robot process under `pegsim run
+//! env's games and releases the GIL; and a policy trained in it plays, as a robot process under `pegsim run
 //! --agent`, the very game it plays in the env.
 
 use std::path::PathBuf;
@@ -89,6 +89,14 @@ fn the_vectorised_api_plays_the_games_of_the_parallel_env() {
         .map(|h| h.to_string())
         .collect();
     assert_eq!(distinct.len(), 3, "three slots, three games: {hashes}");
+}
+
+/// The vectorised step lets go of the GIL while the games play (checks.py `gil` says how that
+/// is seen without timing anything).
+#[test]
+fn the_vectorised_step_releases_the_gil() {
+    let found = json(&check("gil", &[]));
+    assert!(found["moved_on_try"].as_u64() >= Some(1), "{found}");
 }
 
 /// render() draws, and an episode's MCAP file is `pegsim sim --record x.mcap`'s, byte for byte

@@ -5,6 +5,7 @@ fails and prints what it found, as JSON when the Rust test reads it."""
 
 import json
 import sys
+import time
 import warnings
 
 import numpy as np
@@ -120,6 +121,44 @@ def vector():
             else:
                 np.testing.assert_array_equal(obs[i, 0], o["evader"])
     print(json.dumps({str(first_seed + i): e["trajectory_hash"] for i, e in enumerate(ended)}))
+
+
+def gil():
+    """VectorGames.step releases the GIL: with the interpreter's thread switching turned off,
+    another Python thread can run only while the running one lets go of the GIL, so a counter
+    that thread bumps moves during a step only if the step let go. (Tried on up to 50 long
+    steps, since the other thread also needs the kernel to run it meanwhile; without the
+    release it never moves.)"""
+    import threading
+
+    games = pegsim_env.VectorGames(2000, roles=[], seed=1)
+    games.reset()
+    actions = np.zeros((2000, 4, 2))
+    counter = [0]
+    stop = threading.Event()
+
+    def spin():
+        while not stop.is_set():
+            counter[0] += 1
+            time.sleep(0)  # hand the GIL back, so the main thread gets it after each step
+
+    sys.setswitchinterval(1000.0)
+    worker = threading.Thread(target=spin)
+    worker.start()
+    moved = 0
+    try:
+        for tries in range(1, 51):
+            before = counter[0]
+            games.step(actions)
+            if counter[0] != before:
+                moved = tries
+                break
+    finally:
+        stop.set()
+        sys.setswitchinterval(0.005)
+        worker.join()
+    assert moved, "another thread never ran during a step: the GIL was held"
+    print(json.dumps({"moved_on_try": moved}))
 
 
 def picture_and_mcap(path, seed):

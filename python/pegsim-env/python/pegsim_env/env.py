@@ -181,8 +181,6 @@ class PegsimSingleAgentEnv(gymnasium.Env):
         if role not in AGENTS:
             raise ValueError(f"role {role!r}: one of {list(AGENTS)}")
         self.role = role
-        self._seed = int(seed)
-        self._seeded_once = False
         self._env = PegsimParallelEnv(roles=(role,), seed=seed, render_mode=render_mode, **kwargs)
         self.render_mode = render_mode
         self.observation_space = self._env.observation_space(role)
@@ -194,17 +192,10 @@ class PegsimSingleAgentEnv(gymnasium.Env):
         return self._env
 
     def reset(self, seed=None, options=None):
+        # Seeds `np_random` as Gymnasium expects; the game's seed follows the ParallelEnv's rule
+        # (the seed given, else the one after the last game's), so episodes are repeatable.
         super().reset(seed=seed)
-        # A reset without a seed draws the game's from the env's generator (seeded by the
-        # last seed given, else by the constructor's), so a seeded env is repeatable.
-        if seed is None:
-            if not self._seeded_once:
-                self.np_random, _ = gymnasium.utils.seeding.np_random(self._seed)
-            game_seed = int(self.np_random.integers(0, 2**62))
-        else:
-            game_seed = int(seed)
-        self._seeded_once = True
-        obs, infos = self._env.reset(seed=game_seed)
+        obs, infos = self._env.reset(seed=seed)
         return obs[self.role], infos[self.role]
 
     def step(self, action):
