@@ -116,6 +116,12 @@ pub fn team_up(run_id: &str) -> String {
     format!("{}/team/up", run_prefix(run_id))
 }
 
+/// The pursuers' last team messages, handed by the world to a coordinator that says hello (a
+/// restarted one: its predecessor may have taken the only other copy of a message with it).
+pub fn team_resume(run_id: &str) -> String {
+    format!("{}/team/resume", run_prefix(run_id))
+}
+
 /// The coordinator's team state to the pursuers.
 pub fn team_down(run_id: &str) -> String {
     format!("{}/team/down", run_prefix(run_id))

@@ -82,8 +82,9 @@ pub enum RelayStep {
 enum Stage {
     /// The first message of a new tick, until `idle_until`.
     First { idle_until: Nanos },
-    /// Every live pursuer's message of `tick`; `resent`: it was relayed before, or this is a
-    /// restarted coordinator's first tick (`fresh`).
+    /// Every live pursuer's message of `tick`; `resent`: it was relayed before, or this is
+    /// the first tick of a coordinator that has relayed nothing yet (`fresh`: it may be a
+    /// restarted one).
     Tick {
         tick: u64,
         resent: bool,
@@ -323,7 +324,10 @@ impl RelayMachine {
                             self.config.deadline / crate::MS
                         ));
                     }
-                    if resent {
+                    // A tick relayed before is not held (the world and the pursuers have its
+                    // state); a restarted coordinator's first tick is, like any other: the
+                    // state may be the one the pursuers wait for.
+                    if resent && !fresh {
                         return self.finish(tick, resent, alive, now, make);
                     }
                     return match self.config.policy {
@@ -364,7 +368,11 @@ impl RelayMachine {
 
     /// Begin waiting for every live pursuer's message of `tick`.
     fn begin(&mut self, tick: u64, now: Nanos) {
-        let fresh = self.last.is_none() && tick > 0;
+        // A coordinator that has relayed nothing may be a restarted one, even at tick 0 (its
+        // predecessor relayed 0 to some pursuers and died): its first tick is waited for as
+        // one relayed before (given up once a pursuer is two ticks on). At a run's start
+        // nobody can be two ticks on, so the rule costs nothing there.
+        let fresh = self.last.is_none();
         let resent = self.last == Some(tick) || fresh;
         let mut alive = self.alive;
         if self.config.policy == LossPolicy::Stall {

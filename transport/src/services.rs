@@ -48,8 +48,11 @@ impl Limits {
         let (publishers, subscribers) = match what {
             // The world writes; monitors watch.
             "truth" => (1, Self::WATCHERS),
-            // The three pursuers write; the coordinator reads.
-            "team/up" => (pegsim_interfaces::N_PURSUERS, 1),
+            // The three pursuers write; the coordinator and the world read (the world keeps
+            // each pursuer's last two for a restarted coordinator: `team/resume`).
+            "team/up" => (pegsim_interfaces::N_PURSUERS, 2),
+            // The world writes them to the coordinator.
+            "team/resume" => (1, 1),
             // The coordinator writes; the pursuers and the world read.
             "team/down" => (1, pegsim_interfaces::N_PURSUERS + 1),
             // One agent's own: the world writes its observations and frames, it writes its

@@ -96,6 +96,8 @@ pub struct Exploration {
     pub exhaustive: bool,
     /// The world's deadline (and the relay's), ms.
     pub deadline_ms: u64,
+    /// Most crashes in one random schedule (at least 1).
+    pub max_crashes: u32,
 }
 
 /// A prepared exploration: the reference hashes and the snapshots schedules start from.
@@ -339,13 +341,13 @@ impl Explorer {
 
     /// Seeded random schedules: a snapshot, one to three crashes of any roles at any of their
     /// actions over the next three ticks, restarted after 10 µs to 1.5 s.
-    pub fn random(&self, n: u64, seed: u64, report: &mut Report) {
+    pub fn random(&self, n: u64, seed: u64, max_crashes: u32, report: &mut Report) {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let ticks = self.snapshot_ticks();
         let counts: Vec<[u64; 6]> = ticks.iter().map(|&t| self.actions_over(t, 3)).collect();
         for _ in 0..n {
             let k = rng.random_range(0..ticks.len());
-            let crashes = (0..rng.random_range(1..=3))
+            let crashes = (0..rng.random_range(1..=max_crashes.max(1)))
                 .map(|_| {
                     let role = Role::ALL[rng.random_range(0..6)];
                     let most = counts[k][role as usize].max(1);
@@ -403,7 +405,7 @@ pub fn explore(how: &Exploration) -> Report {
     if how.exhaustive {
         explorer.exhaustive(&mut report);
     }
-    explorer.random(how.schedules, how.seed, &mut report);
+    explorer.random(how.schedules, how.seed, how.max_crashes, &mut report);
     report.seconds = started.elapsed().as_secs_f64();
     report
 }

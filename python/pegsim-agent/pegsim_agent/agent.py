@@ -76,7 +76,7 @@ def limits(name):
     if what == "truth":
         return 1, 8
     if what == "team/up":
-        return 3, 1
+        return 3, 2
     if what == "team/down":
         return 1, 4
     if what.startswith(("obs/", "cmd/", "sensor/")):

@@ -39,6 +39,9 @@ pub fn run(
             .collect(),
     );
     let down = publisher::<TeamState>(&node, &names::team_down(run_id))?;
+    // The pursuers' last messages, from the world only, when this coordinator says hello.
+    let resume = subscriber::<TeamMessage>(&node, &names::team_resume(run_id))?;
+    let mut world = Writers::role(resume.service(), run_id, "world");
     let wakes = (1..=N_PURSUERS)
         .map(|n| waker(&node, run_id, &format!("p{n}"), wake))
         .collect::<Result<Vec<_>, _>>()?;
@@ -49,13 +52,15 @@ pub fn run(
         let mut ports = IpcCoordinatorPorts {
             up: &up,
             pursuers: &mut pursuers,
+            resume: &resume,
+            world: &mut world,
             down,
             wakes,
             waiter,
         };
         relay(&mut ports, policy, deadline, idle)
     });
-    *foreign = pursuers.foreign();
+    *foreign = pursuers.foreign() + world.foreign();
     played?
 }
 
@@ -63,6 +68,9 @@ pub fn run(
 struct IpcCoordinatorPorts<'p, 'w, 'a> {
     up: &'p Receiver<TeamMessage>,
     pursuers: &'p mut Writers,
+    /// What the world hands on when this coordinator says hello, from the world's node.
+    resume: &'p Receiver<TeamMessage>,
+    world: &'p mut Writers,
     down: Sender<TeamState>,
     /// The pursuers' wake-up services: they wait for the team state themselves.
     wakes: Vec<Waker>,
@@ -105,7 +113,9 @@ impl CoordinatorPorts for IpcCoordinatorPorts<'_, '_, '_> {
         inbox: &mut dyn Inbox,
     ) -> Result<WaitOutcome, TransportError> {
         let (up, pursuers) = (self.up, &mut *self.pursuers);
+        let (resume, world) = (self.resume, &mut *self.world);
         self.waiter.wait_until(until, &mut || {
+            resume.drain_from(world, |m| inbox.arrived(m))?;
             up.drain_from(pursuers, |m| inbox.arrived(m))?;
             Ok(inbox.ready())
         })

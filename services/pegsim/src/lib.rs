@@ -13,6 +13,7 @@
 pub mod chaos;
 pub mod config;
 pub mod detectbench;
+pub mod dst;
 pub mod export;
 pub mod gamebench;
 pub mod host;

@@ -67,6 +67,9 @@ enum Command {
     },
     /// Fault drills: play supervised games and SIGKILL processes at seeded-random moments.
     Chaos(pegsim::chaos::ChaosArgs),
+    /// Deterministic simulation of the lockstep: every role crashed at every action of a few
+    /// ticks (enumerated), then seeded random schedules; docs/protocol.md, "Exploring it".
+    Dst(pegsim::dst::DstArgs),
     /// Show a live run in the terminal (start it with `pegsim run --realtime`).
     Watch {
         /// The run to watch; default: the only live one.
@@ -281,6 +284,11 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             }
         }
         Command::Chaos(args) => pegsim::chaos::run(args)?,
+        Command::Dst(args) => {
+            if !pegsim::dst::run(args)? {
+                anyhow::bail!("some schedules failed (see above)");
+            }
+        }
         Command::Bench {
             what: BenchWhat::Transport(args),
         } => {

@@ -4,15 +4,20 @@
 //! observation), ground truth for monitors, and the wait on the world's one wake-up (its
 //! doorbell or iceoryx2 listener, [`Waiter`]) that drains every command service and the team
 //! state, each only from its own writer ([`Writers`]). Over a doorbell the world says before
-//! each tick how many commands it expects, so that only the last one rings it.
+//! each tick how many commands it expects, so that only the last one rings it. The world also
+//! reads the pursuers' team messages (`team/up`, drained before the commands: a pursuer sends
+//! its message before its command) and hands the last two of each to a coordinator that says
+//! hello on `team/resume` (the protocol's hand-on, docs/protocol.md step 5).
 
 use std::time::Instant;
 
 use pegsim_interfaces::names;
-use pegsim_interfaces::{AgentId, GroundTruth, Observation, TeamState, WheelCommand, N_ROBOTS};
+use pegsim_interfaces::{
+    AgentId, GroundTruth, Observation, TeamMessage, TeamState, WheelCommand, N_PURSUERS, N_ROBOTS,
+};
 use pegsim_transport::{
-    frame_publisher, publisher, sensor, subscriber, waker, FrameSender, Receiver, Sender,
-    TransportError, WaitOutcome, WaitStats, Waiter, WakeKind, Waker, Writers, EVENT_DATA,
+    frame_publisher, node_name, publisher, sensor, subscriber, waker, FrameSender, Receiver,
+    Sender, TransportError, WaitOutcome, WaitStats, Waiter, WakeKind, Waker, Writers, EVENT_DATA,
     EVENT_GAME_OVER,
 };
 
@@ -31,6 +36,11 @@ pub struct IpcWorldPorts<'w, 'a> {
     team: Receiver<TeamState>,
     /// Who may write the team state: the coordinator's node.
     team_writers: Writers,
+    /// The pursuers' team messages, from the pursuers' nodes only.
+    team_up: Receiver<TeamMessage>,
+    team_up_writers: Writers,
+    /// To a coordinator that says hello: each pursuer's last two team messages.
+    resume: Sender<TeamMessage>,
     coordinator: Waker,
     truth: Sender<GroundTruth>,
     waiter: &'w mut Waiter<'a>,
@@ -68,7 +78,17 @@ impl<'w, 'a> IpcWorldPorts<'w, 'a> {
             commands.push(subscriber(node, &command)?);
         }
         let team_down = names::team_down(run_id);
+        let team_up = subscriber::<TeamMessage>(node, &names::team_up(run_id))?;
+        let team_up_writers = Writers::new(
+            team_up.service(),
+            (1..=N_PURSUERS)
+                .map(|n| node_name(run_id, &format!("p{n}")))
+                .collect(),
+        );
         Ok(IpcWorldPorts {
+            team_up,
+            team_up_writers,
+            resume: publisher(node, &names::team_resume(run_id))?,
             observations,
             wakes,
             commands,
@@ -118,6 +138,7 @@ impl WorldPorts for IpcWorldPorts<'_, '_> {
         let writers = &mut self.command_writers;
         let team = &self.team;
         let team_writers = &mut self.team_writers;
+        let (team_up, team_up_writers) = (&self.team_up, &mut self.team_up_writers);
         let senders = &self.observations;
         let wakes = &self.wakes;
         let last = &self.last_sent;
@@ -130,6 +151,8 @@ impl WorldPorts for IpcWorldPorts<'_, '_> {
                 Ok(r) => resend.iter_mut().zip(r).for_each(|(a, b)| *a |= b),
                 Err(e) => drop(refused.get_or_insert(e)),
             };
+            // Before the commands: a pursuer's message of k is in before its command of k.
+            team_up.drain_from(team_up_writers, |m| take(Arrival::TeamUp(m)))?;
             for (i, (rx, w)) in commands.iter().zip(writers.iter_mut()).enumerate() {
                 rx.drain_from(w, |c| take(Arrival::Command(i, c)))?;
             }
@@ -163,6 +186,17 @@ impl WorldPorts for IpcWorldPorts<'_, '_> {
         Some(self.waiter.stats())
     }
 
+    fn hand_on(
+        &mut self,
+        messages: &[[Option<TeamMessage>; 2]; N_PURSUERS],
+    ) -> Result<(), LinkError> {
+        for m in messages.iter().flatten().flatten() {
+            self.resume.send(*m)?;
+        }
+        tracing::info!("a coordinator said hello; the pursuers' last team messages handed on");
+        Ok(self.coordinator.wake(EVENT_DATA)?)
+    }
+
     /// Tell the coordinator the game is over (agents learn it from their last observation).
     fn announce_game_over(&mut self) -> Result<(), LinkError> {
         Ok(self.coordinator.wake(EVENT_GAME_OVER)?)
@@ -175,6 +209,7 @@ impl WorldPorts for IpcWorldPorts<'_, '_> {
             .map(|(a, w)| (format!("cmd/{}", a.name()), w.foreign()))
             .collect();
         out.insert("team/down".into(), self.team_writers.foreign());
+        out.insert("team/up".into(), self.team_up_writers.foreign());
         out
     }
 }

@@ -105,6 +105,9 @@ pub enum Arrival {
     Command(usize, WheelCommand),
     /// The coordinator's team state.
     Team(TeamState),
+    /// A pursuer's team message (transports that hand them to the world too), from one of
+    /// the pursuers' own writers.
+    TeamUp(pegsim_interfaces::TeamMessage),
 }
 
 /// Which agents a round of arrivals asks to be handed their last observation again (a
@@ -243,6 +246,11 @@ impl Inbox for WaitInbox<'_> {
             Arrival::Team(s) => {
                 if self.machine.team(s) {
                     self.hops.team(&s, received);
+                }
+            }
+            Arrival::TeamUp(m) => {
+                if let Some(pursuer) = usize::from(m.from).checked_sub(1) {
+                    self.machine.team_message(pursuer, m);
                 }
             }
         }
