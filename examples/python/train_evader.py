@@ -174,13 +174,13 @@ def play_one(path, seed):
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--generations", type=int, default=20)
+    ap.add_argument("--generations", type=int, default=30)
     ap.add_argument("--population", type=int, default=24)
     ap.add_argument("--games", type=int, default=4, help="training games per candidate and generation")
     ap.add_argument("--elite", type=float, default=0.25)
     ap.add_argument("--hidden", type=int, default=16)
     ap.add_argument("--init-std", type=float, default=0.5)
-    ap.add_argument("--distance", type=float, default=0.0, help="weight of the distance shaping term")
+    ap.add_argument("--distance", type=float, default=0.2, help="weight of the distance shaping term")
     ap.add_argument("--seed", type=int, default=0, help="the search's own random seed")
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--eval-games", type=int, default=200)
