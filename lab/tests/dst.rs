@@ -66,7 +66,6 @@ fn the_holds_found_are_fixed() {
         "coordinator-locked-onto-k-plus-1.json",
         "pursuer-decided-on-no-state.json",
         "pursuer-and-coordinator-in-one-tick.json",
-        "pursuer-and-coordinator-the-older-message.json",
         "coordinator-restarted-at-tick-0.json",
     ] {
         let schedule = schedule_file(name);

@@ -202,6 +202,9 @@ pub struct AgentMachine {
     latest: Option<(Observation, Nanos)>,
     /// When the first observation not yet answered came (a patience runs from it).
     observed_at: Nanos,
+    /// The last `Wait` was computed with the observation in (so it ends by the patience):
+    /// until then a transport's wait must end on the observation itself.
+    patience_armed: bool,
     frame: Option<FrameRead>,
     team: TeamHistory,
     last_tick: Option<u64>,
@@ -225,6 +228,7 @@ impl AgentMachine {
             reads_team: config.pursuer,
             latest: None,
             observed_at: now,
+            patience_armed: false,
             frame: None,
             team: TeamHistory::default(),
             last_tick: None,
@@ -318,6 +322,7 @@ impl AgentMachine {
         if now >= self.idle_until {
             return AgentStep::Exit(AgentExit::Idle);
         }
+        self.patience_armed = self.latest.is_some();
         AgentStep::Wait(self.wake_by(now))
     }
 
@@ -375,6 +380,7 @@ impl AgentInbox for AgentMachine {
             // A newer copy replaces the one waiting; the patience runs from the first.
             if self.latest.is_none() {
                 self.observed_at = received_ns;
+                self.patience_armed = false;
             }
             self.latest = Some((o, received_ns));
         }
@@ -404,9 +410,14 @@ impl AgentInbox for AgentMachine {
     }
 
     fn ready(&self) -> bool {
-        // Without a clock: the patience is judged by `poll`, which a driver with a patience
-        // calls at least by the time `Wait` named.
-        self.ready_at(0)
+        // Without a clock: the patience is judged by `poll`. A wait that began before the
+        // observation came ends on it, so that `poll` arms the patience (else the wait would
+        // run to the idle limit, and under `stall` the world would step without this robot).
+        let must_arm = self.config.team_patience.is_some()
+            && self.reads_team
+            && self.latest.is_some()
+            && !self.patience_armed;
+        self.ready_at(0) || must_arm
     }
 }
 
@@ -544,6 +555,31 @@ mod tests {
             AgentStep::Answer(a) => assert_eq!(a.team.map(|(_, s)| s.tick), Some(6)),
             other => panic!("expected an answer, got {other:?}"),
         }
+    }
+
+    /// Under `stall`, a wait that began before the observation came ends on it: the
+    /// patience runs from the observation, and only `poll` can arm it.
+    #[test]
+    fn under_stall_an_observation_ends_the_wait_to_arm_the_patience() {
+        let mut m = AgentMachine::new(
+            AgentConfig {
+                team_patience: Some(10),
+                ..config(true)
+            },
+            0,
+        );
+        let mut d = decide;
+        m.observation(observation(0), 0);
+        assert!(matches!(m.poll(0, &mut d), AgentStep::Answer(_)));
+        assert!(matches!(
+            m.poll(1, &mut d),
+            AgentStep::Hello(_, _) | AgentStep::Wait(_)
+        ));
+        assert!(!m.ready(), "nothing to look at");
+        m.observation(observation(5), 100);
+        assert!(m.ready(), "the wait must end to arm the patience");
+        assert_eq!(m.poll(101, &mut d), AgentStep::Wait(110));
+        assert!(!m.ready(), "armed: the wait may run to the patience");
     }
 
     /// Under `stall` a pursuer goes on without the team state once its patience (from the

@@ -198,9 +198,11 @@ impl RelayMachine {
         }
     }
 
-    /// Whether the current wait can end now: a reply is due, a tick begins or is whole.
+    /// Whether the current wait can end now: a reply is due, the game is over, a tick begins or
+    /// is whole.
     pub fn ready(&self) -> bool {
         self.asked
+            || self.game_over
             || match self.stage {
                 Stage::First { .. } => !self.pending.is_empty(),
                 Stage::Tick { .. } => self.tick_done(),

@@ -364,8 +364,12 @@ impl WorldMachine {
         }
     }
 
-    /// Whether what the current wait is for has come (a transport's wait may end on it).
+    /// Whether what the current wait is for has come (a transport's wait may end on it): the
+    /// tick's commands, a refusal, or a coordinator's hello to hand the team messages on to.
     pub fn ready(&self) -> bool {
+        if self.hand_on_due && self.kept.iter().flatten().any(Option::is_some) {
+            return true;
+        }
         match &self.stage {
             Stage::Startup { here, refused, .. } => refused.is_some() || here.iter().all(|&h| h),
             Stage::Tick {

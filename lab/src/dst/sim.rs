@@ -548,7 +548,11 @@ impl Sim {
                     return true;
                 }
                 self.take(to, from, msg);
-                self.run(to);
+                // As a transport's wait does: it ends on what the machine is waiting for, not
+                // on every message (the timer it asked for ends it otherwise).
+                if self.ready(to) {
+                    self.run(to);
+                }
             }
             Event::Wake { role, incarnation } => {
                 let p = &self.procs[role.index()];
@@ -571,6 +575,16 @@ impl Sim {
             }
         }
         true
+    }
+
+    /// Whether `role`'s machine would end a transport's wait now.
+    fn ready(&self, role: Role) -> bool {
+        match &self.procs[role.index()].machine {
+            Machine::World(w) => w.machine.ready() || w.needs_publish,
+            Machine::Relay(r) => r.ready(),
+            Machine::Agent(a) => a.ready(),
+            Machine::Dead | Machine::Exited => false,
+        }
     }
 
     fn take(&mut self, to: Role, from: Role, msg: Msg) {
