@@ -531,8 +531,13 @@ mod tests {
         assert!(!m.ready());
         assert!(matches!(m.poll(2, &mut d), AgentStep::Wait(_)));
         m.team(team_state(0));
-        match m.poll(3, &mut d) {
-            AgentStep::Answer(a) => assert_eq!(a.team.map(|(_, s)| s.tick), Some(0)),
+        assert_decides_on(&mut m, 3, 0);
+    }
+
+    /// `m` answers at `now`, on the team state of `tick`.
+    fn assert_decides_on(m: &mut AgentMachine, now: Nanos, tick: u64) {
+        match m.poll(now, &mut decide) {
+            AgentStep::Answer(a) => assert_eq!(a.team.map(|(_, s)| s.tick), Some(tick)),
             other => panic!("expected an answer, got {other:?}"),
         }
     }
@@ -551,10 +556,7 @@ mod tests {
         ));
         assert!(!m.ready(), "the state of 6 has not come");
         m.team(team_state(6));
-        match m.poll(3, &mut d) {
-            AgentStep::Answer(a) => assert_eq!(a.team.map(|(_, s)| s.tick), Some(6)),
-            other => panic!("expected an answer, got {other:?}"),
-        }
+        assert_decides_on(&mut m, 3, 6);
     }
 
     /// Under `stall`, a wait that began before the observation came ends on it: the
