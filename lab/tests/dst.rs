@@ -131,3 +131,13 @@ fn under_stall_every_schedule_plays_on() {
     assert!(report.crash_points > 300);
     assert_eq!(report.holds + report.diverged, 0, "{:#?}", report.failures);
 }
+
+/// The second open class (docs/protocol.md): a pursuer's command of k reached the world while
+/// its team message to the world was lost with it, and the coordinator died before relaying k.
+#[test]
+fn the_command_without_its_message_still_holds() {
+    let explorer = Explorer::new(paper(), 3, LossPolicy::Pause, 500);
+    let schedule = schedule_file("open-pursuer-command-without-its-message.json");
+    let (verdict, _) = explorer.play(&schedule);
+    assert!(matches!(verdict, Verdict::Hold { .. }), "{verdict:?}");
+}
