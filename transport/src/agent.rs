@@ -233,7 +233,17 @@ impl Lockstep {
         waits: Option<WaitStats>,
     ) -> Result<Stepped, TransportError> {
         match self.machine.poll(now_ns(), decide) {
-            AgentStep::Wait(until) => return Ok(Stepped::Wait(instant_at(until))),
+            AgentStep::Wait(until) => {
+                // A pursuer with a patience for the team state (`stall`) looks at its inputs
+                // every poll: its patience runs from an observation that may come in the
+                // middle of a wait, and a wake-up that does not come would cost it the
+                // deadline (the world then steps without it).
+                let until = instant_at(until);
+                if self.machine.reads_team() && self.machine.has_team_patience() {
+                    return Ok(Stepped::Wait(until.min(Instant::now() + crate::POLL)));
+                }
+                return Ok(Stepped::Wait(until));
+            }
             AgentStep::Exit(exit) => return Ok(Stepped::Exit(exit)),
             AgentStep::Hello(hello, team_hello) => ports.send_hello(&hello, team_hello.as_ref())?,
             AgentStep::Resend(messages) => {

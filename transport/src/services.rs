@@ -229,7 +229,8 @@ mod tests {
         assert_eq!(of("cmd/evader"), (1, 1));
         assert_eq!(of("obs/p2"), (1, 1));
         assert_eq!(of("sensor/p3"), (1, 1));
-        assert_eq!(of("team/up"), (3, 1));
+        assert_eq!(of("team/up"), (3, 2));
+        assert_eq!(of("team/resume"), (1, 1));
         assert_eq!(of("team/down"), (1, 4));
         assert_eq!(Limits::of("e2e/own").publishers, 4);
     }

@@ -419,6 +419,13 @@ impl<P: WorldPorts> WorldLink for Lockstep<P> {
 
     fn collect(&mut self, tick: u64) -> Result<[Option<WheelCommand>; N_ROBOTS], LinkError> {
         let before = self.ports.wait_stats();
+        // Under `stall`, a tick with robots not waited for may be whole at once, and then no
+        // wait would look at what arrived: a late command (or a hello) that makes a robot
+        // waited for again would never be seen, and a world with every robot absent would
+        // run to its timeout alone. So such a tick looks first, without waiting.
+        if self.machine.absent().iter().any(|&a| a) {
+            self.wait(now_ns())?;
+        }
         let commands = loop {
             match self.machine.poll(now_ns()) {
                 WorldStep::Collected(commands) => break commands,
