@@ -29,11 +29,13 @@ fn assert_latency_complete(what: &str, run: &Value, sensor: bool) {
         Some(ticks),
         "{what}: lockstep samples"
     );
-    // The world does not wait for the team state (the pursuers do): the last tick's may
-    // still be on its way when the game ends.
+    // The world does not wait for the team state (the pursuers do): when the game ends the
+    // states of the last two ticks may still be on their way to it. The pursuers needed the
+    // state of T−2 to answer T−1, the world only their commands, so it may not have read that
+    // state yet either (seen over Zenoh on a loaded machine: 2 of 2387 missing).
     let team = lat["hops"]["coordinator"]["count"].as_u64().unwrap_or(0);
     assert!(
-        (ticks - 1..=ticks).contains(&team),
+        (ticks - 2..=ticks).contains(&team),
         "{what}: coordinator samples {team} of {ticks} ticks"
     );
     assert!(
