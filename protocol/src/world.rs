@@ -367,22 +367,29 @@ impl WorldMachine {
     /// Whether what the current wait is for has come (a transport's wait may end on it): the
     /// tick's commands, a refusal, or a coordinator's hello to hand the team messages on to.
     pub fn ready(&self) -> bool {
-        if self.hand_on_due && self.kept.iter().flatten().any(Option::is_some) {
+        if self.hand_on_pending() {
             return true;
         }
         match &self.stage {
             Stage::Startup { here, refused, .. } => refused.is_some() || here.iter().all(|&h| h),
             Stage::Tick {
                 pending, refused, ..
-            } => {
-                refused.is_some()
-                    || pending
-                        .iter()
-                        .zip(&self.absent)
-                        .all(|(command, &absent)| command.is_some() || absent)
-            }
+            } => refused.is_some() || self.whole(pending),
             Stage::Between => true,
         }
+    }
+
+    /// Whether a coordinator said hello and the world has team messages to hand it.
+    fn hand_on_pending(&self) -> bool {
+        self.hand_on_due && self.kept.iter().flatten().any(Option::is_some)
+    }
+
+    /// Whether a tick with these commands in is whole: every robot waited for has answered.
+    fn whole(&self, pending: &[Option<WheelCommand>; N_ROBOTS]) -> bool {
+        pending
+            .iter()
+            .zip(&self.absent)
+            .all(|(command, &absent)| command.is_some() || absent)
     }
 
     /// Whether the team state the pursuers need for `tick` (k−1) has not come.
@@ -406,10 +413,11 @@ impl WorldMachine {
 
     /// What to do next at `now`.
     pub fn poll(&mut self, now: Nanos) -> WorldStep {
-        if std::mem::take(&mut self.hand_on_due) && self.kept.iter().flatten().any(Option::is_some)
-        {
+        if self.hand_on_pending() {
+            self.hand_on_due = false;
             return WorldStep::HandOn(self.kept);
         }
+        self.hand_on_due = false;
         let tolerant = self.config.tolerant;
         match &mut self.stage {
             Stage::Between => WorldStep::Wait(Nanos::MAX),
@@ -449,35 +457,34 @@ impl WorldMachine {
                         reason,
                     });
                 }
-                let (tick, started) = (*tick, *started);
+                let (tick, started, deadline) = (*tick, *started, *deadline_at);
+                let pending_now = *pending;
                 let vanished_now = std::mem::replace(vanished, [false; N_ROBOTS + 1]);
-                let some_vanished = vanished_now.iter().any(|&v| v);
-                let ready = pending
-                    .iter()
-                    .zip(&self.absent)
-                    .all(|(command, &absent)| command.is_some() || absent);
-                if ready {
+                if self.whole(&pending_now) {
                     return self.collected();
                 }
-                let timed_out = now >= *deadline_at;
-                if !timed_out && !some_vanished {
-                    return WorldStep::Wait(*deadline_at);
+                let timed_out = now >= deadline;
+                if !timed_out && !vanished_now.iter().any(|&v| v) {
+                    return WorldStep::Wait(deadline);
                 }
-                let pending_now = *pending;
                 if !tolerant {
                     return WorldStep::Fault(WorldFault::Deadline {
                         tick,
                         missing: self.missing(tick, &pending_now),
                     });
                 }
-                // Re-armed: under pause the tick waits on, one deadline at a time.
-                if let Stage::Tick { deadline_at, .. } = &mut self.stage {
+                // Re-armed: under pause the tick waits on, one deadline at a time; the miss is
+                // reported once a tick.
+                let mut report = false;
+                if let Stage::Tick {
+                    deadline_at,
+                    reported,
+                    ..
+                } = &mut self.stage
+                {
                     *deadline_at = now.saturating_add(self.config.deadline);
+                    report = !std::mem::replace(reported, true);
                 }
-                let report = match &mut self.stage {
-                    Stage::Tick { reported, .. } => !std::mem::replace(reported, true),
-                    _ => false,
-                };
                 let missing = self.missing(tick, &pending_now);
                 if self.config.policy == LossPolicy::Stall {
                     if timed_out {

@@ -14,7 +14,7 @@ use std::time::{Duration, Instant};
 
 use pegsim_interfaces::{TeamMessage, TeamState, WheelCommand};
 
-use crate::clock::{now_ns, process_cpu_ns};
+use crate::clock::{instant_at, nanos, now_ns, process_cpu_ns};
 use crate::{sensor, TransportError, WaitOutcome, WaitStats};
 
 /// The bit of [`WheelCommand::reserved`] an agent sets when its wait for the tick's
@@ -161,21 +161,6 @@ pub enum Stepped {
     Acted,
     /// The agent's run is over.
     Exit(AgentExit),
-}
-
-/// The instant at which the clock reads `at` ns ([`now_ns`]): the protocol's times are clock
-/// readings, a transport's waits take instants.
-pub fn instant_at(at: u64) -> Instant {
-    let now = now_ns();
-    let ahead = Duration::from_nanos(at.saturating_sub(now));
-    Instant::now()
-        .checked_add(ahead)
-        .unwrap_or_else(|| Instant::now() + Duration::from_secs(86_400))
-}
-
-/// A [`Duration`] in the protocol's nanoseconds.
-pub fn nanos(d: Duration) -> u64 {
-    u64::try_from(d.as_nanos()).unwrap_or(u64::MAX)
 }
 
 /// An agent's side of the lockstep over a transport: the protocol's [`AgentMachine`] and the

@@ -772,11 +772,7 @@ impl Sim {
         };
         let mut make =
             |tick: u64, slots: &[Option<TeamMessage>; N_PURSUERS], alive: [bool; N_PURSUERS]| {
-                let mut core = Coordinator::new();
-                for (i, a) in alive.iter().enumerate() {
-                    core.set_alive(i as u8 + 1, *a);
-                }
-                core.relay(tick, slots)
+                Coordinator::with_alive(alive).relay(tick, slots)
             };
         let step = r.poll(now, &mut make);
         const TO_ALL: [Role; 4] = [Role::P1, Role::P2, Role::P3, Role::World];
@@ -940,13 +936,5 @@ impl Sim {
     /// The planned crashes not yet happened.
     pub fn pending_crashes(&self) -> usize {
         self.crashes.len()
-    }
-
-    /// Queue of a role's inbound messages is a property of the link model; exposed for tests.
-    pub fn messages_in_flight(&self) -> usize {
-        self.events
-            .values()
-            .filter(|e| matches!(e, Event::Deliver { .. }))
-            .count()
     }
 }

@@ -70,6 +70,12 @@ impl Coordinator {
         }
     }
 
+    /// The pursuers in `alive` (by pursuer, 0-based) alive, the others lost: the team of one
+    /// tick as the relay decides it (`pegsim_protocol::relay`).
+    pub fn with_alive(alive: [bool; N_PURSUERS]) -> Coordinator {
+        Coordinator { alive }
+    }
+
     /// Mark pursuer `pursuer` (1..=3) alive or lost; out-of-range numbers are ignored.
     pub fn set_alive(&mut self, pursuer: u8, alive: bool) {
         if let Some(slot) = (pursuer as usize)

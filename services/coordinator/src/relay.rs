@@ -11,8 +11,7 @@ use std::time::{Duration, Instant};
 use pegsim_interfaces::{TeamMessage, TeamState, N_PURSUERS};
 pub use pegsim_protocol::relay::CoordinatorExit;
 use pegsim_protocol::relay::{RelayConfig, RelayMachine, RelayStep};
-use pegsim_transport::agent::{instant_at, nanos};
-use pegsim_transport::clock::now_ns;
+use pegsim_transport::clock::{instant_at, nanos, now_ns};
 use pegsim_transport::{LossPolicy, TransportError, WaitOutcome};
 
 use crate::{stamp_state, Coordinator};
@@ -101,11 +100,10 @@ pub fn relay<P: CoordinatorPorts>(
     let mut make =
         |tick: u64, slots: &[Option<TeamMessage>; N_PURSUERS], alive: [bool; N_PURSUERS]| {
             let gathered_ns = now_ns();
-            let mut core = Coordinator::new();
-            for (i, a) in alive.iter().enumerate() {
-                core.set_alive(i as u8 + 1, *a);
-            }
-            stamp_state(core.relay(tick, slots), gathered_ns)
+            stamp_state(
+                Coordinator::with_alive(alive).relay(tick, slots),
+                gathered_ns,
+            )
         };
     loop {
         if ports.game_over() {

@@ -13,8 +13,7 @@ use pegsim_interfaces::{GroundTruth, Observation, TeamState, WheelCommand, N_ROB
 pub use pegsim_protocol::who;
 pub use pegsim_protocol::world::hello_fault;
 use pegsim_protocol::world::{Took, WorldConfig, WorldFault, WorldMachine, WorldStep};
-use pegsim_transport::agent::{instant_at, nanos};
-use pegsim_transport::clock::now_ns;
+use pegsim_transport::clock::{instant_at, nanos, now_ns};
 use pegsim_transport::{LossPolicy, TransportError, WaitStats};
 
 use crate::latency::HopRecorder;
@@ -312,8 +311,8 @@ impl<P: WorldPorts> Lockstep<P> {
         self.machine.played_without
     }
 
-    /// Wait for what the machine waits for, until `until` (a clock reading); `Ok(None)` when
-    /// the wait ended on its own (something came, or the time), else how the process must end.
+    /// Wait for what the machine waits for, until `until` (a clock reading): `Ok` when the
+    /// wait ended on its own (something came, or the time), else how the process must end.
     fn wait(&mut self, until: u64) -> Result<(), LinkError> {
         let mut inbox = WaitInbox {
             machine: &mut self.machine,
